@@ -1,0 +1,100 @@
+"""In-process closed loop: the same computation the node graph performs in lockstep mode.
+
+Step k: the plant's state x_k at t_k = k / control_rate is sampled; both controllers
+compute their torque from x_k; the supervisor picks one from the energies of x_k; the plant
+holds the saturated torque for one control period, integrating `physics_rate /
+control_rate` RK4 substeps, and reaches x_{k+1}.  The plant publishes x_0 .. x_N
+(N = duration * control_rate) and asks for a command for x_0 .. x_{N-1}.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .interfaces import sample_time_ns
+from .control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
+from .model import ArmParameters, integrate, saturate, ParameterError
+from .switching import Supervisor, SwitchingConfig
+
+STALL_TORQUE = 1.41  # N m at the gearbox output, Table 5.2 section 5.3
+
+
+@dataclass(frozen=True)
+class Rates:
+    control_rate: float = 100.0
+    physics_rate: float = 1000.0
+
+    def __post_init__(self):
+        for name in ("control_rate", "physics_rate"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
+                raise ParameterError(f"{name} must be a positive number, got {v!r}")
+        ratio = self.physics_rate / self.control_rate
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ParameterError(
+                f"physics_rate {self.physics_rate:g} Hz is not an integer multiple of control_rate {self.control_rate:g} Hz")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.physics_rate / self.control_rate))
+
+    @property
+    def physics_dt(self) -> float:
+        return 1.0 / self.physics_rate
+
+    @property
+    def control_dt(self) -> float:
+        return 1.0 / self.control_rate
+
+
+def steps_for(duration: float, control_rate: float) -> int:
+    if not math.isfinite(duration) or duration <= 0:
+        raise ParameterError(f"duration must be a positive number of seconds, got {duration!r}")
+    return int(round(duration * control_rate))
+
+
+@dataclass
+class Trajectory:
+    t: list = field(default_factory=list)
+    x: list = field(default_factory=list)          # x_0 .. x_N
+    command: list = field(default_factory=list)    # supervisor output for x_0 .. x_{N-1}
+    applied: list = field(default_factory=list)    # saturated torque held after x_k
+    active: list = field(default_factory=list)     # controller used for x_k
+    energies: list = field(default_factory=list)   # (E1, E2) of x_k
+    switches: int = 0
+
+
+def simulate(plant: ArmParameters, x0, x_desired, duration: float,
+             rates: Rates = Rates(), controller_model: ArmParameters | None = None,
+             gains1: OuterLoopGains = OuterLoopGains(49.0, 14.0),
+             gains2: OuterLoopGains = OuterLoopGains(225.0, 30.0),
+             switching: SwitchingConfig = SwitchingConfig(),
+             torque_limit: float = STALL_TORQUE, only_controller: int | None = None) -> Trajectory:
+    """Run the switched closed loop in one process and return the sampled trajectory."""
+    model = controller_model if controller_model is not None else plant
+    c1 = PartlyStableController(COLLOCATED, model, gains1)
+    c2 = PartlyStableController(NONCOLLOCATED, model, gains2)
+    sup = Supervisor(switching)
+    n = steps_for(duration, rates.control_rate)
+    dt_c, dt_p, sub = rates.control_dt, rates.physics_dt, rates.substeps
+    x = tuple(float(v) for v in x0)
+    xd = tuple(float(v) for v in x_desired)
+    out = Trajectory()
+    for k in range(n):
+        t = sample_time_ns(k, rates.control_rate) * 1e-9
+        u1 = c1.torque(x, xd, dt_c)
+        u2 = c2.torque(x, xd, dt_c)
+        active = only_controller or sup.select(t, x, xd)
+        u = u1 if active == COLLOCATED else u2
+        tau = saturate(u, torque_limit)
+        out.t.append(t)
+        out.x.append(x)
+        out.command.append(u)
+        out.applied.append(tau)
+        out.active.append(active)
+        out.energies.append(sup.energies)
+        x = integrate(plant, x, tau, dt_p, sub)
+    out.t.append(sample_time_ns(n, rates.control_rate) * 1e-9)
+    out.x.append(x)
+    out.switches = sup.switches
+    return out

@@ -1,0 +1,100 @@
+"""The two partly stable controllers of the thesis (chapter III), as pure functions.
+
+Inner loops (partial feedback linearization, with h = H + friction from the model):
+  collocated     u = (D/m22) v1 + h1 - (m12/m22) h2      (eq. 3.23)  ->  ddq1 = v1
+  non-collocated u = -(D/m12) v2 + h1 - (m11/m12) h2     (eq. 3.29)  ->  ddq2 = v2
+Outer loops: PD  v = ddq_d + Kv (dq_d - dq) + Kp (q_d - q)   (eq. 3.26, and 3.32 with the
+dq1/dq2 misprint corrected), or PID with a clamped integral (anti-windup).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .model import ArmParameters, bias_torques, mass_matrix, ParameterError
+
+COLLOCATED = 1      # controller 1: linearizes the actuated shoulder q1
+NONCOLLOCATED = 2   # controller 2: linearizes the passive elbow q2
+
+# Critically damped gains of the thesis: wn = 7 rad/s (joint 1) and 15 rad/s (joint 2).
+THESIS_GAINS = {COLLOCATED: (49.0, 14.0), NONCOLLOCATED: (225.0, 30.0)}
+
+
+def collocated_pfl_torque(p: ArmParameters, x, v1: float) -> float:
+    """Shoulder torque that makes ddq1 = v1 (eq. 3.23)."""
+    m11, m12, m22 = mass_matrix(p, x[2])
+    h1, h2 = bias_torques(p, x)
+    det = m11 * m22 - m12 * m12
+    return (det / m22) * v1 + h1 - (m12 / m22) * h2
+
+
+def noncollocated_pfl_torque(p: ArmParameters, x, v2: float) -> float:
+    """Shoulder torque that makes ddq2 = v2 (eq. 3.29); needs m12 != 0 (strong coupling)."""
+    m11, m12, m22 = mass_matrix(p, x[2])
+    h1, h2 = bias_torques(p, x)
+    det = m11 * m22 - m12 * m12
+    return -(det / m12) * v2 + h1 - (m11 / m12) * h2
+
+
+def pfl_torque(which: int, p: ArmParameters, x, v: float) -> float:
+    if which == COLLOCATED:
+        return collocated_pfl_torque(p, x, v)
+    if which == NONCOLLOCATED:
+        return noncollocated_pfl_torque(p, x, v)
+    raise ParameterError(f"controller must be 1 (collocated) or 2 (non-collocated), got {which!r}")
+
+
+def joint_error(which: int, x, x_desired) -> tuple:
+    """(e, de) = (q_d - q, dq_d - dq) of the joint the controller linearizes."""
+    i = 0 if which == COLLOCATED else 2
+    return (x_desired[i] - x[i], x_desired[i + 1] - x[i + 1])
+
+
+@dataclass(frozen=True)
+class OuterLoopGains:
+    kp: float
+    kv: float
+    ki: float = 0.0                # 0 gives the PD outer loop of the thesis
+    integral_limit: float = 0.5    # |integral of e dt| is clamped here (rad s): anti-windup
+
+    def __post_init__(self):
+        for name in ("kp", "kv", "ki", "integral_limit"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                raise ParameterError(f"gain {name} must be a finite number, got {value!r}")
+            if value < 0.0:
+                raise ParameterError(f"gain {name} must not be negative, got {value!r}")
+
+
+class PartlyStableController:
+    """One partly stable controller: outer loop (PD or PID) plus its PFL inner loop.
+
+    Holds the integral state of the PID option; `torque` is otherwise a pure function of
+    (model, state, reference).  The integral integrates e over the control period dt with
+    the left-rectangle rule and is clamped to +-integral_limit (anti-windup).
+    """
+
+    def __init__(self, which: int, model: ArmParameters, gains: OuterLoopGains):
+        if which not in (COLLOCATED, NONCOLLOCATED):
+            raise ParameterError(f"controller must be 1 (collocated) or 2 (non-collocated), got {which!r}")
+        self.which = which
+        self.model = model
+        self.gains = gains
+        self.integral = 0.0
+
+    def reset(self):
+        self.integral = 0.0
+
+    def auxiliary_input(self, x, x_desired, dt: float, ddq_desired: float = 0.0) -> float:
+        e, de = joint_error(self.which, x, x_desired)
+        g = self.gains
+        v = ddq_desired + g.kv * de + g.kp * e
+        if g.ki > 0.0:
+            v += g.ki * self.integral
+            lim = g.integral_limit
+            self.integral = max(-lim, min(lim, self.integral + e * dt))
+        return v
+
+    def torque(self, x, x_desired, dt: float, ddq_desired: float = 0.0) -> float:
+        v = self.auxiliary_input(x, x_desired, dt, ddq_desired)
+        return pfl_torque(self.which, self.model, x, v)

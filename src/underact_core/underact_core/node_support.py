@@ -1,0 +1,115 @@
+"""Thin ROS 2 plumbing shared by every node: parameters, messages, start and stop.
+
+Everything physical or algorithmic lives in the ROS-free modules next to this one.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from .interfaces import JOINT_NAMES, MessageError, stamp_to_ns, state_from_arrays
+from .model import ArmParameters, DCMotor, ParameterError
+
+
+def declare(node, name, default):
+    """Declare a parameter with a default and return its value.
+
+    Dynamic typing lets a params file write 1 where 1.0 is meant; the declare_* helpers
+    then check the type themselves and fail with one line naming the parameter.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+    return node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
+
+
+def declare_float(node, name, default: float) -> float:
+    value = declare(node, name, float(default))
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"parameter {name} must be a number, got {value!r}")
+    return float(value)
+
+
+def declare_vector(node, name, default, length: int) -> tuple:
+    value = declare(node, name, [float(v) for v in default])
+    try:
+        values = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"parameter {name} must be a list of {length} numbers, got {value!r}")
+    if len(values) != length or not all(math.isfinite(v) for v in values):
+        raise ParameterError(f"parameter {name} must be a list of {length} finite numbers, got {list(values)}")
+    return values
+
+
+def declare_arm(node, prefix: str = "arm", defaults: ArmParameters = ArmParameters()) -> ArmParameters:
+    """Declare arm.<field> parameters (Table 4.1 defaults) and build the model from them."""
+    values = {name: declare_float(node, f"{prefix}.{name}", default)
+              for name, default in defaults.as_dict().items()}
+    return ArmParameters(**values)
+
+
+def declare_motor(node, prefix: str = "motor", defaults: DCMotor = DCMotor()) -> DCMotor:
+    values = {name: declare_float(node, f"{prefix}.{name}", default)
+              for name, default in defaults.as_dict().items()}
+    return DCMotor(**values)
+
+
+def joint_state(stamp_ns: int, x, effort1: float, names=JOINT_NAMES):
+    from sensor_msgs.msg import JointState
+    msg = JointState()
+    msg.header.stamp.sec = stamp_ns // 1_000_000_000
+    msg.header.stamp.nanosec = stamp_ns % 1_000_000_000
+    msg.name = list(names)
+    msg.position = [float(x[0]), float(x[2])]
+    msg.velocity = [float(x[1]), float(x[3])]
+    msg.effort = [float(effort1), 0.0]
+    return msg
+
+
+def state_of(msg) -> tuple:
+    """(stamp_ns, x) from a JointState, or MessageError."""
+    return stamp_to_ns(msg.header.stamp), state_from_arrays(msg.name, msg.position, msg.velocity)
+
+
+def reliable_qos(depth: int = 100, latched: bool = False):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def spin_node(make_node, args=None) -> int:
+    """Start rclpy, build the node, spin until Ctrl-C, SIGTERM or node.done; return exit code.
+
+    A ParameterError while building the node is one line on stderr and exit code 2.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = make_node()
+        except ParameterError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "done", False):
+            executor.spin_once(timeout_sec=0.1)
+        code = getattr(node, "exit_code", 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+__all__ = ["declare", "declare_float", "declare_vector", "declare_arm", "declare_motor",
+           "joint_state", "state_of", "reliable_qos", "spin_node", "MessageError", "ParameterError"]
