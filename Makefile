@@ -28,6 +28,7 @@ build: $(BUILD_STAMP)
 
 $(BUILD_STAMP): $(DEPS_STAMP) $(PKG_FILES)
 	source $(VENV)/bin/activate && export AMENT_PREFIX_PATH="$$PWD/$(VENV)" && \
+	  flock /tmp/underact-colcon-$$(echo $$PWD | md5sum | cut -c1-8).lock \
 	  colcon --log-base log build --symlink-install --base-paths src
 	touch $@
 
