@@ -81,6 +81,7 @@ def spin_node(make_node, args=None) -> int:
 
     A ParameterError while building the node is one line on stderr and exit code 2.
     """
+    import os
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -93,7 +94,11 @@ def spin_node(make_node, args=None) -> int:
         except ParameterError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        executor = SingleThreadedExecutor()
+        if os.environ.get("UNDERACT_EXECUTOR", "events") == "events":
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.1)

@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>underact_bringup</name>
+  <version>0.1.0</version>
+  <description>Bringup: starts the underact node graph as separate processes, runs the demo</description>
+  <maintainer email="maintainers@underact.invalid">underact maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>underact_core</exec_depend>
+  <exec_depend>underact_sim</exec_depend>
+  <exec_depend>underact_control</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

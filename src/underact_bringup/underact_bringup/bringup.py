@@ -1,0 +1,114 @@
+"""`bringup`: start the simulated graph as separate processes, as `ros2 launch` would.
+
+Streams every node's log prefixed with its name, stops them all on Ctrl-C or SIGTERM or
+when the plant's run ends, and sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the
+environment already chose a range.
+
+    ros2 run underact_bringup bringup --case x3            # thesis case x3(0), lockstep, 30 s
+    ros2 run underact_bringup bringup --initial-state 0 0 2 0 --clock-mode realtime
+    ros2 run underact_bringup bringup --print-commands     # the equivalent ros2 run lines
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+from underact_core.model import ParameterError
+
+from .graph import PROTOTYPE_CASES, THESIS_CASES, RunConfig, sim_graph
+from .processes import LaunchError, ProcessGroup
+
+
+def add_run_arguments(parser: argparse.ArgumentParser):
+    parser.add_argument("--case", choices=sorted(THESIS_CASES), default="x3",
+                        help="thesis simulation case (initial state, target the origin); default x3")
+    parser.add_argument("--initial-state", type=float, nargs=4, metavar=("Q1", "DQ1", "Q2", "DQ2"),
+                        help="initial state, overrides --case")
+    parser.add_argument("--desired-state", type=float, nargs=4, metavar=("Q1", "DQ1", "Q2", "DQ2"),
+                        default=None, help="desired state (default the origin)")
+    parser.add_argument("--duration", type=float, default=30.0, help="run length in s (default 30)")
+    parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--control-rate", type=float, default=100.0, help="Hz (default 100)")
+    parser.add_argument("--physics-rate", type=float, default=1000.0, help="Hz, a multiple of the control rate")
+    parser.add_argument("--torque-limit", type=float, default=1.41, help="N m (default 1.41, the stall torque)")
+    parser.add_argument("--plant-arm", default="arm_simulation.yaml",
+                        help="params file with the plant's arm.* (default config/arm_simulation.yaml)")
+    parser.add_argument("--controller-arm", default="",
+                        help="params file with the controllers' model (default: the plant's; give another to study model error)")
+    parser.add_argument("--outer-loop", choices=("pd", "pid"), default="pd")
+    parser.add_argument("--hysteresis-ratio", type=float, default=0.0)
+    parser.add_argument("--hysteresis-band", type=float, default=0.0)
+    parser.add_argument("--min-dwell", type=float, default=0.0, help="s between switches (default 0)")
+    parser.add_argument("--record", nargs="?", const="auto", default="",
+                        help="record to MCAP (default name under bags/), or to the path given")
+    parser.add_argument("--timing-report", default="", help="realtime mode: write latency figures to this JSON")
+
+
+def run_config_from(args) -> RunConfig:
+    initial = tuple(args.initial_state) if args.initial_state else THESIS_CASES[args.case]
+    scenario = args.case if not args.initial_state else "custom"
+    return RunConfig(scenario=scenario, initial_state=initial,
+                     desired_state=tuple(args.desired_state) if args.desired_state else (0.0, 0.0, 0.0, 0.0),
+                     duration=args.duration, clock_mode=args.clock_mode, control_rate=args.control_rate,
+                     physics_rate=args.physics_rate, torque_limit=args.torque_limit, plant_arm=args.plant_arm,
+                     controller_arm=args.controller_arm, outer_loop=args.outer_loop,
+                     hysteresis_ratio=args.hysteresis_ratio, hysteresis_band=args.hysteresis_band,
+                     min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report)
+
+
+class _Terminated(Exception):
+    pass
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+def run_graph(specs, output=None, timeout=None) -> tuple:
+    """Start the specs, wait for the run to end, stop everything; (exit code, group)."""
+    group = ProcessGroup(output=output)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    code = 0
+    try:
+        for spec in specs:
+            group.start(spec)
+        ended = group.wait_required(timeout)
+        if ended is None:
+            print("bringup: run did not end in time; stopping the graph", file=sys.stderr)
+            code = 1
+        else:
+            code = group.returncodes()[ended] or 0
+            time.sleep(0.3)  # let the last messages reach the other nodes
+    except (KeyboardInterrupt, _Terminated):
+        code = 130
+    finally:
+        # the recorder is signalled last, so it sees everything the nodes sent
+        order = [s.label for s in specs if s.executable != "recorder"]
+        group.stop(order=order)
+        signal.signal(signal.SIGTERM, previous)
+    return code, group
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="bringup", description="Start the simulated underact graph.")
+    add_run_arguments(parser)
+    parser.add_argument("--print-commands", action="store_true", help="print the ros2 run lines and exit")
+    args = parser.parse_args(argv)
+    try:
+        run = run_config_from(args)
+        specs = sim_graph(run)
+        if args.print_commands:
+            for spec in specs:
+                print(spec.ros2_run_line())
+            return 0
+        code, _ = run_graph(specs)
+        return code
+    except (ParameterError, LaunchError) as exc:
+        print(f"bringup: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

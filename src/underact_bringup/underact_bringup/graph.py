@@ -1,0 +1,162 @@
+"""The node graph of a simulated run, as a list of NodeSpecs (what a launch file would say).
+
+One RunConfig describes a run; `sim_graph` turns it into the processes to start.  The same
+values go to the recorder as run metadata.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from dataclasses import asdict, dataclass, field
+
+from underact_core.control_laws import THESIS_GAINS
+from underact_core.model import ParameterError
+
+from .processes import NodeSpec
+
+# Thesis simulation cases (chapter IV): initial states, target the origin.
+THESIS_CASES = {
+    "x1": (2.0, 0.0, 0.0, 0.0),
+    "x2": (0.0, 0.0, 2.0, 0.0),
+    "x3": (2.0, 0.0, 2.0, 0.0),
+}
+# Thesis prototype cases (chapter V): start at rest at 0, desired states.
+PROTOTYPE_CASES = {
+    "xd1": (2.0, 0.0, 0.0, 0.0),
+    "xd2": (0.0, 0.0, 1.5, 0.0),
+    "xd3": (1.0, 0.0, -1.0, 0.0),
+    "xd4": (1.0, 0.0, 1.0, 0.0),
+}
+# PID option: the thesis gives no integral gains; ours keep the PD gains and add
+# ki = kp * 1 s^-1 (integral time 1 s), which keeps s^3 + kv s^2 + kp s + ki stable.
+PID_INTEGRAL_GAINS = {1: THESIS_GAINS[1][0], 2: THESIS_GAINS[2][0]}
+
+
+def config_dir() -> str:
+    """Where the workspace's config/ is: $UNDERACT_CONFIG_DIR, the installed share, or ./config."""
+    env = os.environ.get("UNDERACT_CONFIG_DIR")
+    if env:
+        return env
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = os.path.join(get_package_share_directory("underact_bringup"), "config")
+        if os.path.isfile(os.path.join(share, "graph.yaml")):
+            return share
+    except Exception:
+        pass
+    return os.path.abspath("config")
+
+
+def config_file(name: str) -> str:
+    """A file in config/ by bare name, or the path as given."""
+    if os.sep in name or os.path.exists(name):
+        path = name
+    else:
+        path = os.path.join(config_dir(), name)
+    if not os.path.isfile(path):
+        raise ParameterError(f"parameter file {name!r} not found (looked at {path})")
+    return os.path.abspath(path)
+
+
+@dataclass
+class RunConfig:
+    scenario: str = "x3"
+    initial_state: tuple = THESIS_CASES["x3"]
+    desired_state: tuple = (0.0, 0.0, 0.0, 0.0)
+    duration: float = 30.0
+    clock_mode: str = "lockstep"
+    control_rate: float = 100.0
+    physics_rate: float = 1000.0
+    torque_limit: float = 1.41
+    plant_arm: str = "arm_simulation.yaml"
+    controller_arm: str = ""          # empty: the plant's file (no model error)
+    outer_loop: str = "pd"            # or "pid"
+    hysteresis_ratio: float = 0.0
+    hysteresis_band: float = 0.0
+    min_dwell: float = 0.0
+    record: str = ""                  # "": no recording; a path or "auto" (bags/<date>_<scenario>.mcap)
+    timing_report: str = ""
+    extra_subscribers: int = 0        # other readers of joint_states the plant must wait for
+
+    def __post_init__(self):
+        if self.outer_loop not in ("pd", "pid"):
+            raise ParameterError(f"outer loop must be 'pd' or 'pid', got {self.outer_loop!r}")
+        if self.clock_mode not in ("lockstep", "realtime"):
+            raise ParameterError(f"clock mode must be 'lockstep' or 'realtime', got {self.clock_mode!r}")
+        for name in ("initial_state", "desired_state"):
+            if len(getattr(self, name)) != 4:
+                raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")
+
+
+def software_version() -> str:
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        out = subprocess.run(["git", "-C", here, "describe", "--always", "--dirty", "--abbrev=12"],
+                             capture_output=True, text=True, timeout=5)
+        if out.returncode == 0 and out.stdout.strip():
+            return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return "unknown"
+
+
+def run_metadata(run: RunConfig) -> dict:
+    """The run's conditions, for the recorder's MCAP metadata records."""
+    from underact_core.model import ArmParameters
+    import yaml
+
+    def arm_of(path):
+        with open(path) as f:
+            doc = yaml.safe_load(f)
+        values = doc.get("/**", {}).get("ros__parameters", {}).get("arm", {})
+        return ArmParameters(**values).as_dict()
+
+    plant_file = config_file(run.plant_arm)
+    controller_file = config_file(run.controller_arm) if run.controller_arm else plant_file
+    ki1, ki2 = (PID_INTEGRAL_GAINS[1], PID_INTEGRAL_GAINS[2]) if run.outer_loop == "pid" else (0.0, 0.0)
+    return {
+        "run": {k: json.dumps(v) if not isinstance(v, str) else v for k, v in asdict(run).items()},
+        "plant_arm": {k: repr(v) for k, v in arm_of(plant_file).items()},
+        "controller_arm": {k: repr(v) for k, v in arm_of(controller_file).items()},
+        "controllers": {"kp1": repr(THESIS_GAINS[1][0]), "kv1": repr(THESIS_GAINS[1][1]), "ki1": repr(ki1),
+                        "kp2": repr(THESIS_GAINS[2][0]), "kv2": repr(THESIS_GAINS[2][1]), "ki2": repr(ki2)},
+        "software": {"version": software_version()},
+    }
+
+
+def sim_graph(run: RunConfig) -> list:
+    """NodeSpecs for plant, both controllers, supervisor and reference (plus the recorder)."""
+    graph_file = config_file("graph.yaml")
+    plant_arm = config_file(run.plant_arm)
+    controller_arm = config_file(run.controller_arm) if run.controller_arm else plant_arm
+    desired = [float(v) for v in run.desired_state]
+    subscribers = 3 + run.extra_subscribers + (1 if run.record else 0)
+    plant = NodeSpec("underact_sim", "plant_simulator", "plant_simulator",
+                     params_files=[graph_file, plant_arm], required=True,
+                     params={"clock_mode": run.clock_mode, "control_rate": float(run.control_rate),
+                             "physics_rate": float(run.physics_rate), "duration": float(run.duration),
+                             "initial_state": [float(v) for v in run.initial_state],
+                             "torque_limit": float(run.torque_limit), "lockstep_subscribers": subscribers,
+                             "timing_report": run.timing_report})
+    specs = [plant]
+    for which, exe in ((1, "collocated_controller"), (2, "noncollocated_controller")):
+        ki = PID_INTEGRAL_GAINS[which] if run.outer_loop == "pid" else 0.0
+        specs.append(NodeSpec("underact_control", exe, f"controller{which}",
+                              params_files=[graph_file, controller_arm],
+                              params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired}))
+    specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
+                          params={"desired_state": desired, "hysteresis_ratio": float(run.hysteresis_ratio),
+                                  "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell)}))
+    specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
+                          params={"desired_state": desired}))
+    if run.record:
+        specs.insert(0, recorder_spec(run))
+    return specs
+
+
+def recorder_spec(run: RunConfig) -> NodeSpec:
+    params = {"scenario": run.scenario, "run_metadata": json.dumps(run_metadata(run))}
+    if run.record != "auto":
+        params["output"] = os.path.abspath(run.record)
+    return NodeSpec("underact_bag", "recorder", "recorder", params=params)

@@ -1,0 +1,180 @@
+"""Find executables the way `ros2 run` does and run a group of node processes.
+
+`ros2 run PKG EXE` looks PKG up in the ament index (AMENT_PREFIX_PATH) and runs
+<prefix>/lib/PKG/EXE; `executable_path` does the same, so what works here works with
+`ros2 run` on a full ROS 2 install.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+
+class LaunchError(RuntimeError):
+    """A node that cannot be started; the text says which and why."""
+
+
+def executable_path(package: str, executable: str) -> str:
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise LaunchError(f"package {package!r} is not in the ament index (is the workspace built and sourced?)")
+    path = os.path.join(prefix, "lib", package, executable)
+    if not os.access(path, os.X_OK):
+        raise LaunchError(f"package {package!r} has no executable {executable!r} under {prefix}/lib/{package}")
+    return path
+
+
+def param_value(value) -> str:
+    """A value as `-p name:=value` wants it (YAML); floats keep their point."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(param_value(v) for v in value) + "]"
+    return json.dumps(str(value))
+
+
+def graph_environment(base=None) -> dict:
+    """The environment for graph processes: loopback-only discovery unless the user chose."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    return env
+
+
+@dataclass
+class NodeSpec:
+    package: str
+    executable: str
+    name: str | None = None
+    params: dict = field(default_factory=dict)
+    params_files: list = field(default_factory=list)
+    remaps: dict = field(default_factory=dict)
+    args: list = field(default_factory=list)
+    required: bool = False   # the run ends when a required node exits
+
+    @property
+    def label(self) -> str:
+        return self.name or self.executable
+
+    def command(self) -> list:
+        cmd = [executable_path(self.package, self.executable), *self.args, "--ros-args"]
+        if self.name:
+            cmd += ["-r", f"__node:={self.name}"]
+        for path in self.params_files:
+            cmd += ["--params-file", str(path)]
+        for key, value in self.params.items():
+            cmd += ["-p", f"{key}:={param_value(value)}"]
+        for src, dst in self.remaps.items():
+            cmd += ["-r", f"{src}:={dst}"]
+        return cmd
+
+    def ros2_run_line(self) -> str:
+        """The same start as a `ros2 run` command line, for the README and logs."""
+        import shlex
+        cmd = self.command()
+        return " ".join(["ros2", "run", self.package, self.executable] + [shlex.quote(c) for c in cmd[1:]])
+
+
+class ProcessGroup:
+    """Separate processes with their output streamed line by line as `[label] line`."""
+
+    def __init__(self, env=None, output=None, keep_lines: bool = True):
+        self.env = graph_environment(env)
+        self.output = output if output is not None else sys.stdout
+        self.keep_lines = keep_lines
+        self.procs: dict = {}
+        self.specs: dict = {}
+        self.lines: dict = {}
+        self._threads = []
+        self._write_lock = threading.Lock()
+
+    def start(self, spec: NodeSpec) -> subprocess.Popen:
+        if spec.label in self.procs:
+            raise LaunchError(f"two nodes are labelled {spec.label!r}")
+        proc = subprocess.Popen(spec.command(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, env=self.env, start_new_session=True)
+        self.procs[spec.label] = proc
+        self.specs[spec.label] = spec
+        self.lines[spec.label] = []
+        t = threading.Thread(target=self._pump, args=(spec.label, proc), daemon=True)
+        t.start()
+        self._threads.append(t)
+        return proc
+
+    def _pump(self, label, proc):
+        for raw in iter(proc.stdout.readline, b""):
+            line = raw.decode(errors="replace").rstrip("\n")
+            if self.keep_lines:
+                self.lines[label].append(line)
+            if self.output:
+                with self._write_lock:
+                    print(f"[{label}] {line}", file=self.output, flush=True)
+        proc.stdout.close()
+
+    def running(self, label) -> bool:
+        return self.procs[label].poll() is None
+
+    def wait_required(self, timeout: float | None = None) -> str | None:
+        """Block until a required node exits (or any node, if none is required), or timeout.
+
+        Returns the label of the node that ended, or None on timeout.
+        """
+        labels = [k for k, s in self.specs.items() if s.required] or list(self.procs)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            for label in labels:
+                if self.procs[label].poll() is not None:
+                    return label
+            if deadline is not None and time.monotonic() > deadline:
+                return None
+            time.sleep(0.05)
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 5.0, order=None):
+        """Signal every live process (in `order` first, if given), then escalate."""
+        labels = list(order or []) + [k for k in self.procs if k not in (order or [])]
+        for label in labels:
+            proc = self.procs[label]
+            if proc.poll() is None:
+                try:
+                    proc.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout
+        for escalate in (signal.SIGTERM, signal.SIGKILL):
+            for proc in self.procs.values():
+                remaining = max(0.0, deadline - time.monotonic())
+                try:
+                    proc.wait(timeout=remaining)
+                except subprocess.TimeoutExpired:
+                    pass
+            alive = [p for p in self.procs.values() if p.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                p.send_signal(escalate)
+            deadline = time.monotonic() + 2.0
+        for t in self._threads:
+            t.join(timeout=1.0)
+
+    def returncodes(self) -> dict:
+        return {k: p.poll() for k, p in self.procs.items()}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False

@@ -1,0 +1,1 @@
+"""underact_control: the two partly stable controller nodes, the supervisor and the reference."""

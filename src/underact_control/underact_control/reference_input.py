@@ -1,0 +1,39 @@
+"""The desired state every control node shares: a parameter, changeable at run time.
+
+Each control node declares `desired_state` = [qd1, dqd1, qd2, dqd2] and follows the
+`reference` topic (sensor_msgs/JointState, transient local): a message there replaces the
+desired state from then on.
+"""
+from __future__ import annotations
+
+from sensor_msgs.msg import JointState
+
+from underact_core.interfaces import JOINT_NAMES, REFERENCE_TOPIC, MessageError, reference_from_arrays
+from underact_core.node_support import declare_vector, reliable_qos
+
+
+def reference_message(x_desired) -> JointState:
+    msg = JointState()
+    msg.name = list(JOINT_NAMES)
+    msg.position = [float(x_desired[0]), float(x_desired[2])]
+    msg.velocity = [float(x_desired[1]), float(x_desired[3])]
+    return msg
+
+
+class ReferenceFollower:
+    """Holds a node's desired state: the parameter first, then the latest topic message."""
+
+    def __init__(self, node):
+        self.node = node
+        self.value = declare_vector(node, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
+        node.create_subscription(JointState, REFERENCE_TOPIC, self.on_reference, reliable_qos(1, latched=True))
+
+    def on_reference(self, msg):
+        try:
+            value = reference_from_arrays(msg.name, msg.position, msg.velocity)
+        except MessageError as exc:
+            self.node.get_logger().warning(f"reference rejected: {exc}")
+            return
+        if value != self.value:
+            self.node.get_logger().info(f"desired state now {list(value)}")
+        self.value = value

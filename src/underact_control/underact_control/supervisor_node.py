@@ -1,0 +1,132 @@
+"""Supervisor node: picks controller 1 or 2 from the joint error energies (eqs. 3.35-3.37).
+
+Pairing rule.  A decision is made once per state sample, from that sample's energies, and
+the command sent to the plant is the chosen controller's output computed from that same
+sample: both are keyed by the JointState stamp (controllers copy the state's stamp into
+controllerN/command).  Outputs and states may arrive in either order; the command goes
+out as soon as both halves of a pair are here, exactly once per stamp.  An output whose
+stamp matches no decision yet waits (a bounded number of stamps); a newer answered stamp
+drops everything older.
+
+A non-finite controller output is never forwarded: the last valid command is sent instead
+and the event is logged.
+
+Parameters: desired_state, hysteresis_ratio, hysteresis_band, min_dwell (all 0 by default:
+exactly the thesis rule).
+"""
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
+                                      STATE_TOPIC, MessageError, stamp_to_ns)
+from underact_core.node_support import declare_float, reliable_qos, spin_node, state_of
+from underact_core.switching import Supervisor, SwitchingConfig
+
+from .reference_input import ReferenceFollower
+
+MAX_PENDING = 1000
+
+
+class CommandPairing:
+    """Pairs decisions and controller outputs by stamp; pure, so it is tested without ROS."""
+
+    def __init__(self):
+        self.decisions = {}   # stamp -> active controller
+        self.outputs = {}     # (controller, stamp) -> torque
+        self.answered = set()
+        self.newest_answered = None
+
+    def add_decision(self, stamp, active):
+        """Returns the torque to send now, or None."""
+        if stamp in self.answered or stamp in self.decisions:
+            return None
+        self.decisions[stamp] = active
+        return self._try(stamp)
+
+    def add_output(self, which, stamp, torque):
+        if stamp in self.answered:
+            return None
+        self.outputs[(which, stamp)] = torque
+        if len(self.outputs) > 2 * MAX_PENDING:
+            for key in sorted(self.outputs, key=lambda k: k[1])[:MAX_PENDING]:
+                del self.outputs[key]
+        return self._try(stamp) if stamp in self.decisions else None
+
+    def _try(self, stamp):
+        key = (self.decisions[stamp], stamp)
+        if key not in self.outputs:
+            return None
+        torque = self.outputs[key]
+        self.answered.add(stamp)
+        self.newest_answered = stamp if self.newest_answered is None else max(stamp, self.newest_answered)
+        cutoff = self.newest_answered
+        self.decisions = {s: a for s, a in self.decisions.items() if s > cutoff}
+        self.outputs = {k: v for k, v in self.outputs.items() if k[1] > cutoff}
+        if len(self.answered) > MAX_PENDING:
+            self.answered = {s for s in self.answered if s >= cutoff}
+        return torque
+
+
+class SupervisorNode(Node):
+    def __init__(self):
+        super().__init__("supervisor")
+        self.logic = Supervisor(SwitchingConfig(
+            hysteresis_ratio=declare_float(self, "hysteresis_ratio", 0.0),
+            hysteresis_band=declare_float(self, "hysteresis_band", 0.0),
+            min_dwell=declare_float(self, "min_dwell", 0.0)))
+        self.reference = ReferenceFollower(self)
+        self.pairing = CommandPairing()
+        self.last_valid = 0.0
+        self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
+        self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
+        self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
+        self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos())
+        for which in (1, 2):
+            self.create_subscription(JointState, CONTROLLER_COMMAND_TOPIC.format(which),
+                                     lambda msg, w=which: self.on_output(w, msg), reliable_qos())
+        c = self.logic.config
+        self.get_logger().info(f"switching: hysteresis ratio {c.hysteresis_ratio:g} band {c.hysteresis_band:g}, "
+                               f"min dwell {c.min_dwell:g} s")
+
+    def on_state(self, msg):
+        try:
+            stamp, x = state_of(msg)
+        except MessageError as exc:
+            self.get_logger().warning(f"joint_states rejected: {exc}")
+            return
+        if stamp in self.pairing.answered or stamp in self.pairing.decisions:
+            return  # a re-sent sample: decided already
+        previous = self.logic.active
+        active = self.logic.select(stamp * 1e-9, x, self.reference.value)
+        if previous is not None and active != previous:
+            self.get_logger().debug(f"switch to controller {active} (E1 {self.logic.energies[0]:.4g}, "
+                                    f"E2 {self.logic.energies[1]:.4g})")
+        self.active_pub.publish(Float64(data=float(active)))
+        for pub, e in zip(self.energy_pubs, self.logic.energies):
+            pub.publish(Float64(data=e))
+        self.send(self.pairing.add_decision(stamp, active))
+
+    def on_output(self, which, msg):
+        if len(msg.effort) != 1:
+            self.get_logger().warning(f"controller{which}/command rejected: effort must have 1 entry, got {len(msg.effort)}")
+            return
+        self.send(self.pairing.add_output(which, stamp_to_ns(msg.header.stamp), msg.effort[0]))
+
+    def send(self, torque):
+        if torque is None:
+            return
+        if not math.isfinite(torque):
+            self.get_logger().error(f"controller output {torque!r} is not finite; sending the last valid command "
+                                    f"{self.last_valid:g} N m instead")
+            torque = self.last_valid
+        self.last_valid = torque
+        self.command_pub.publish(Float64(data=float(torque)))
+
+
+def main(args=None):
+    raise SystemExit(spin_node(SupervisorNode, args))

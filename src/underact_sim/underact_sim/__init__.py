@@ -1,0 +1,1 @@
+"""underact_sim: the plant simulator node."""
