@@ -70,7 +70,14 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
              gains2: OuterLoopGains = OuterLoopGains(225.0, 30.0),
              switching: SwitchingConfig = SwitchingConfig(),
              torque_limit: float = STALL_TORQUE, only_controller: int | None = None) -> Trajectory:
-    """Run the switched closed loop in one process and return the sampled trajectory."""
+    """Run the switched closed loop in one process and return the sampled trajectory.
+
+    only_controller 1 or 2 forces that controller at every sample; None (or 0) lets the
+    supervisor choose.
+    """
+    if only_controller not in (None, 0, COLLOCATED, NONCOLLOCATED) or isinstance(only_controller, (bool, str)):
+        raise ParameterError(
+            f"only_controller must be 1 (collocated), 2 (non-collocated) or None, got {only_controller!r}")
     model = controller_model if controller_model is not None else plant
     c1 = PartlyStableController(COLLOCATED, model, gains1)
     c2 = PartlyStableController(NONCOLLOCATED, model, gains2)
