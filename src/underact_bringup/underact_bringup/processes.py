@@ -91,9 +91,10 @@ class NodeSpec:
 class ProcessGroup:
     """Separate processes with their output streamed line by line as `[label] line`."""
 
-    def __init__(self, env=None, output=None, keep_lines: bool = True):
+    def __init__(self, env=None, output=sys.stdout, keep_lines: bool = True):
+        """output: where the prefixed log lines go (None: kept in .lines only)."""
         self.env = graph_environment(env)
-        self.output = output if output is not None else sys.stdout
+        self.output = output
         self.keep_lines = keep_lines
         self.procs: dict = {}
         self.specs: dict = {}

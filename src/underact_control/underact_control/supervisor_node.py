@@ -82,16 +82,27 @@ class SupervisorNode(Node):
         self.reference = ReferenceFollower(self)
         self.pairing = CommandPairing()
         self.last_valid = 0.0
-        self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
+        self.command_pub = None   # created once both controllers are matched, see below
         self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
         self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos())
-        for which in (1, 2):
+        self.output_subs = [
             self.create_subscription(JointState, CONTROLLER_COMMAND_TOPIC.format(which),
                                      lambda msg, w=which: self.on_output(w, msg), reliable_qos())
+            for which in (1, 2)]
+        # Readiness barrier: the torque_command publisher appears only once both controllers'
+        # outputs are matched, so a plant that waits for it starts only when the whole
+        # control path can answer.
+        self.ready_timer = self.create_timer(0.02, self.open_command_output)
         c = self.logic.config
         self.get_logger().info(f"switching: hysteresis ratio {c.hysteresis_ratio:g} band {c.hysteresis_band:g}, "
                                f"min dwell {c.min_dwell:g} s")
+
+    def open_command_output(self):
+        if all(sub.get_publisher_count() >= 1 for sub in self.output_subs):
+            self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
+            self.ready_timer.cancel()
+            self.get_logger().info("both controllers matched; torque_command open")
 
     def on_state(self, msg):
         try:
@@ -119,6 +130,9 @@ class SupervisorNode(Node):
 
     def send(self, torque):
         if torque is None:
+            return
+        if self.command_pub is None:
+            self.get_logger().warning("a command is ready before both controllers matched; dropped")
             return
         if not math.isfinite(torque):
             self.get_logger().error(f"controller output {torque!r} is not finite; sending the last valid command "
