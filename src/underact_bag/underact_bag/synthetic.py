@@ -1,0 +1,161 @@
+"""Synthetic data for tests and benchmarks: a publisher of the graph's topics with values that
+are known functions of the sample index, and bags of step responses with known figures.
+
+  python -m underact_bag.synthetic publish --rate 1000 --duration 5 [--wait-subscribers 1]
+publishes every graph topic once per sample (reference once, latched) and prints, as one
+JSON line on stdout, how many messages it published on each topic.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+from underact_core import interfaces as itf
+
+FLOAT_TOPICS = (itf.COMMAND_TOPIC, itf.CONTROLLER_TORQUE_TOPIC.format(1), itf.CONTROLLER_TORQUE_TOPIC.format(2),
+                itf.ACTIVE_TOPIC, itf.ENERGY_TOPIC.format(1), itf.ENERGY_TOPIC.format(2))
+STATE_TOPICS = (itf.STATE_TOPIC, itf.CONTROLLER_COMMAND_TOPIC.format(1), itf.CONTROLLER_COMMAND_TOPIC.format(2))
+
+
+def float_value(topic: str, k: int) -> float:
+    """The value published on a Float64 topic at sample k."""
+    return FLOAT_TOPICS.index(topic) * 1000.0 + k * 0.5 + 0.125
+
+
+def state_value(topic: str, k: int) -> tuple:
+    """(position, velocity, effort) lists published on a JointState topic at sample k."""
+    i = STATE_TOPICS.index(topic)
+    return ([math.sin(k * 1e-3) + i, k * 1e-3], [math.cos(k * 1e-3), -k * 1e-3 - i], [0.25 * k, 0.0])
+
+
+def stamp_ns(k: int, rate: float) -> int:
+    return itf.sample_time_ns(k, rate)
+
+
+def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeout: float = 20.0,
+            topics=None) -> dict:
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    from underact_core.node_support import joint_state, reliable_qos
+
+    rclpy.init()
+    node = Node("synthetic_graph")
+    wanted = set(topics) if topics else set(FLOAT_TOPICS + STATE_TOPICS + (itf.REFERENCE_TOPIC,))
+    pubs = {}
+    for t in FLOAT_TOPICS:
+        if t in wanted:
+            pubs[t] = node.create_publisher(Float64, t, reliable_qos(1000))
+    for t in STATE_TOPICS:
+        if t in wanted:
+            pubs[t] = node.create_publisher(JointState, t, reliable_qos(1000))
+    counts = {t: 0 for t in pubs}
+    if itf.REFERENCE_TOPIC in wanted:
+        ref_pub = node.create_publisher(JointState, itf.REFERENCE_TOPIC, reliable_qos(1, latched=True))
+        ref = JointState(name=list(itf.JOINT_NAMES), position=[0.5, -0.25], velocity=[0.0, 0.0])
+        ref_pub.publish(ref)
+        counts[itf.REFERENCE_TOPIC] = 1
+    deadline = time.monotonic() + wait_timeout
+    while any(p.get_subscription_count() < wait_subscribers for p in pubs.values()):
+        if time.monotonic() > deadline:
+            print("error: subscribers did not appear", file=sys.stderr)
+            break
+        rclpy.spin_once(node, timeout_sec=0.02)
+    n = int(round(duration * rate))
+    t0 = time.monotonic()
+    msg_f = Float64()
+    for k in range(n):
+        target = t0 + k / rate
+        delay = target - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        for t in FLOAT_TOPICS:
+            if t in pubs:
+                msg_f.data = float_value(t, k)
+                pubs[t].publish(msg_f)
+                counts[t] += 1
+        s = stamp_ns(k, rate)
+        for t in STATE_TOPICS:
+            if t in pubs:
+                pos, vel, eff = state_value(t, k)
+                m = joint_state(s, (pos[0], vel[0], pos[1], vel[1]), eff[0])
+                pubs[t].publish(m)
+                counts[t] += 1
+    time.sleep(0.5)  # let reliable delivery finish before the publishers go away
+    node.destroy_node()
+    rclpy.shutdown()
+    return counts
+
+
+def step_response(t: float, x0: float, overshoot: float, settle: float) -> float:
+    """A known signal that starts at x0, crosses 0 and reaches -overshoot*x0 at t=settle/2,
+    then decays linearly into 0 at t=settle and stays there."""
+    half = settle / 2.0
+    if t <= half:
+        return x0 + (-overshoot * x0 - x0) * (t / half)
+    if t <= settle:
+        return -overshoot * x0 * (1.0 - (t - half) / half)
+    return 0.0
+
+
+def write_step_bag(path: str, duration: float = 10.0, rate: float = 100.0, x0=(2.0, 1.0),
+                   overshoot=(0.5, 0.25), settle=(4.0, 6.0), desired=(0.0, 0.0), switch_at=(3.0, 7.0),
+                   torque=lambda t: 1.2 * math.exp(-t), with_reference_topic: bool = True,
+                   metadata: dict | None = None):
+    """A bag, written with the mcap-ros2 encoder (no ROS needed), of a made-up run whose
+    figures are known: joint j starts at desired+x0[j], overshoots by overshoot[j]*x0[j] and
+    settles exactly at settle[j]; controller 1 is active until switch_at[0], 2 until
+    switch_at[1], then 1 again; torque follows `torque`."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+    from .msgdefs import full_definition
+
+    with open(path, "wb") as f:
+        w = Ros2Writer(f)
+        js = w.register_msgdef("sensor_msgs/msg/JointState", full_definition("sensor_msgs/msg/JointState"))
+        fl = w.register_msgdef("std_msgs/msg/Float64", full_definition("std_msgs/msg/Float64"))
+        for name, record in (metadata or {}).items():
+            w.add_metadata(name, record)
+        base = 1_700_000_000 * 10**9
+        if with_reference_topic:
+            w.write_message(itf.REFERENCE_TOPIC, js, {
+                "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+                "name": list(itf.JOINT_NAMES), "position": list(desired), "velocity": [0.0, 0.0], "effort": []},
+                log_time=base, publish_time=0)
+        n = int(round(duration * rate))
+        for k in range(n + 1):
+            t = k / rate
+            s = itf.sample_time_ns(k, rate)
+            q = [desired[j] + step_response(t, x0[j], overshoot[j], settle[j]) for j in range(2)]
+            u = torque(t)
+            w.write_message(itf.STATE_TOPIC, js, {
+                "header": {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9}, "frame_id": ""},
+                "name": list(itf.JOINT_NAMES), "position": q, "velocity": [0.0, 0.0], "effort": [u, 0.0]},
+                log_time=base + s + 1000, publish_time=s)
+            if k < n:
+                active = 1.0 if t < switch_at[0] or t >= switch_at[1] else 2.0
+                w.write_message(itf.COMMAND_TOPIC, fl, {"data": u}, log_time=base + s + 2000, publish_time=s)
+                w.write_message(itf.ACTIVE_TOPIC, fl, {"data": active}, log_time=base + s + 2000, publish_time=s)
+        w.finish()
+    return path
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m underact_bag.synthetic")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("publish")
+    p.add_argument("--rate", type=float, default=1000.0)
+    p.add_argument("--duration", type=float, default=5.0)
+    p.add_argument("--wait-subscribers", type=int, default=1)
+    p.add_argument("--topics", nargs="*")
+    args = parser.parse_args(argv)
+    counts = publish(args.rate, args.duration, args.wait_subscribers, topics=args.topics)
+    print(json.dumps(counts), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
