@@ -134,6 +134,7 @@ class PlantSimulator(Node):
                 return
             self.awaiting = True
             self.last_publish_wall = now
+            self.first_sample_wall = time.perf_counter()
             self.publish_sample()
             return
         if self.awaiting and now - self.last_publish_wall > self.lockstep_timeout:
@@ -155,6 +156,12 @@ class PlantSimulator(Node):
             self.last_publish_wall = time.monotonic()
         self.publish_sample()
         if last:
+            wall = time.perf_counter() - self.first_sample_wall
+            report = {"clock_mode": "lockstep", "control_rate": self.rates.control_rate, "steps": self.k,
+                      "wall_s": wall, "steps_per_s": self.k / wall,
+                      "real_time_factor": self.k / wall / self.rates.control_rate}
+            self.get_logger().info("timing: " + json.dumps(report))
+            self.write_report(report)
             self.finish(0)
 
     def finish(self, code: int):
@@ -205,10 +212,13 @@ class PlantSimulator(Node):
 
         def pct(p):
             return lat[min(len(lat) - 1, int(p * len(lat)))] if lat else math.nan
-        report = {"control_rate": self.rates.control_rate, "samples": periods, "answered": len(lat),
+        report = {"clock_mode": "realtime", "control_rate": self.rates.control_rate, "samples": periods, "answered": len(lat),
                   "late": self.late, "late_share": self.late / periods,
                   "latency_p50_s": pct(0.50), "latency_p99_s": pct(0.99), "latency_max_s": lat[-1] if lat else math.nan}
         self.get_logger().info("timing: " + json.dumps(report))
+        self.write_report(report)
+
+    def write_report(self, report):
         if self.timing_report:
             with open(self.timing_report, "w") as f:
                 json.dump(report, f, indent=2)
