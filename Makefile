@@ -39,7 +39,7 @@ test: $(BUILD_STAMP)
 	$(ENV) python -m pytest
 
 bench: $(BUILD_STAMP)
-	$(ENV) for b in bench/*.py; do echo "== $$b"; python $$b || exit 1; done
+	$(ENV) cd bench && for b in bench_*.py; do echo "== $$b"; python $$b || exit 1; done
 
 clean:
 	rm -rf build install log
