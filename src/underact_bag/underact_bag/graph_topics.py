@@ -20,7 +20,7 @@ GRAPH_TOPICS = {
     itf.ENERGY_TOPIC.format(1): (FLOAT64, False),
     itf.ENERGY_TOPIC.format(2): (FLOAT64, False),
     itf.REFERENCE_TOPIC: (JOINT_STATE, True),
-    "clock": (CLOCK, False),
+    "/clock": (CLOCK, False),   # absolute: use_sim_time nodes read /clock in any namespace
 }
 
 
@@ -42,6 +42,6 @@ def known_type(resolved_name: str, namespace: str):
     """(type, transient_local) of a graph topic given its resolved name, or None."""
     ns = namespace.rstrip("/")
     for rel, spec in GRAPH_TOPICS.items():
-        if resolved_name in (f"{ns}/{rel}", f"/{rel}"):
+        if resolved_name in (rel, f"{ns}/{rel}", f"/{rel}"):
             return spec
     return None

@@ -121,7 +121,7 @@ def write_step_bag(path: str, duration: float = 10.0, rate: float = 100.0, x0=(2
             w.add_metadata(name, record)
         base = 1_700_000_000 * 10**9
         if with_reference_topic:
-            w.write_message(itf.REFERENCE_TOPIC, js, {
+            w.write_message("/" + itf.REFERENCE_TOPIC, js, {
                 "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
                 "name": list(itf.JOINT_NAMES), "position": list(desired), "velocity": [0.0, 0.0], "effort": []},
                 log_time=base, publish_time=0)
@@ -131,14 +131,15 @@ def write_step_bag(path: str, duration: float = 10.0, rate: float = 100.0, x0=(2
             s = itf.sample_time_ns(k, rate)
             q = [desired[j] + step_response(t, x0[j], overshoot[j], settle[j]) for j in range(2)]
             u = torque(t)
-            w.write_message(itf.STATE_TOPIC, js, {
+            applied = torque(t - 1.0 / rate) if k > 0 else 0.0  # held over the period that ended at t
+            w.write_message("/" + itf.STATE_TOPIC, js, {
                 "header": {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9}, "frame_id": ""},
-                "name": list(itf.JOINT_NAMES), "position": q, "velocity": [0.0, 0.0], "effort": [u, 0.0]},
+                "name": list(itf.JOINT_NAMES), "position": q, "velocity": [0.0, 0.0], "effort": [applied, 0.0]},
                 log_time=base + s + 1000, publish_time=s)
             if k < n:
                 active = 1.0 if t < switch_at[0] or t >= switch_at[1] else 2.0
-                w.write_message(itf.COMMAND_TOPIC, fl, {"data": u}, log_time=base + s + 2000, publish_time=s)
-                w.write_message(itf.ACTIVE_TOPIC, fl, {"data": active}, log_time=base + s + 2000, publish_time=s)
+                w.write_message("/" + itf.COMMAND_TOPIC, fl, {"data": u}, log_time=base + s + 2000, publish_time=s)
+                w.write_message("/" + itf.ACTIVE_TOPIC, fl, {"data": active}, log_time=base + s + 2000, publish_time=s)
         w.finish()
     return path
 

@@ -1,0 +1,215 @@
+"""player: republish a bag on its original topics with its original timing.
+
+Messages are sent as they were recorded (serialized, never decoded), each at
+start + (log_time - first log_time - offset) / rate, with the QoS the recorded publishers
+offered (reliable / transient local only if all of them did, as rosbag2 plays).
+
+/clock: a bag that holds a /clock topic (a lockstep run) replays it like any topic; for any
+other bag the player publishes /clock itself, `--clock-rate` times a second, carrying the
+bag's receive time, so nodes with use_sim_time follow the replay.  --no-clock turns both off.
+
+usage: player BAG [--rate F] [--start-offset S] [--loop] [--topics T ...] [--remap FROM:=TO ...]
+                  [--clock-rate HZ | --no-clock] [--wait-subscribers N] [--wait-for TOPIC ...]
+                  [--delay S] [--ros-args ...]
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+from .bagfile import BagError
+from .qos import playback_profile, profiles_from_yaml
+from .reader import bag_info, iter_raw
+
+CLOCK_TOPIC = "/clock"
+
+
+def parse_remaps(items) -> dict:
+    out = {}
+    for item in items or []:
+        if ":=" not in item:
+            raise ValueError(f"remap {item!r} must be FROM:=TO")
+        src, dst = item.split(":=", 1)
+        if not src or not dst:
+            raise ValueError(f"remap {item!r} must be FROM:=TO")
+        out[src if src.startswith("/") else "/" + src] = dst if dst.startswith("/") else "/" + dst
+    return out
+
+
+def select_topics(bag_topics, wanted) -> list:
+    """The bag's topics to play; names may be given with or without the leading '/'."""
+    if not wanted:
+        return sorted(bag_topics)
+    chosen = []
+    for name in wanted:
+        full = name if name.startswith("/") else "/" + name
+        if full not in bag_topics:
+            raise ValueError(f"topic {name} is not in the bag (it has {', '.join(sorted(bag_topics))})")
+        chosen.append(full)
+    return chosen
+
+
+def schedule(log_times_ns, first_ns: int, offset_s: float, rate: float):
+    """Seconds after the start at which each message is due (None: before the offset, skipped)."""
+    out = []
+    offset_ns = int(round(offset_s * 1e9))
+    for lt in log_times_ns:
+        rel = lt - first_ns - offset_ns
+        out.append(None if rel < 0 else rel * 1e-9 / rate)
+    return out
+
+
+def _message_class(type_name):
+    from .recorder import message_class
+    return message_class(type_name)
+
+
+def main(argv=None) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i:]
+    parser = argparse.ArgumentParser(prog="player", description="Replay a bag on its original topics.")
+    parser.add_argument("bag")
+    parser.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1: recorded timing)")
+    parser.add_argument("--start-offset", type=float, default=0.0, help="s into the bag to start from")
+    parser.add_argument("--loop", action="store_true", help="play again and again until stopped")
+    parser.add_argument("--topics", nargs="+", help="play only these topics")
+    parser.add_argument("--remap", nargs="+", default=[], metavar="FROM:=TO", help="publish FROM on TO")
+    parser.add_argument("--clock-rate", type=float, default=100.0, help="Hz of the generated /clock (default 100)")
+    parser.add_argument("--no-clock", action="store_true", help="publish no /clock at all")
+    parser.add_argument("--wait-subscribers", type=int, default=0,
+                        help="wait until every played topic has this many subscribers before starting")
+    parser.add_argument("--wait-for", nargs="+", default=[], metavar="TOPIC",
+                        help="wait until these topics have a publisher (e.g. a node's output) before starting")
+    parser.add_argument("--wait-timeout", type=float, default=30.0, help="s to wait for the above (default 30)")
+    parser.add_argument("--delay", type=float, default=0.0, help="s to sleep before playing")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        if not args.rate > 0:
+            raise ValueError(f"--rate must be positive, got {args.rate:g}")
+        if args.start_offset < 0:
+            raise ValueError(f"--start-offset must not be negative, got {args.start_offset:g}")
+        if not args.clock_rate > 0:
+            raise ValueError(f"--clock-rate must be positive, got {args.clock_rate:g}")
+        remaps = parse_remaps(args.remap)
+        info = bag_info(args.bag)
+        topics = select_topics(info.topics, args.topics)
+        classes = {t: _message_class(info.topics[t]["type"]) for t in topics}
+    except (ValueError, BagError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # e.g. a type that is not installed
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    rclpy.init(args=ros_args or None, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    node = rclpy.create_node("player")
+    try:
+        publishers = {}
+        for t in topics:
+            qos = playback_profile(profiles_from_yaml(info.topics[t]["offered_qos_profiles"]))
+            publishers[t] = node.create_publisher(classes[t], remaps.get(t, t), qos)
+        clock_pub = None
+        generate_clock = not args.no_clock and CLOCK_TOPIC not in topics
+        if generate_clock:
+            from rosgraph_msgs.msg import Clock
+            from underact_core.node_support import reliable_qos
+            clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, reliable_qos(10))
+        if not _wait_ready(node, publishers, args, stop):
+            return 1
+        if args.delay > 0:
+            _sleep(args.delay, stop)
+        sent = 0
+        while not stop:
+            sent += _play_once(node, info, topics, publishers, clock_pub, args, stop)
+            if not args.loop:
+                break
+        # give reliable delivery a moment before the publishers go away
+        for pub in publishers.values():
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+        if not args.quiet:
+            print(f"player: {sent} messages sent from {args.bag}", file=sys.stderr)
+        return 0
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def _sleep(seconds, stop):
+    end = time.monotonic() + seconds
+    while not stop and time.monotonic() < end:
+        time.sleep(min(0.05, max(0.0, end - time.monotonic())))
+
+
+def _wait_ready(node, publishers, args, stop) -> bool:
+    import rclpy
+    deadline = time.monotonic() + args.wait_timeout
+    wanted = [w if w.startswith("/") else "/" + w for w in args.wait_for]
+    while not stop:
+        ok = all(p.get_subscription_count() >= args.wait_subscribers for p in publishers.values())
+        ok = ok and all(len(node.get_publishers_info_by_topic(w)) > 0 for w in wanted)
+        if ok:
+            return True
+        if time.monotonic() > deadline:
+            print(f"error: subscribers or publishers to wait for did not appear within {args.wait_timeout:g} s",
+                  file=sys.stderr)
+            return False
+        rclpy.spin_once(node, timeout_sec=0.02)
+    return False
+
+
+def _play_once(node, info, topics, publishers, clock_pub, args, stop) -> int:
+    from rosgraph_msgs.msg import Clock
+
+    first = info.start_ns
+    offset_ns = int(round(args.start_offset * 1e9))
+    start = time.monotonic()
+    clock_period = 1.0 / args.clock_rate
+    next_clock = 0.0
+    sent = 0
+
+    def publish_clock(bag_ns):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(int(bag_ns), 1_000_000_000)
+        clock_pub.publish(msg)
+
+    for schema, channel, message in iter_raw(args.bag, topics):
+        if stop:
+            break
+        rel = message.log_time - first - offset_ns
+        if rel < 0:
+            continue
+        due = rel * 1e-9 / args.rate
+        while True:
+            now = time.monotonic() - start
+            if clock_pub is not None and now >= next_clock:
+                publish_clock(first + offset_ns + int(now * args.rate * 1e9))
+                next_clock += clock_period
+            wait = due - now
+            if wait <= 0 or stop:
+                break
+            limit = wait if clock_pub is None else min(wait, max(0.0, next_clock - now))
+            time.sleep(min(limit, 0.05))
+        if stop:
+            break
+        publishers[channel.topic].publish(bytes(message.data))
+        sent += 1
+    if clock_pub is not None and not stop:
+        publish_clock(first + offset_ns + int((time.monotonic() - start) * args.rate * 1e9))
+    return sent
+
+
+if __name__ == "__main__":
+    sys.exit(main())
