@@ -1,0 +1,94 @@
+"""Bag -> signals -> figures -> reports, end to end on synthetic bags whose figures are known.
+
+The synthetic joint j starts x0[j] away from its target, crosses it and reaches
+-overshoot[j]*x0[j] at settle[j]/2, then moves linearly back onto the target at settle[j]
+and stays there; so its overshoot is overshoot[j]*x0[j] rad, and it enters a band of +-b
+for good at settle[j] - (settle[j]/2) * b / (overshoot[j]*x0[j]).
+"""
+import json
+import math
+
+import pytest
+
+from underact_bag.analysis import analyze, extract_signals
+from underact_bag.synthetic import write_step_bag
+
+RATE = 100.0
+X0 = (2.0, 1.0)
+OVERSHOOT = (0.5, 0.25)
+SETTLE = (4.0, 6.0)
+
+
+def entry_time(j, band):
+    half = SETTLE[j] / 2
+    return SETTLE[j] - half * band / (OVERSHOOT[j] * X0[j])
+
+
+@pytest.fixture(scope="module")
+def step_bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bags") / "step.mcap"
+    return str(write_step_bag(str(path), duration=10.0, rate=RATE, x0=X0, overshoot=OVERSHOOT, settle=SETTLE,
+                              switch_at=(3.0, 7.0), torque=lambda t: 1.2 * math.exp(-t)))
+
+
+@pytest.mark.parametrize("band", [0.05, 0.2])
+def test_figures_of_a_synthetic_bag_are_the_known_ones(step_bag, tmp_path, band):
+    fig = analyze(step_bag, band=band, steady_window=1.0, figures=False, out_dir=str(tmp_path))
+    for j, name in enumerate(("shoulder", "elbow")):
+        joint = fig["joints"][name]
+        assert joint["overshoot_rad"] == pytest.approx(OVERSHOOT[j] * X0[j], abs=1e-9)
+        assert joint["overshoot_percent"] == pytest.approx(100 * OVERSHOOT[j], abs=1e-6)
+        # the first sample inside the band for good: at most one sample after the crossing
+        assert entry_time(j, band) - 1e-9 <= joint["settling_time"] <= entry_time(j, band) + 1 / RATE + 1e-9
+        assert joint["steady_state_error"] == pytest.approx(0.0, abs=1e-12)
+    assert fig["switches"] == 2
+    # decisions at 0.00 .. 9.99 s: controller 2 from 3 s to 7 s, controller 1 otherwise
+    assert fig["time_in_controller_s"]["2"] == pytest.approx(4.0, abs=1e-9)
+    assert fig["time_in_controller_s"]["1"] == pytest.approx(6.0 - 1 / RATE, abs=1e-9)
+    assert fig["max_abs_torque"] == pytest.approx(1.2, abs=1e-12)   # applied torque, first period
+    assert fig["duration_s"] == pytest.approx(10.0)
+    assert fig["desired_source"].startswith("topic /reference")
+
+
+def test_reports_and_figures_are_written_next_to_the_bag(step_bag):
+    fig = analyze(step_bag, figures=True)
+    paths = fig["paths"]
+    assert set(paths) == {"json", "markdown", "angles", "velocities", "torque", "active"}
+    assert all(p.startswith(step_bag[:-len(".mcap")]) for p in paths.values())
+    for key in ("angles", "velocities", "torque", "active"):
+        with open(paths[key], "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    with open(paths["json"]) as f:
+        saved = json.load(f)
+    assert saved["joints"] == fig["joints"] and saved["switches"] == 2
+    md = open(paths["markdown"]).read()
+    assert "| shoulder | 1.0000 | 50.0 |" in md and "| elbow | 0.2500 | 25.0 |" in md
+    assert "![angles](step.angles.png)" in md
+
+
+def test_the_desired_state_comes_from_the_run_metadata_when_the_bag_has_no_reference(tmp_path):
+    desired = (0.5, -0.25)
+    path = write_step_bag(str(tmp_path / "meta.mcap"), desired=desired, with_reference_topic=False,
+                          metadata={"underact.run": {"desired_state": "[0.5, 0.0, -0.25, 0.0]", "scenario": "m"}})
+    sig = extract_signals(path)
+    assert sig.desired == (0.5, 0.0, -0.25, 0.0) and "run metadata" in sig.desired_source
+    fig = analyze(path, figures=False)
+    assert fig["joints"]["shoulder"]["overshoot_rad"] == pytest.approx(1.0, abs=1e-9)
+    assert fig["joints"]["elbow"]["settling_time"] == pytest.approx(entry_time(1, 0.05), abs=1 / RATE + 1e-9)
+    assert fig["run_metadata"]["run"]["scenario"] == "m"
+
+
+def test_a_bag_without_states_or_with_bad_options_is_a_clear_error(tmp_path, step_bag):
+    from mcap_ros2.writer import Writer
+    from underact_bag.bagfile import BagError
+    from underact_bag.msgdefs import full_definition
+    path = tmp_path / "empty.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        s = w.register_msgdef("std_msgs/msg/Float64", full_definition("std_msgs/msg/Float64"))
+        w.write_message("/torque_command", s, {"data": 1.0}, log_time=1)
+        w.finish()
+    with pytest.raises(BagError, match="no joint_states"):
+        analyze(str(path))
+    with pytest.raises(ValueError, match="band"):
+        analyze(step_bag, band=0)
