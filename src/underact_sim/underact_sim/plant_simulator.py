@@ -10,8 +10,10 @@ Publishes the state on `joint_states` once per control period and applies the la
   torque_command, plus `start_delay` seconds for discovery to settle.  If no command comes
   within `lockstep_timeout` s it publishes the same sample again (same stamp; the
   controllers and the supervisor answer a stamp only once).
-- realtime: a wall-clock loop; each period integrates with the latest command held
-  (zero-order hold, like a real plant) and publishes.  It measures the state-to-command
+- realtime: a wall-clock loop; every physics step uses the latest command (zero-order
+  hold, like a real plant: a command acts from the first physics step after it arrives),
+  and every control period the state is published; its effort is the mean torque applied
+  over the period that ended.  It measures the state-to-command
   latency (first command after each sample) and the share of periods whose command came
   after the next sample was due ("late"), and writes them to `timing_report` if given.
 """
@@ -181,22 +183,33 @@ class PlantSimulator(Node):
                                  or self.command_sub.get_publisher_count() < 1):
             time.sleep(0.02)
         time.sleep(self.start_delay)
+        # The physics runs on the wall clock one RK4 step at a time, each step using the
+        # latest command: a command takes effect at the first physics step after it
+        # arrives, as on a real plant, not a whole control period later.
+        dt = self.rates.physics_dt
+        sub = self.rates.substeps
         start = time.perf_counter()
+        j = 0  # physics steps done
         while not self.done:
+            if j % sub == 0:
+                with self.lock:
+                    if not self.answered and self.k > 0:
+                        self.late += 1
+                    self.answered = False
+                    self.sample_wall = time.perf_counter()
+                    self.publish_sample()
+                    self.applied_sum = 0.0
+                if self.steps is not None and self.k >= self.steps:
+                    break
             with self.lock:
-                if not self.answered and self.k > 0:
-                    self.late += 1
-                self.answered = False
-                self.sample_wall = time.perf_counter()
-                self.publish_sample()
-                u = self.command
-            if self.steps is not None and self.k >= self.steps:
-                break
-            self.applied = saturate(u, self.torque_limit)
-            self.x = integrate(self.arm, self.x, self.applied, self.rates.physics_dt, self.rates.substeps)
-            self.k += 1
-            next_due = start + self.k * period
-            delay = next_due - time.perf_counter()
+                u = saturate(self.command, self.torque_limit)
+            self.x = integrate(self.arm, self.x, u, dt, 1)
+            self.applied_sum += u
+            j += 1
+            if j % sub == 0:
+                self.k += 1
+                self.applied = self.applied_sum / sub   # mean torque over the period
+            delay = start + j * dt - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
         time.sleep(2 * period)  # let the last command come back before we judge it
