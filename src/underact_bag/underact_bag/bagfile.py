@@ -77,16 +77,22 @@ class BagWriter:
         if os.path.exists(self.path):
             raise BagError(f"bag {self.path} exists already; choose another output")
         try:
-            free = self._free_space(directory)
-        except OSError as exc:
-            raise BagError(f"cannot check free space in {directory}: {exc.strerror}")
-        if free < self.min_free_bytes:
-            raise BagError(f"only {free // 1024} KiB free in {directory}, need at least "
-                           f"{self.min_free_bytes // 1024} KiB (parameter min_free_mb)")
-        try:
             self._stream = open(self.path, "wb")
         except OSError as exc:
             raise BagError(f"cannot write bag {self.path}: {exc.strerror}")
+        try:
+            free = self._free_space(directory)
+        except OSError as exc:
+            free = None
+            problem = f"cannot check free space in {directory}: {exc.strerror}"
+        else:
+            problem = None if free >= self.min_free_bytes else (
+                f"only {free // 1024} KiB free in {directory}, need at least "
+                f"{self.min_free_bytes // 1024} KiB (parameter min_free_mb)")
+        if problem:
+            self._stream.close()
+            os.remove(self.path)
+            raise BagError(problem)
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression],
                               index_types=IndexType.ALL, enable_crcs=True)
         self._schemas = {}      # type name -> schema id

@@ -35,8 +35,15 @@ def stamp_ns(k: int, rate: float) -> int:
     return itf.sample_time_ns(k, rate)
 
 
+EXTRA_TOPIC = "extra/status"   # not a graph topic: found by the recorder's discovery
+
+
+def extra_value(k: int) -> str:
+    return f"status {k}"
+
+
 def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeout: float = 20.0,
-            topics=None) -> dict:
+            topics=None, extra: bool = False, wait_on=None) -> dict:
     import rclpy
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -53,6 +60,10 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
     for t in STATE_TOPICS:
         if t in wanted:
             pubs[t] = node.create_publisher(JointState, t, reliable_qos(1000))
+    if extra:
+        from std_msgs.msg import String
+        pubs[EXTRA_TOPIC] = node.create_publisher(String, EXTRA_TOPIC, reliable_qos(1000))
+        extra_msg = String()
     counts = {t: 0 for t in pubs}
     if itf.REFERENCE_TOPIC in wanted:
         ref_pub = node.create_publisher(JointState, itf.REFERENCE_TOPIC, reliable_qos(1, latched=True))
@@ -60,7 +71,8 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
         ref_pub.publish(ref)
         counts[itf.REFERENCE_TOPIC] = 1
     deadline = time.monotonic() + wait_timeout
-    while any(p.get_subscription_count() < wait_subscribers for p in pubs.values()):
+    waited = [p for t, p in pubs.items() if not wait_on or t in wait_on]
+    while any(p.get_subscription_count() < wait_subscribers for p in waited):
         if time.monotonic() > deadline:
             print("error: subscribers did not appear", file=sys.stderr)
             break
@@ -78,6 +90,10 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
                 msg_f.data = float_value(t, k)
                 pubs[t].publish(msg_f)
                 counts[t] += 1
+        if extra and k % 10 == 0:
+            extra_msg.data = extra_value(k)
+            pubs[EXTRA_TOPIC].publish(extra_msg)
+            counts[EXTRA_TOPIC] += 1
         s = stamp_ns(k, rate)
         for t in STATE_TOPICS:
             if t in pubs:
@@ -152,8 +168,11 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=5.0)
     p.add_argument("--wait-subscribers", type=int, default=1)
     p.add_argument("--topics", nargs="*")
+    p.add_argument("--wait-on", nargs="*", help="topics whose subscribers to wait for (default all)")
+    p.add_argument("--extra", action="store_true", help=f"also publish {EXTRA_TOPIC} (std_msgs/String) every 10 samples")
     args = parser.parse_args(argv)
-    counts = publish(args.rate, args.duration, args.wait_subscribers, topics=args.topics)
+    counts = publish(args.rate, args.duration, args.wait_subscribers, topics=args.topics, extra=args.extra,
+                     wait_on=args.wait_on)
     print(json.dumps(counts), flush=True)
     return 0
 

@@ -1,0 +1,149 @@
+"""The recorder as a process: nothing lost at 1 kHz, values as published, clean stops on
+SIGINT and SIGTERM, recovery after SIGKILL, and one-line errors for bad output paths.
+
+Publishers are underact_bag.synthetic (every graph topic, values known functions of the
+sample index), in their own process, like the graph's nodes."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from underact_bag import synthetic as syn
+from underact_bag.reader import bag_info, iter_decoded
+from underact_bringup.processes import executable_path, param_value
+
+
+def start_recorder(tmp_path, **params):
+    cmd = [executable_path("underact_bag", "recorder"), "--ros-args"]
+    for key, value in params.items():
+        cmd += ["-p", f"{key}:={param_value(value)}"]
+    err = open(tmp_path / "recorder.err", "w")
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
+
+
+def publish(rate, duration, *extra_args, wait=1):
+    out = subprocess.run([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", str(rate),
+                          "--duration", str(duration), "--wait-subscribers", str(wait), *extra_args],
+                         capture_output=True, text=True, timeout=duration + 60)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def stop(proc, sig, timeout=15):
+    proc.send_signal(sig)
+    return proc.wait(timeout=timeout)
+
+
+RUN_METADATA = {"run": {"scenario": "synthetic", "desired_state": [0.5, 0.0, -0.25, 0.0], "control_rate": 1000.0},
+                "plant_arm": {"m1": "0.12", "m2": "0.05"}}
+
+
+def test_every_message_at_1khz_is_recorded_with_the_published_values(tmp_path):
+    bag = tmp_path / "all.mcap"
+    rec = start_recorder(tmp_path, output=str(bag), scenario="synthetic", run_metadata=json.dumps(RUN_METADATA))
+    try:
+        published = publish(1000, 5, "--extra")
+    finally:
+        code = stop(rec, signal.SIGINT)
+    assert code == 0, (tmp_path / "recorder.err").read_text()
+    info = bag_info(str(bag))
+    assert info.complete
+    recorded = {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"}
+    assert recorded == published                     # every topic, every message, nothing extra
+    assert published["joint_states"] == 5000 and published[syn.EXTRA_TOPIC] == 500
+    assert info.topics["/joint_states"]["type"] == "sensor_msgs/msg/JointState"
+    assert "reliable" in info.topics["/joint_states"]["offered_qos_profiles"]
+    assert "transient_local" in info.topics["/reference"]["offered_qos_profiles"]
+    # run conditions and the recorder's own parameters are metadata records
+    assert info.metadata["underact.run"]["desired_state"] == "[0.5, 0.0, -0.25, 0.0]"
+    assert info.metadata["underact.plant_arm"] == {"m1": "0.12", "m2": "0.05"}
+    assert json.loads(info.metadata["underact.recorder"]["record_all"]) is True
+    assert len(info.metadata["underact.software"]["git_commit"]) >= 7
+    # decoded by mcap-ros2-support from the stored schemas: the values that were published
+    index = {t: 0 for t in published}
+    for topic, log_time, publish_time, msg in iter_decoded(str(bag)):
+        name = topic.lstrip("/")
+        if name == "rosout":
+            continue
+        k = index[name]
+        index[name] += 1
+        if name in syn.FLOAT_TOPICS:
+            assert msg.data == syn.float_value(name, k)
+        elif name in syn.STATE_TOPICS:
+            position, velocity, effort = syn.state_value(name, k)
+            assert list(msg.position) == position and list(msg.velocity) == velocity
+            assert msg.effort[0] == effort[0]
+            assert publish_time == syn.stamp_ns(k, 1000) == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        elif name == syn.EXTRA_TOPIC:
+            assert msg.data == syn.extra_value(10 * k)
+        elif name == "reference":
+            assert list(msg.position) == [0.5, -0.25]
+    assert index == published
+
+
+def test_sigterm_closes_the_file_and_a_topic_list_records_only_those(tmp_path):
+    bag = tmp_path / "chosen.mcap"
+    rec = start_recorder(tmp_path, output=str(bag), topics=["joint_states", "torque_command"])
+    try:
+        published = publish(1000, 1, "--topics", "joint_states", "torque_command", "controller1/torque",
+                            "--wait-on", "joint_states", "torque_command")
+    finally:
+        code = stop(rec, signal.SIGTERM)
+    assert code == 0, (tmp_path / "recorder.err").read_text()
+    info = bag_info(str(bag))
+    assert info.complete
+    assert {t: v["count"] for t, v in info.topics.items()} == {
+        "/joint_states": published["joint_states"], "/torque_command": published["torque_command"]}
+
+
+def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_bound(tmp_path):
+    bag = tmp_path / "killed.mcap"
+    bound = 0.5
+    rec = start_recorder(tmp_path, output=str(bag), chunk_interval=bound)
+    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
+                            "--duration", "6", "--topics", "joint_states", "torque_command"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20   # until messages flow (the first chunks are on disk)
+        while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
+            time.sleep(0.05)
+        time.sleep(1.5)
+        killed_at = time.time_ns()
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(timeout=5)
+    finally:
+        pub.kill()
+        pub.wait()
+    out = subprocess.run([executable_path("underact_bag", "bag_recover"), str(bag)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    recovered = tmp_path / "killed.recovered.mcap"
+    info = bag_info(str(recovered))
+    assert info.complete and info.topics["/joint_states"]["count"] > 1000
+    # nothing received more than the bound before the kill is missing ...
+    assert info.end_ns >= killed_at - int((bound + 0.15) * 1e9)
+    # ... and what is there is the published sequence without a gap
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+              for _, _, _, m in iter_decoded(str(recovered), ["/joint_states"])]
+    assert stamps == [syn.stamp_ns(k, 1000) for k in range(len(stamps))]
+    values = [m.data for _, _, _, m in iter_decoded(str(recovered), ["/torque_command"])]
+    assert values == [syn.float_value("torque_command", k) for k in range(len(values))]
+
+
+@pytest.mark.parametrize("params, words", [
+    ({"output": "/proc/self/forbidden.mcap"}, "cannot write bag"),
+    ({"output_dir": "/proc/no_such/dir"}, "cannot create bag directory"),
+    ({"chunk_interval": 2.0}, "chunk_interval must be at most 1 s"),
+    ({"run_metadata": "{broken"}, "run_metadata is not valid JSON"),
+    ({"min_free_mb": 1e12}, "KiB free"),
+])
+def test_an_unusable_output_or_parameter_is_one_line_and_a_nonzero_exit(tmp_path, params, words):
+    params.setdefault("output_dir", str(tmp_path))
+    rec = start_recorder(tmp_path, **params)
+    code = rec.wait(timeout=20)
+    err = (tmp_path / "recorder.err").read_text().strip().splitlines()
+    assert code != 0
+    assert len(err) == 1 and err[0].startswith("error: ") and words in err[0], err
