@@ -33,6 +33,9 @@ def test_round_trip_and_the_older_integer_form():
     p = profiles_from_yaml(old)[0]
     assert p.reliability == ReliabilityPolicy.RELIABLE and p.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert profiles_from_yaml("") == []
+    # rmw reports a remote publisher's history as unknown, depth 0: played as keep_last
+    p = profiles_from_yaml("- history: unknown\n  depth: 0\n  reliability: reliable\n  durability: volatile\n")[0]
+    assert p.history == HistoryPolicy.KEEP_LAST and p.depth > 0
 
 
 def test_playback_is_reliable_or_latched_only_if_every_recorded_publisher_was():

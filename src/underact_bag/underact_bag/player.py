@@ -8,9 +8,14 @@ offered (reliable / transient local only if all of them did, as rosbag2 plays).
 other bag the player publishes /clock itself, `--clock-rate` times a second, carrying the
 bag's receive time, so nodes with use_sim_time follow the replay.  --no-clock turns both off.
 
+Paced replay (--pace-by TOPIC): after each message the player also waits (up to
+--pace-timeout s) until one more message has arrived on TOPIC, the answer of the nodes
+under test, so a fast recording (a lockstep run steps in about 1 ms) replays into slower
+processes without their dropping samples; the recorded timing stays a lower bound.
+
 usage: player BAG [--rate F] [--start-offset S] [--loop] [--topics T ...] [--remap FROM:=TO ...]
                   [--clock-rate HZ | --no-clock] [--wait-subscribers N] [--wait-for TOPIC ...]
-                  [--delay S] [--ros-args ...]
+                  [--pace-by TOPIC [--pace-timeout S]] [--delay S] [--ros-args ...]
 """
 from __future__ import annotations
 
@@ -89,6 +94,9 @@ def main(argv=None) -> int:
     parser.add_argument("--wait-for", nargs="+", default=[], metavar="TOPIC",
                         help="wait until these topics have a publisher (e.g. a node's output) before starting")
     parser.add_argument("--wait-timeout", type=float, default=30.0, help="s to wait for the above (default 30)")
+    parser.add_argument("--pace-by", metavar="TOPIC",
+                        help="after each message, wait for one more message on TOPIC (the answer of the nodes fed)")
+    parser.add_argument("--pace-timeout", type=float, default=2.0, help="s to wait for each answer (default 2)")
     parser.add_argument("--delay", type=float, default=0.0, help="s to sleep before playing")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -110,7 +118,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
-    rclpy.init(args=ros_args or None, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=["player", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
@@ -126,20 +134,25 @@ def main(argv=None) -> int:
             from rosgraph_msgs.msg import Clock
             from underact_core.node_support import reliable_qos
             clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, reliable_qos(10))
+        if args.pace_by:
+            args.pace_by = args.pace_by if args.pace_by.startswith("/") else "/" + args.pace_by
+            args.wait_for = list(args.wait_for) + [args.pace_by]
         if not _wait_ready(node, publishers, args, stop):
             return 1
+        pace = _Pace(node, args.pace_by, args.pace_timeout) if args.pace_by else None
         if args.delay > 0:
             _sleep(args.delay, stop)
         sent = 0
         while not stop:
-            sent += _play_once(node, info, topics, publishers, clock_pub, args, stop)
+            sent += _play_once(node, info, topics, publishers, clock_pub, args, stop, pace)
             if not args.loop:
                 break
         # give reliable delivery a moment before the publishers go away
         for pub in publishers.values():
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
         if not args.quiet:
-            print(f"player: {sent} messages sent from {args.bag}", file=sys.stderr)
+            late = f"; {pace.missed} answers on {args.pace_by} did not come in time" if pace and pace.missed else ""
+            print(f"player: {sent} messages sent from {args.bag}{late}", file=sys.stderr)
         return 0
     finally:
         node.destroy_node()
@@ -170,7 +183,34 @@ def _wait_ready(node, publishers, args, stop) -> bool:
     return False
 
 
-def _play_once(node, info, topics, publishers, clock_pub, args, stop) -> int:
+class _Pace:
+    """Counts the messages on the topic that answers each played message."""
+
+    def __init__(self, node, topic, timeout):
+        from .recorder import message_class, subscription_qos
+        types = dict(node.get_topic_names_and_types()).get(topic)
+        if not types:
+            raise BagError(f"--pace-by topic {topic} has no publisher")
+        self.node = node
+        self.timeout = timeout
+        self.count = 0
+        self.missed = 0
+        self.sub = node.create_subscription(message_class(types[0]), topic, self._on, subscription_qos(1000), raw=True)
+
+    def _on(self, _data):
+        self.count += 1
+
+    def wait_for_answer(self, before: int, stop):
+        import rclpy
+        deadline = time.monotonic() + self.timeout
+        while not stop and self.count <= before:
+            if time.monotonic() > deadline:
+                self.missed += 1
+                return
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+
+
+def _play_once(node, info, topics, publishers, clock_pub, args, stop, pace=None) -> int:
     from rosgraph_msgs.msg import Clock
 
     first = info.start_ns
@@ -204,8 +244,14 @@ def _play_once(node, info, topics, publishers, clock_pub, args, stop) -> int:
             time.sleep(min(limit, 0.05))
         if stop:
             break
+        before = pace.count if pace else 0
         publishers[channel.topic].publish(bytes(message.data))
         sent += 1
+        if pace is not None:
+            pace.wait_for_answer(before, stop)
+            start_shift = (time.monotonic() - start) - due
+            if start_shift > 0:
+                start += start_shift  # the recorded spacing resumes after the answer
     if clock_pub is not None and not stop:
         publish_clock(first + offset_ns + int((time.monotonic() - start) * args.rate * 1e9))
     return sent

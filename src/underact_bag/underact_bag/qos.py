@@ -22,13 +22,18 @@ def _name(table, value) -> str:
     return table.get(int(value), "unknown")
 
 
-def _number(table, value) -> int:
+def _number(table, value, default: int) -> int:
+    """The policy number of a name or number; 'unknown' and 'system_default' (what rmw
+    reports for a remote publisher's history) give `default`."""
+    if isinstance(value, bool):
+        raise ValueError(f"QoS policy value {value!r} is not a policy")
     if isinstance(value, int):
-        return value
-    for number, name in table.items():
-        if name == str(value):
-            return number
-    raise ValueError(f"unknown QoS policy value {value!r}")
+        number = value
+    else:
+        number = next((n for n, name in table.items() if name == str(value)), None)
+        if number is None and str(value) != "unknown":
+            raise ValueError(f"unknown QoS policy value {value!r}")
+    return default if number in (None, 0) or number not in table else number
 
 
 def _duration(ns: int) -> dict:
@@ -65,12 +70,12 @@ def profile_from_dict(d: dict):
     from rclpy.duration import Duration
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                            ReliabilityPolicy)
-    history = HistoryPolicy(_number(_HISTORY, d.get("history", 1)))
+    history = HistoryPolicy(_number(_HISTORY, d.get("history", 1), 1))
     depth = int(d.get("depth", 10)) or 10
     profile = QoSProfile(history=history, depth=depth)
-    profile.reliability = ReliabilityPolicy(_number(_RELIABILITY, d.get("reliability", 1)))
-    profile.durability = DurabilityPolicy(_number(_DURABILITY, d.get("durability", 2)))
-    profile.liveliness = LivelinessPolicy(_number(_LIVELINESS, d.get("liveliness", 1)))
+    profile.reliability = ReliabilityPolicy(_number(_RELIABILITY, d.get("reliability", 1), 1))
+    profile.durability = DurabilityPolicy(_number(_DURABILITY, d.get("durability", 2), 2))
+    profile.liveliness = LivelinessPolicy(_number(_LIVELINESS, d.get("liveliness", 1), 1))
     for key in ("deadline", "lifespan", "liveliness_lease_duration"):
         if key in d:
             ns = _duration_ns(d[key])

@@ -1,0 +1,60 @@
+"""Replay reproduces a run: the joint_states of a recorded lockstep run, played into fresh
+controller1/controller2/supervisor processes, make them send the recorded torque commands
+again, one for one.  The player is paced by torque_command (each state waits for its answer):
+a lockstep run steps in about a millisecond, faster than three fresh Python processes on
+a loaded CI machine answer, and the supervisor drops stamps that a newer answer overtook."""
+import time
+
+from underact_bag.reader import bag_info, iter_decoded
+from underact_bringup.bringup import run_graph
+from underact_bringup.graph import THESIS_CASES, RunConfig, sim_graph
+from underact_bringup.processes import NodeSpec, ProcessGroup
+
+OUTPUTS = ["torque_command", "supervisor/active_controller", "controller1/command", "controller2/command"]
+
+
+def values(bag, topic):
+    return [m.data for _, _, _, m in iter_decoded(str(bag), [topic])]
+
+
+def commands(bag, which):
+    return [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.effort[0])
+            for _, _, _, m in iter_decoded(str(bag), [f"/controller{which}/command"])]
+
+
+def test_replaying_joint_states_into_fresh_nodes_reproduces_the_recorded_commands(tmp_path):
+    original = tmp_path / "original.mcap"
+    run = RunConfig(scenario="x3", initial_state=THESIS_CASES["x3"], duration=3.0, record=str(original))
+    code, group = run_graph(sim_graph(run), output=None, timeout=120)
+    assert code == 0, "\n".join(f"[{k}] {l}" for k, v in group.lines.items() for l in v[-10:])
+    info = bag_info(str(original))
+    assert info.complete and info.topics["/joint_states"]["count"] == 301
+
+    replayed = tmp_path / "replayed.mcap"
+    nodes = [s for s in sim_graph(RunConfig(scenario="x3", duration=3.0))
+             if s.label in ("controller1", "controller2", "supervisor")]
+    recorder = NodeSpec("underact_bag", "recorder", "replay_recorder",
+                        params={"output": str(replayed), "topics": OUTPUTS})
+    player = NodeSpec("underact_bag", "player", "player", required=True,
+                      args=[str(original), "--topics", "/joint_states", "--wait-subscribers", "3",
+                            "--pace-by", "/torque_command", "--delay", "1.0", "--no-clock"])
+    group = ProcessGroup(output=None)
+    try:
+        group.start(recorder)
+        for spec in nodes:
+            group.start(spec)
+        group.start(player)
+        ended = group.wait_required(60)
+        assert ended == "player" and group.returncodes()["player"] == 0, group.lines["player"]
+        time.sleep(1.0)  # the last states are still being answered
+    finally:
+        group.stop(order=["controller1", "controller2", "supervisor"])
+    assert group.returncodes()["replay_recorder"] == 0, group.lines["replay_recorder"]
+
+    recorded = values(original, "/torque_command")
+    again = values(replayed, "/torque_command")
+    assert len(recorded) >= 300
+    assert again == recorded                      # the same floats, one for one
+    assert values(replayed, "/supervisor/active_controller") == values(original, "/supervisor/active_controller")
+    for which in (1, 2):
+        assert commands(replayed, which) == commands(original, which)
