@@ -117,10 +117,13 @@ class SupervisorNode(Node):
         if previous is not None and active != previous:
             self.get_logger().debug(f"switch to controller {active} (E1 {self.logic.energies[0]:.4g}, "
                                     f"E2 {self.logic.energies[1]:.4g})")
-        self.active_pub.publish(Float64(data=float(active)))
-        for pub, e in zip(self.energy_pubs, self.logic.energies):
-            pub.publish(Float64(data=e))
+        energies = self.logic.energies
         self.send(self.pairing.add_decision(stamp, active))
+        # after the command (if it could go already): keep the diagnostics off the
+        # state-to-command path where possible
+        self.active_pub.publish(Float64(data=float(active)))
+        for pub, e in zip(self.energy_pubs, energies):
+            pub.publish(Float64(data=e))
 
     def on_output(self, which, msg):
         if len(msg.effort) != 1:

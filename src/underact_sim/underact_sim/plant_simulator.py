@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import threading
 import time
 
@@ -176,6 +177,9 @@ class PlantSimulator(Node):
 
     # --- realtime -----------------------------------------------------------------------
     def realtime_loop(self):
+        # Two threads share the GIL here (this loop and the executor delivering commands);
+        # a short switch interval keeps a command from waiting behind a physics step.
+        sys.setswitchinterval(1e-4)
         self.command = 0.0
         period = self.rates.control_dt
         # wait for the graph like lockstep does, so the first periods are not all "late"
