@@ -196,7 +196,7 @@ def write_plots(sig: RunSignals, stem: str, title: str, band: float) -> dict:
         line, = ax.plot(sig.t, [p[j] for p in sig.positions], style, label=name)
         ax.axhline(qd[j], color=line.get_color(), linewidth=0.6, linestyle=":")
         ax.fill_between([sig.t[0], sig.t[-1]], qd[j] - band, qd[j] + band, color=line.get_color(), alpha=0.08)
-    ax.set(xlabel="time (s)", ylabel="angle (rad)", title=f"{title}: joint angles (band +-{band:g} rad)")
+    ax.set(xlabel="time (s)", ylabel="angle (rad)", title=f"{title}: joint angles (band \u00b1{band:g} rad)")
     ax.grid(True, alpha=0.3)
     ax.legend()
     save(fig, "angles")
@@ -270,7 +270,8 @@ def analyze(bag_path: str, band: float = DEFAULT_BAND, steady_window: float = DE
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
     name = os.path.basename(stem)
-    plots = write_plots(sig, stem, name, band) if figures else {}
+    scenario = sig.metadata.get("run", {}).get("scenario")
+    plots = write_plots(sig, stem, str(scenario) if scenario else name, band) if figures else {}
     fig["desired_state"] = list(sig.desired)
     fig["desired_source"] = sig.desired_source
     fig["bag"] = os.path.abspath(bag_path)

@@ -1,0 +1,105 @@
+"""The player as a process: original timing scaled by --rate, --start-offset, --remap,
+/clock carrying the bag's time, --loop until stopped."""
+import signal
+import subprocess
+import threading
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+
+from underact_bag.bagfile import BagWriter
+from underact_bringup.processes import executable_path
+from underact_core.node_support import reliable_qos
+
+BASE = 1_700_000_000 * 10**9
+PERIOD_NS = 10_000_000   # 100 Hz
+
+
+def write_bag(path, n=100):
+    from rclpy.serialization import serialize_message
+    w = BagWriter(str(path))
+    w.add_topic("/torque_command", "std_msgs/msg/Float64",
+                "- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n")
+    for k in range(n):
+        w.write("/torque_command", serialize_message(Float64(data=float(k))), log_time=BASE + k * PERIOD_NS)
+    w.finish()
+
+
+class Listener:
+    def __init__(self, topic):
+        if not rclpy.ok():
+            rclpy.init()
+        self.node = rclpy.create_node("player_test_listener")
+        self.values, self.arrivals, self.clock = [], [], []
+        self.node.create_subscription(Float64, topic, self._on, reliable_qos(1000))
+        self.node.create_subscription(Clock, "/clock", lambda m: self.clock.append(
+            m.clock.sec * 10**9 + m.clock.nanosec), reliable_qos(1000))
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _on(self, msg):
+        self.values.append(msg.data)
+        self.arrivals.append(time.monotonic())
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self):
+        self.running = False
+        self.thread.join(2)
+        self.node.destroy_node()
+
+
+def player(*args):
+    return [executable_path("underact_bag", "player"), *args]
+
+
+def test_rate_offset_remap_and_clock(tmp_path):
+    bag = tmp_path / "p.mcap"
+    write_bag(bag)
+    listener = Listener("/replayed/torque_command")
+    try:
+        out = subprocess.run(player(str(bag), "--rate", "2", "--start-offset", "0.5", "--remap",
+                                    "/torque_command:=/replayed/torque_command", "--wait-subscribers", "1"),
+                             capture_output=True, text=True, timeout=30)
+        time.sleep(0.3)
+    finally:
+        listener.close()
+    assert out.returncode == 0, out.stderr
+    assert listener.values == [float(k) for k in range(50, 100)]
+    # 49 recorded periods of 10 ms, played twice as fast
+    span = listener.arrivals[-1] - listener.arrivals[0]
+    assert 0.2 <= span <= 0.45, span
+    assert listener.clock == sorted(listener.clock)
+    assert BASE + 50 * PERIOD_NS - PERIOD_NS <= listener.clock[0] and listener.clock[-1] <= BASE + 100 * PERIOD_NS + PERIOD_NS
+
+
+def test_loop_plays_until_stopped_and_bad_arguments_are_one_line(tmp_path):
+    bag = tmp_path / "l.mcap"
+    write_bag(bag, n=20)
+    listener = Listener("/torque_command")
+    proc = subprocess.Popen(player(str(bag), "--loop", "--rate", "4", "--wait-subscribers", "1", "--no-clock"),
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while len(listener.values) < 45 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=10)
+    finally:
+        listener.close()
+    assert code == 0
+    assert listener.values[:45] == [float(k % 20) for k in range(45)]
+    assert listener.clock == []
+    for args, words in (([str(bag), "--topics", "/nope"], "not in the bag"), ([str(bag), "--rate", "0"], "--rate"),
+                        ([str(tmp_path / "missing.mcap")], "cannot read bag")):
+        out = subprocess.run(player(*args), capture_output=True, text=True, timeout=20)
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 2 and len(lines) == 1 and words in lines[0], out.stderr

@@ -1,0 +1,39 @@
+"""reproduce_thesis end to end on one short case: graph run through the bringup, bag,
+analysis, report with our figures beside the thesis's Table 4.2."""
+import json
+import os
+import subprocess
+
+from underact_bag.reproduce import THESIS_TABLE_4_2, case_figures
+from underact_bringup.processes import executable_path
+
+
+def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
+    out = subprocess.run([executable_path("underact_bag", "reproduce_thesis"), "--cases", "x1",
+                          "--outer-loops", "pd", "--duration", "2", "--out-dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    report = next(p for p in os.listdir(tmp_path) if p.endswith("_thesis_report.md"))
+    summary = json.load(open(tmp_path / report.replace(".md", ".json")))
+    (case,) = summary["cases"]
+    assert case["case"] == "x1" and case["outer_loop"] == "pd"
+    assert os.path.isfile(case["bag"]) and case["bag"].startswith(str(tmp_path))
+    fig = json.load(open(case["figures"]["paths"]["json"]))
+    assert fig["duration_s"] == 2.0 and fig["desired_state"] == [0.0, 0.0, 0.0, 0.0]
+    assert fig["run_metadata"]["run"]["outer_loop"] == "pd"
+    assert fig["run_metadata"]["run"]["initial_state"] == [2.0, 0.0, 0.0, 0.0]
+    for key in ("angles", "velocities", "torque", "active"):
+        assert os.path.isfile(fig["paths"][key])
+    text = open(tmp_path / report).read()
+    thesis = THESIS_TABLE_4_2[("pd", "x1")]
+    overshoot, settling, steady = case_figures(fig)
+    row = next(line for line in text.splitlines() if line.startswith("| PD | x1(0) |"))
+    assert f"| {thesis[0]:g} % | {overshoot:.0f} % (" in row
+    assert f"| {thesis[2]:g} rad | {steady:.4f} rad (" in row
+    assert os.path.basename(fig["paths"]["angles"]) in text
+
+
+def test_the_prototype_hook_says_it_is_not_there_yet():
+    out = subprocess.run([executable_path("underact_bag", "reproduce_thesis"), "--prototype"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "not available yet" in out.stderr
