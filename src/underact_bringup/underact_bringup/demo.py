@@ -54,12 +54,9 @@ def main(argv=None):
     print(f"thesis case {args.case}(0), PD outer loop, thesis switching rule")
     print(format_figures(report))
     print()
-    print(f"bag:     {bag}")
-    for key, label in (("json_report", "report:  "), ("markdown_report", "table:   ")):
-        if report.get(key):
-            print(f"{label}{report[key]}")
-    for path in report.get("figures", []):
-        print(f"figure:  {path}")
+    print(f"bag:       {bag}")
+    for key, path in report.get("paths", {}).items():
+        print(f"{key + ':':<10} {path}")
     return 0
 
 
