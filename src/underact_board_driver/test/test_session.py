@@ -1,0 +1,258 @@
+"""The driver's protocol logic (BoardSession) against the board's (BoardFirmware) and the arm,
+in simulated time: handshake, angles, commands, watchdogs, gaps, resets, faults, shutdown."""
+import math
+
+import pytest
+
+from underact_board_driver import protocol as p
+from underact_board_driver.drive import CommandError
+from underact_board_driver.emulator import ArmPlant
+from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER
+from underact_board_driver.firmware import BoardFirmware
+from underact_board_driver.session import CONFIGURE, RUN, BoardSession, SessionConfig
+from underact_core.model import ParameterError
+
+TICK = 1e-4
+
+
+class Loop:
+    """Session <-> board firmware + arm, no wire delay, time advanced in TICK steps."""
+
+    def __init__(self, config=SessionConfig(), x0=(0.0, 0.0, 0.0, 0.0)):
+        self.s = BoardSession(config)
+        self.fw = BoardFirmware()
+        self.plant = ArmPlant(8192, x0)
+        self.t = 0.0
+        self.next_sample = None
+        self.samples = []
+        self.sent = []                     # (time, HostFrame) of every frame the session wrote
+        self.truth = []                    # (time, x) at each sample
+        self.board_link = True             # False: board frames are lost on the way
+        self.host_parser = p.host_parser()
+
+    def counts(self):
+        x = self.plant.x
+        return (SHOULDER_ENCODER.counts(x[0]), ELBOW_ENCODER.counts(x[2]))
+
+    def to_board(self, data):
+        if not data:
+            return
+        frames = self.host_parser.feed(data)
+        self.sent += [(self.t, f) for f in frames]
+        self.plant.advance(self.t)
+        if any(f.command == p.CMD_ZERO for f in frames):
+            self.zero_pose = self.plant.x
+        self.fw.receive(data, self.t, self.counts())
+        self.plant.set_drive(self.fw.applied_duties()[0], self.fw.bridge_enabled)
+        if self.fw.stream_rate and self.next_sample is None:
+            self.next_sample = self.t
+
+    def connect(self):
+        self.to_board(self.s.connect(self.t))
+
+    def run(self, duration, torque=None, command_period=1e-3):
+        """torque(t) -> N m or None (no command) every command_period."""
+        end = self.t + duration
+        next_command = self.t
+        while self.t < end - 1e-12:
+            self.t += TICK
+            t = self.t
+            if self.fw.check_watchdog(t):
+                self.plant.advance(t)
+                self.plant.set_drive(0, self.fw.bridge_enabled)
+            self.plant.advance(t)
+            if self.next_sample is not None and t >= self.next_sample - 1e-9:
+                self.next_sample += 1.0 / self.fw.stream_rate
+                frame = self.fw.board_frame(self.counts())
+                self.truth.append((t, self.plant.x))
+                if self.board_link:
+                    self.samples += self.s.receive(frame, t)
+            if torque is not None and t >= next_command - 1e-9:
+                next_command += command_period
+                tau = torque(t)
+                if tau is not None:
+                    self.to_board(self.s.command(tau, t))
+            self.to_board(self.s.poll(t))
+
+    def drives(self, since=0.0):
+        return [(t, f) for t, f in self.sent if f.command == p.CMD_DRIVE and t >= since]
+
+
+def test_handshake_disables_configures_zeroes_then_runs():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.02)
+    names = [f.name for _, f in loop.sent[:3]]
+    assert names == ["DRIVE", "CONFIGURE", "ZERO"]
+    assert not loop.sent[0][1].enable
+    assert loop.sent[1][1].arg0 == 1000 and loop.sent[1][1].arg1 == 100
+    assert loop.s.state == RUN and loop.s.referenced
+    assert loop.samples and loop.samples[0].x == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_angles_follow_the_arm_within_one_count():
+    loop = Loop()
+    loop.connect()
+    loop.run(1.5, torque=lambda t: 0.3 if t < 0.8 else -0.3)
+    truth = dict(loop.truth)
+    assert len(loop.samples) > 1400
+    for s in loop.samples:
+        x = truth[s.time]
+        assert abs(s.x[0] - x[0]) <= SHOULDER_ENCODER.radians_per_count + 1e-12
+        assert abs(s.x[2] - x[2]) <= ELBOW_ENCODER.radians_per_count + 1e-12
+    assert max(abs(s.x[0]) for s in loop.samples) > 3.0       # it did move
+    mid = [s for s in loop.samples if 0.5 < s.time < 0.8]
+    v_err = [abs(s.x[1] - truth[s.time][1]) for s in mid]
+    assert sum(v_err) / len(v_err) < 0.1 * max(abs(truth[s.time][1]) for s in mid)
+
+
+def test_effort_is_the_torque_of_the_applied_duty():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.3, torque=lambda t: 0.2)
+    s = loop.samples[-1]
+    assert s.effort == pytest.approx(0.2, abs=0.01)
+    loop.run(0.2, torque=lambda t: None)          # commands stop: duty 0, braking torque only
+    s = loop.samples[-1]
+    assert s.frame.duty == 0 and s.effort == pytest.approx(
+        SessionConfig().motor.link_torque(0.0, s.x[1]))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, "x"])
+def test_non_finite_command_is_refused_and_changes_nothing(bad):
+    loop = Loop()
+    loop.connect()
+    loop.run(0.05, torque=lambda t: 0.1)
+    duty = loop.s.duty
+    n = len(loop.sent)
+    with pytest.raises(CommandError):
+        loop.s.command(bad, loop.t)
+    assert loop.s.duty == duty and len(loop.sent) == n and loop.s.stats.commands_rejected == 1
+    loop.run(0.2)
+    assert all(abs(f.signed_args()[0]) <= p.DUTY_FULL_SCALE for _, f in loop.drives())
+
+
+def test_command_timeout_sends_duty_zero_at_the_deadline():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.3, torque=lambda t: 0.2 if t < 0.2 else None)
+    last_command = max(t for t, f in loop.drives() if f.signed_args()[0] != 0 and t < 0.2 + 1e-9)
+    zero = [t for t, f in loop.drives(since=last_command) if f.signed_args()[0] == 0]
+    assert zero, "duty 0 was never sent"
+    assert SessionConfig().command_timeout - 1e-9 <= zero[0] - last_command <= SessionConfig().command_timeout + TICK
+    assert loop.s.stats.command_timeouts == 1 and loop.s.stats.board_watchdog_trips == 0
+
+
+def test_keepalive_keeps_the_board_watchdog_quiet_without_commands():
+    loop = Loop()
+    loop.connect()
+    loop.run(1.0)
+    c = SessionConfig()
+    gaps = [b - a for (a, _), (b, _) in zip(loop.drives(0.05), loop.drives(0.05)[1:])]
+    assert max(gaps) <= c.keepalive + TICK
+    assert loop.fw.watchdog_trips == 0 and all(f.signed_args()[0] == 0 for _, f in loop.drives())
+
+
+def test_drive_frames_never_come_closer_than_a_host_frame_time():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.05)
+    t = loop.t
+    first = loop.s.command(0.1, t)
+    second = loop.s.command(0.2, t + 1e-4)
+    assert first and not second
+    assert loop.s.poll(t + 2e-4) == b""
+    late = loop.s.poll(t + SessionConfig().host_frame_time)
+    f = p.decode_host(late)
+    assert f.command == p.CMD_DRIVE and f.signed_args()[0] == loop.s.duty != 0
+
+
+def test_silent_link_stops_the_motor_and_resumes_the_count():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.4, torque=lambda t: 0.3)
+    loop.board_link = False
+    t_cut = loop.t
+    loop.run(0.5, torque=lambda t: 0.3)
+    assert loop.s.state == CONFIGURE and loop.s.stats.gaps == 1
+    during = loop.drives(since=t_cut + SessionConfig().link_timeout + 1e-3)
+    assert during == []                                      # no DRIVE while the link is silent
+    assert loop.fw.watchdog_tripped and loop.fw.applied_duties() == (0, 0)
+    loop.board_link = True
+    loop.run(0.3, torque=lambda t: 0.3)
+    assert loop.s.state == RUN and loop.s.stats.resumes == 1 and loop.s.stats.rezeroes == 0
+    truth = dict(loop.truth)
+    last = loop.samples[-1]
+    assert abs(last.x[0] - truth[last.time][0]) <= SHOULDER_ENCODER.radians_per_count + 1e-12
+
+
+def test_a_reset_board_is_zeroed_again():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.3, torque=lambda t: 0.3)
+    loop.fw = BoardFirmware()                  # power cycle: not streaming, counters 0
+    loop.next_sample = None
+    loop.run(0.6, torque=lambda t: None)
+    assert loop.s.state == RUN and loop.s.stats.rezeroes == 1
+    events = [e.text for e in loop.s.drain_events()]
+    assert any("lost its state" in e for e in events)
+    truth = dict(loop.truth)
+    s = loop.samples[-1]
+    assert abs(s.x[0] - (truth[s.time][0] - loop.zero_pose[0])) <= 2 * SHOULDER_ENCODER.radians_per_count
+    assert abs(s.x[2] - (truth[s.time][2] - loop.zero_pose[2])) <= 2 * ELBOW_ENCODER.radians_per_count
+
+
+def test_reconnect_does_not_disable_first_and_continues():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.3, torque=lambda t: 0.2)
+    loop.s.disconnect(loop.t)
+    n = len(loop.sent)
+    loop.connect()
+    assert [f.name for _, f in loop.sent[n:]] == ["CONFIGURE"]
+    loop.run(0.1, torque=lambda t: 0.2)
+    assert loop.s.state == RUN and loop.s.stats.resumes == 1
+
+
+def test_fault_latches_the_bridge_off():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.2, torque=lambda t: 0.3)
+    loop.fw.inject_fault()
+    t_fault = loop.t
+    loop.run(0.3, torque=lambda t: 0.3)
+    after = loop.drives(since=t_fault + 2e-3)      # the next board frame tells the session
+    assert after and all(not f.enable for _, f in after)
+    assert not loop.fw.fault and not loop.fw.bridge_enabled       # acknowledged, and stays off
+    assert loop.s.stats.faults == 1 and loop.samples[-1].effort == 0.0
+
+
+def test_shutdown_brakes_then_disables_then_stops_streaming():
+    loop = Loop()
+    loop.connect()
+    loop.run(0.1, torque=lambda t: 0.3)
+    frames = p.host_parser().feed(loop.s.shutdown_bytes())
+    assert [(f.name, f.enable, f.signed_args()[0]) for f in frames[:3]] == [
+        ("DRIVE", True, 0), ("DRIVE", False, 0), ("DRIVE", False, 0)]
+    assert frames[3].name == "CONFIGURE" and frames[3].arg0 == 0
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"stream_rate": 2048.0}, "230400"),
+    ({"stream_rate": 1000.5}, "whole number"),
+    ({"stream_rate": 1000.0, "baud": 57600}, "57600 baud"),
+    ({"link_timeout": 0.001}, "link_timeout"),
+    ({"command_timeout": 0.0}, "command_timeout"),
+    ({"board_watchdog": 100.0}, "board_watchdog")])
+def test_bad_configuration_is_one_clear_line(kwargs, words):
+    with pytest.raises(ParameterError) as e:
+        SessionConfig(**kwargs)
+    assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_thesis_rate_at_230400():
+    c = SessionConfig(stream_rate=2048.0, baud=230400)
+    loop = Loop(c)
+    loop.connect()
+    loop.run(0.5, torque=lambda t: 0.2, command_period=1 / 2048)
+    assert 0.5 * 2048 * 0.95 < len(loop.samples) and loop.s.stats.dropped_frames == 0

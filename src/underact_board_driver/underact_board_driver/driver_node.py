@@ -1,0 +1,308 @@
+"""board_driver: the ROS 2 node between the graph and the dsPIC board on a serial port.
+
+It stands where the simulator's plant stands: it publishes joint_states (shoulder, elbow;
+positions from the encoder counts, velocities from the filtered difference, effort = the
+link torque of the duty the board reports) and subscribes torque_command, which becomes a
+PWM duty through the DC motor model.  All protocol and safety logic is in session.py; this
+node only moves bytes, messages and time between it, pyserial and ROS.
+
+Threads: one I/O thread reads the port, feeds the session and publishes each sample as it
+arrives; torque commands are written from the executor thread.  A lock keeps them apart.
+
+Topics (relative names)
+  joint_states   sensor_msgs/JointState        out, one per good board frame
+  torque_command std_msgs/Float64              in (N m at the shoulder)
+  diagnostics    diagnostic_msgs/DiagnosticArray  out, every diagnostics_period
+  board/status   std_msgs/String (latched)     out, on every change of the link's state
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+from rclpy.node import Node
+from std_msgs.msg import Float64, String
+from sensor_msgs.msg import JointState
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC
+from underact_core.model import ParameterError
+from underact_core.node_support import (declare, declare_float, declare_motor, declare_vector, joint_state,
+                                        reliable_qos, spin_node)
+
+from .drive import CommandError
+from .encoders import EncoderGeometry
+from .port import PortLost, SerialPort
+from .protocol import link_budget
+from .session import RUN, BoardSession, SessionConfig
+
+DIAGNOSTICS_TOPIC = "diagnostics"
+STATUS_TOPIC = "board/status"
+
+
+def declare_int(node, name, default: int, low: int | None = None) -> int:
+    value = declare(node, name, int(default))
+    if isinstance(value, bool) or not isinstance(value, int) and not (isinstance(value, float) and value.is_integer()):
+        raise ParameterError(f"parameter {name} must be a whole number, got {value!r}")
+    value = int(value)
+    if low is not None and value < low:
+        raise ParameterError(f"parameter {name} must be at least {low}, got {value}")
+    return value
+
+
+def declare_string(node, name, default: str) -> str:
+    value = declare(node, name, default)
+    if not isinstance(value, str) or not value:
+        raise ParameterError(f"parameter {name} must be a non-empty string, got {value!r}")
+    return value
+
+
+def declare_positive(node, name, default: float) -> float:
+    value = declare_float(node, name, default)
+    if not value > 0.0:
+        raise ParameterError(f"parameter {name} must be positive, got {value!r}")
+    return value
+
+
+def config_from_parameters(node) -> SessionConfig:
+    ppr = declare_vector(node, "encoder.ppr", (1072.0, 1024.0), 2)
+    quadrature = declare_int(node, "encoder.quadrature", 4)
+    direction = declare_vector(node, "encoder.direction", (1.0, 1.0), 2)
+    if any(d not in (1.0, -1.0) for d in direction):
+        raise ParameterError(f"parameter encoder.direction must be two entries of 1 or -1, got {list(direction)}")
+    shoulder = EncoderGeometry(ppr[0], quadrature, int(direction[0]))
+    elbow = EncoderGeometry(ppr[1], quadrature, int(direction[1]))
+    rate = declare_float(node, "stream_rate", 1000.0)
+    return SessionConfig(
+        stream_rate=rate,
+        baud=declare_int(node, "baud", 115200, low=1),
+        board_watchdog=declare_float(node, "board_watchdog", 0.1),
+        command_timeout=declare_float(node, "command_timeout", 0.05),
+        shoulder=shoulder, elbow=elbow,
+        velocity_cutoff_hz=declare_float(node, "velocity_cutoff_hz", 50.0),
+        motor=declare_motor(node),
+        handshake_timeout=declare_float(node, "handshake_timeout", 0.2),
+        link_timeout=declare_float(node, "link_timeout", 0.25))
+
+
+class BoardDriverNode(Node):
+    def __init__(self):
+        super().__init__("board_driver")
+        self.config = config_from_parameters(self)
+        c = self.config
+        if c.velocity_cutoff_hz < 0:
+            raise ParameterError(f"parameter velocity_cutoff_hz must be >= 0, got {c.velocity_cutoff_hz!r}")
+        self.port = SerialPort(declare_string(self, "port", "/dev/ttyUSB0"), c.baud,
+                               declare_positive(self, "write_timeout", 0.05))
+        self.reconnect_interval = declare_positive(self, "reconnect_interval", 0.5)
+        self.log_period = declare_positive(self, "log_period", 10.0)
+        diagnostics_period = declare_positive(self, "diagnostics_period", 1.0)
+        trace_path = declare(self, "trace_file", "")
+        if not isinstance(trace_path, str):
+            raise ParameterError(f"parameter trace_file must be a path or empty, got {trace_path!r}")
+        try:
+            self.trace = open(trace_path, "w", buffering=1 << 16) if trace_path else None
+        except OSError as exc:
+            raise ParameterError(f"parameter trace_file: cannot write {trace_path}: {exc}") from None
+
+        self.session = BoardSession(c)
+        self.session.on_drive_sent = self._trace_drive if self.trace else None
+        self.lock = threading.Lock()
+        self.stopping = threading.Event()
+        self.done = False
+        self.exit_code = 0
+        self.closed = False
+        self.status = None
+        self.last_stamp = 0
+        self.sample_offset_ns = int(c.board_frame_time * 1e9)   # the board latched the counts this earlier
+        self.rate_mark = (time.monotonic(), 0)
+        self.frame_rate = 0.0
+        self.last_log = time.monotonic()
+        self.last_open_error = None
+
+        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos(depth=10))
+        self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
+        self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
+        self.create_timer(diagnostics_period, self.publish_diagnostics)
+
+        self.get_logger().info(f"port {self.port.path}; {link_budget(c.stream_rate, c.baud).describe()}; "
+                               f"board watchdog {c.watchdog_ms} ms, command timeout {c.command_timeout:g} s, "
+                               f"velocity filter {c.velocity_cutoff_hz:g} Hz, counts/rev "
+                               f"{c.shoulder.counts_per_revolution:g} and {c.elbow.counts_per_revolution:g}")
+        self.set_status("connecting", f"opening {self.port.path}")
+        self.thread = threading.Thread(target=self.io_loop, name="board-io", daemon=True)
+        self.thread.start()
+
+    # ------------------------------------------------------------------ status and logs
+    def set_status(self, status: str, detail: str = ""):
+        text = f"{status}: {detail}" if detail else status
+        if text == self.status:
+            return
+        self.status = text
+        try:
+            self.status_pub.publish(String(data=text))
+        except Exception:    # the context may already be shut down while closing
+            pass
+
+    def log_events(self, events):
+        log = self.get_logger()
+        for e in events:
+            {"info": log.info, "warn": log.warning, "error": log.error}[e.level](e.text)
+
+    def _trace_drive(self, seq, command_time, sent_time):
+        self.trace.write(f"{seq},{'' if command_time is None else f'{command_time:.6f}'},{sent_time:.6f}\n")
+
+    # ------------------------------------------------------------------ commands
+    def on_command(self, msg):
+        now = time.monotonic()
+        with self.lock:
+            try:
+                out = self.session.command(msg.data, now)
+            except CommandError as exc:
+                self.get_logger().error(str(exc), throttle_duration_sec=1.0)
+                return
+            if out and self.port.is_open:
+                try:
+                    self.port.write(out)
+                except PortLost:
+                    pass          # the I/O thread sees the same failure on its next read
+
+    # ------------------------------------------------------------------ the I/O thread
+    def io_loop(self):
+        try:
+            while not self.stopping.is_set():
+                if not self.port.is_open:
+                    self.try_open()
+                    continue
+                try:
+                    self.io_step()
+                except PortLost as exc:
+                    with self.lock:
+                        self.session.disconnect(time.monotonic())
+                        self.port.close()
+                    self.get_logger().error(f"serial port lost ({exc}); motor off, reconnecting every "
+                                            f"{self.reconnect_interval:g} s")
+                    self.set_status("disconnected", str(exc))
+        except Exception as exc:
+            if self.stopping.is_set() or not self.context.ok():
+                return             # shutting down (a signal closed the context): close() makes the board safe
+            # a bug: stop the node, whose close() sends duty 0 and disables the bridge
+            self.get_logger().fatal(f"board I/O failed: {exc!r}; sending duty 0 and stopping")
+            self.exit_code = 1
+            self.done = True
+
+    def try_open(self):
+        try:
+            self.port.open()
+        except PortLost as exc:
+            if str(exc) != self.last_open_error:
+                self.get_logger().error(f"{exc}; retrying every {self.reconnect_interval:g} s (motor off)")
+                self.last_open_error = str(exc)
+            self.set_status("disconnected", str(exc))
+            self.stopping.wait(self.reconnect_interval)
+            return
+        self.last_open_error = None
+        with self.lock:
+            out = self.session.connect(time.monotonic())
+            self.port.write(out)
+        self.get_logger().info(f"opened {self.port.path}; configuring the board")
+        self.set_status("connecting", f"configuring the board on {self.port.path}")
+
+    def io_step(self):
+        now = time.monotonic()
+        with self.lock:
+            wait = self.session.next_deadline(now) - now
+        data = self.port.read(min(max(wait, 0.0), 0.01))
+        now = time.monotonic()
+        with self.lock:
+            samples = self.session.receive(data, now) if data else []
+            out = self.session.poll(now)
+            if out:
+                self.port.write(out)
+            events = self.session.drain_events()
+            state = self.session.state
+            fault = self.session.fault_latched
+        for s in samples:
+            self.publish_sample(s)
+        if events:
+            self.log_events(events)
+        if state == RUN:
+            self.set_status("fault" if fault else "running",
+                            "H-bridge fault, motor off until restart" if fault else "")
+        else:
+            self.set_status("connecting", f"configuring the board on {self.port.path}")
+
+    def publish_sample(self, s):
+        stamp = self.get_clock().now().nanoseconds - self.sample_offset_ns
+        if stamp <= self.last_stamp:
+            stamp = self.last_stamp + 1     # stamps are keys downstream: strictly increasing
+        self.last_stamp = stamp
+        self.state_pub.publish(joint_state(stamp, s.x, s.effort))
+
+    # ------------------------------------------------------------------ diagnostics
+    def publish_diagnostics(self):
+        now = time.monotonic()
+        with self.lock:
+            st = self.session.stats.as_dict()
+            state = self.session.state
+            fault = self.session.fault_latched
+        t0, n0 = self.rate_mark
+        self.frame_rate = (st["frames"] - n0) / (now - t0) if now > t0 else 0.0
+        self.rate_mark = (now, st["frames"])
+        st["frame_rate_hz"] = round(self.frame_rate, 1)
+        st["write_timeouts"] = self.port.write_timeouts
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        status = DiagnosticStatus()
+        status.name = "board_driver: serial link"
+        status.hardware_id = self.port.path
+        if fault or not self.port.is_open:
+            status.level = DiagnosticStatus.ERROR
+        elif state != RUN or self.frame_rate < 0.9 * self.config.stream_rate:
+            status.level = DiagnosticStatus.WARN
+        else:
+            status.level = DiagnosticStatus.OK
+        status.message = self.status or ""
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in st.items()]
+        msg.status = [status]
+        self.diag_pub.publish(msg)
+        if now - self.last_log >= self.log_period:
+            self.last_log = now
+            self.get_logger().info(
+                f"link {self.status}: {self.frame_rate:.1f} frames/s, {st['bad_frames']} bad frames, "
+                f"{st['dropped_frames']} dropped, {st['board_watchdog_trips']} board watchdog trips, "
+                f"{st['command_timeouts']} command timeouts, {st['commands_rejected']} rejected commands, "
+                f"{st['gaps']} gaps")
+
+    # ------------------------------------------------------------------ shutdown
+    def close(self):
+        """Duty 0, bridge off, streaming off; called on every way out (spin_node's finally)."""
+        if self.closed:
+            return
+        self.closed = True
+        self.stopping.set()
+        self.thread.join(timeout=2.0)
+        with self.lock:
+            if self.port.is_open:
+                try:
+                    self.port.write(self.session.shutdown_bytes())
+                    self.port.flush()
+                except PortLost:
+                    pass
+                self.port.close()
+            st = self.session.stats
+        text = (f"stopped: sent duty 0 and disabled the bridge; {st.frames} frames, {st.bad_frames} bad, "
+                f"{st.dropped_frames} dropped, {st.board_watchdog_trips} board watchdog trips, "
+                f"{st.command_timeouts} command timeouts")
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:    # after a signal the context is gone and so is /rosout: say it on stderr
+            print(f"[board_driver] {text}", file=sys.stderr, flush=True)
+        if self.trace:
+            self.trace.close()
+
+
+def main(args=None):
+    raise SystemExit(spin_node(BoardDriverNode, args))

@@ -1,0 +1,128 @@
+"""The board's side of the protocol, as plain logic: what the dsPIC firmware must do.
+
+The emulator runs this; a firmware author can read it next to PROTOCOL.md.  Time is
+passed in explicitly (seconds, any monotonic origin), encoder counts too, so every rule
+is testable without a clock, a port or physics.
+
+State at power-up: bridge disabled, duty 0, WATCHDOG set (no DRIVE yet), not streaming,
+counters at 0, ZEROED clear.  ENABLE is refused until a ZERO has been applied since
+power-up: the board never drives the motor for a host that has not referenced the
+encoders, and a host that finds the bridge disabled after a gap knows the board was reset.
+"""
+from __future__ import annotations
+
+from .protocol import (CMD_CONFIGURE, CMD_DRIVE, CMD_ZERO, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG,
+                       FLAG_ZEROED, HostFrame, encode_board, host_frame_problem, host_parser)
+
+DEFAULT_WATCHDOG_S = 0.1
+
+
+class BoardFirmware:
+    def __init__(self, watchdog_s: float = DEFAULT_WATCHDOG_S, max_stream_rate: float = float("inf")):
+        self.parser = host_parser()
+        self.max_stream_rate = max_stream_rate
+        self.watchdog_s = watchdog_s
+        self.enable_request = False
+        self.duty_request = (0, 0)
+        self.last_drive = None
+        self.watchdog_tripped = True
+        self.watchdog_trips = 0
+        self.fault = False
+        self.zeroed = False
+        self.referenced = False        # a ZERO was applied since power-up
+        self.stream_rate = 0.0
+        self.seq = 0
+        self.offsets = (0, 0)
+        self.frames_accepted = 0
+        self.frames_rejected = 0       # intact frames with a meaning the board refuses
+        self.last_rejection = None
+        self.log = []                  # (time, HostFrame) of accepted frames, if keep_log
+        self.keep_log = False
+
+    # -------------------------------------------------------------- host frames
+    def receive(self, data, now: float, counts) -> list:
+        """Feed received bytes; apply every complete frame at `now`. Returns the frames applied."""
+        applied = []
+        for frame in self.parser.feed(data):
+            if self.apply(frame, now, counts):
+                applied.append(frame)
+        return applied
+
+    def apply(self, f: HostFrame, now: float, counts) -> bool:
+        problem = host_frame_problem(f)
+        if problem is not None:
+            self.frames_rejected += 1
+            self.last_rejection = problem
+            return False
+        self.frames_accepted += 1
+        if self.keep_log:
+            self.log.append((now, f))
+        if f.command == CMD_DRIVE:
+            self.last_drive = now
+            self.watchdog_tripped = False
+            self.zeroed = False
+            self.enable_request = f.enable and self.referenced
+            if not f.enable:
+                self.fault = False          # DRIVE without ENABLE acknowledges a fault
+            self.duty_request = f.signed_args()
+        elif f.command == CMD_ZERO:
+            self.offsets = (counts[0], counts[1])
+            self.zeroed = True
+            self.referenced = True
+        elif f.command == CMD_CONFIGURE:
+            self.stream_rate = min(float(f.arg0), self.max_stream_rate)
+            self.watchdog_s = f.arg1 / 1000.0
+        return True
+
+    # -------------------------------------------------------------- timing
+    def watchdog_deadline(self) -> float | None:
+        if self.watchdog_tripped or self.last_drive is None:
+            return None
+        return self.last_drive + self.watchdog_s
+
+    def check_watchdog(self, now: float) -> bool:
+        """Trip the watchdog if its deadline has passed; True when it trips now."""
+        d = self.watchdog_deadline()
+        if d is not None and now >= d:
+            self.watchdog_tripped = True
+            self.watchdog_trips += 1
+            return True
+        return False
+
+    def inject_fault(self):
+        """An H-bridge fault (over-current, over-temperature): latched until acknowledged."""
+        self.fault = True
+
+    # -------------------------------------------------------------- outputs
+    @property
+    def bridge_enabled(self) -> bool:
+        """Switches driven (duty applied, duty 0 brakes); False: all off, the motor coasts."""
+        return self.enable_request and not self.fault
+
+    def applied_duties(self) -> tuple:
+        if not self.bridge_enabled or self.watchdog_tripped:
+            return (0, 0)
+        return self.duty_request
+
+    def flags(self) -> int:
+        f = 0
+        if self.bridge_enabled:
+            f |= FLAG_ENABLED
+        if self.watchdog_tripped:
+            f |= FLAG_WATCHDOG
+        if self.fault:
+            f |= FLAG_FAULT
+        if self.zeroed:
+            f |= FLAG_ZEROED
+        return f
+
+    def registers(self, counts) -> tuple:
+        """The 16-bit counter registers for the true edge counts."""
+        return ((counts[0] - self.offsets[0]) & 0xFFFF, (counts[1] - self.offsets[1]) & 0xFFFF)
+
+    def board_frame(self, counts) -> bytes:
+        """The next frame to stream, latching counters, applied duty and flags now."""
+        r1, r2 = self.registers(counts)
+        frame = encode_board(self.seq, r1, r2, self.applied_duties()[0], self.flags())
+        self.seq = (self.seq + 1) & 0xFF
+        return frame
