@@ -62,6 +62,8 @@ def test_every_message_at_1khz_is_recorded_with_the_published_values(tmp_path):
     assert info.metadata["underact.run"]["desired_state"] == "[0.5, 0.0, -0.25, 0.0]"
     assert info.metadata["underact.plant_arm"] == {"m1": "0.12", "m2": "0.05"}
     assert json.loads(info.metadata["underact.recorder"]["record_all"]) is True
+    own = json.loads(info.metadata["underact.recorder"]["parameters"])
+    assert own["output"] == str(bag) and own["scenario"] == "synthetic" and own["chunk_interval"] == 0.5
     assert len(info.metadata["underact.software"]["git_commit"]) >= 7
     # decoded by mcap-ros2-support from the stored schemas: the values that were published
     index = {t: 0 for t in published}

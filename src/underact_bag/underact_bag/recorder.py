@@ -124,10 +124,20 @@ def make_recorder_class():
                 sections = parse_run_metadata(run_metadata_text)
             except RunMetadataError as exc:
                 raise ParameterError(str(exc))
+            for _, type_name in entries:
+                if type_name:
+                    message_class(type_name)   # an unknown type is an error before any file exists
             path = output or os.path.join(output_dir, default_bag_name(scenario))
             self.bag = BagWriter(path, compression=compression, chunk_size=chunk_size,
                                  chunk_interval=self.chunk_interval,
                                  min_free_bytes=int(min_free_mb * 1024 * 1024))
+            try:
+                self._start(entries, sections, scenario, compression, chunk_size, discovery_period)
+            except BaseException:
+                self.bag.finish()
+                raise
+
+        def _start(self, entries, sections, scenario, compression, chunk_size, discovery_period):
             self.started = time.monotonic()
             self.bag.add_metadata(RECORDER_RECORD, {
                 "node": self.get_fully_qualified_name(), "topics": json.dumps([e[0] for e in entries]),
@@ -136,9 +146,10 @@ def make_recorder_class():
                 "chunk_size_bytes": str(chunk_size), "queue_depth": str(self.depth),
                 "log_time": "receive time, system clock (ns since the epoch)",
                 "publish_time": "header stamp when the type starts with a std_msgs/Header, else the source time",
-                "start_time_ns": str(time.time_ns()), "host": socket.gethostname()})
-            if "software" not in sections:
-                sections["software"] = software_version()
+                "start_time_ns": str(time.time_ns()), "host": socket.gethostname(),
+                "parameters": json.dumps({name: p.value for name, p in self.get_parameters_by_prefix("").items()
+                                          if name != "run_metadata"}, default=str)})
+            sections["software"] = {**software_version(), **sections.get("software", {})}
             for name, section in sections.items():
                 self.bag.add_metadata(RUN_RECORD_PREFIX + name, section)
             self._subscribe_at_start(entries)

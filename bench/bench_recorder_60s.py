@@ -1,0 +1,62 @@
+#!/usr/bin/env python3
+"""Recorder throughput: every graph topic at 1 kHz (9 topics, ~9000 messages/s) for 60 s
+from a separate publisher process; prints published vs recorded per topic, messages lost,
+the recorder's CPU use, the bag's size and how long closing took.
+
+usage: python bench/bench_recorder_60s.py [--duration 60] [--rate 1000]
+Needs the workspace built and sourced (source tools/env.sh); uses ROS_DOMAIN_ID as set.
+"""
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from underact_bag.reader import bag_info
+from underact_bringup.processes import executable_path, graph_environment
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--rate", type=float, default=1000.0)
+    args = parser.parse_args()
+    env = graph_environment()
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = os.path.join(tmp, "bench.mcap")
+        rec = subprocess.Popen([executable_path("underact_bag", "recorder"), "--ros-args", "-p", f"output:={bag}"],
+                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        t0 = time.monotonic()
+        pub = subprocess.run([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", str(args.rate),
+                              "--duration", str(args.duration)], env=env, capture_output=True, text=True)
+        if pub.returncode != 0:
+            rec.kill()
+            sys.exit(f"publisher failed: {pub.stderr}")
+        published = json.loads(pub.stdout.strip().splitlines()[-1])
+        stop_at = time.monotonic()
+        rec.send_signal(signal.SIGINT)
+        _, status, usage = os.wait4(rec.pid, 0)
+        closed = time.monotonic() - stop_at
+        wall = time.monotonic() - t0
+        info = bag_info(bag)
+        recorded = {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"}
+        lost = {t: published[t] - recorded.get(t, 0) for t in published if published[t] != recorded.get(t, 0)}
+        total = sum(published.values())
+        cpu = usage.ru_utime + usage.ru_stime
+        size = os.path.getsize(bag)
+        print(f"recorder bench: {args.rate:g} Hz x {args.duration:g} s, {len(published)} topics")
+        print(f"  published {total} messages, recorded {sum(recorded.get(t, 0) for t in published)}, "
+              f"lost {sum(lost.values())} {lost if lost else ''}")
+        print(f"  per topic: " + ", ".join(f"{t} {published[t]}/{recorded.get(t, 0)}" for t in sorted(published)))
+        print(f"  recorder CPU {cpu:.1f} s over {wall:.1f} s wall ({100 * cpu / wall:.0f} % of one core), "
+              f"max RSS {usage.ru_maxrss / 1024:.0f} MiB")
+        print(f"  bag {size / 2**20:.2f} MiB ({size / max(total, 1):.1f} B/message, zstd), complete={info.complete}, "
+              f"closed {closed:.2f} s after the stop signal")
+        return 0 if not lost and info.complete else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
