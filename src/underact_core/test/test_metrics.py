@@ -184,3 +184,17 @@ def test_format_figures_shows_never_and_percent():
     assert "never" in shoulder
     assert "(5 %)" in elbow           # 0.1 rad of a 2 rad step
     assert "switches 0" in text and "C1 2.00 s" in text
+
+
+def test_run_figures_accepts_numpy_arrays():
+    """Bag readers hand over numpy arrays; the figures must not depend on list truthiness."""
+    import numpy as np
+    from underact_core.metrics import run_figures
+    t = np.linspace(0.0, 2.0, 201)
+    q1 = 1.0 - np.exp(-3.0 * t)
+    positions = np.stack([q1, np.zeros_like(q1)], axis=1)
+    as_arrays = run_figures(t, positions, (1.0, 0.0), t, np.ones_like(t), t, np.ones_like(t))
+    as_lists = run_figures(list(t), [tuple(p) for p in positions], (1.0, 0.0), list(t), [1.0] * len(t),
+                           list(t), [1.0] * len(t))
+    assert as_arrays == as_lists
+    assert as_arrays["joints"]["shoulder"]["settling_time"] is not None

@@ -34,7 +34,7 @@ class JointFigures:
 
 def settling_time(t, error, band: float = DEFAULT_BAND):
     """Earliest time after which |error| stays within band; None if the last sample is out."""
-    if not t:
+    if len(t) == 0:
         return None
     last_out = None
     for i in range(len(t) - 1, -1, -1):
@@ -90,14 +90,14 @@ def run_figures(t, positions, desired, torque_t, torque, active_t=(), active=(),
                 band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW) -> dict:
     """All figures of a run: positions is a list of (q1, q2), desired is (qd1, qd2)."""
     errors = [[desired[j] - p[j] for p in positions] for j in range(2)]
-    step = max(abs(errors[0][0]), abs(errors[1][0])) if positions else 0.0
+    step = max(abs(errors[0][0]), abs(errors[1][0])) if len(positions) else 0.0
     joints = {name: asdict(joint_figures(t, errors[j], step, band, steady_window))
               for j, name in enumerate(("shoulder", "elbow"))}
-    switches, time_in = switching_figures(list(active_t), list(active)) if active else (0, {})
+    switches, time_in = switching_figures(list(active_t), list(active)) if len(active) else (0, {})
     return {
         "band_rad": band,
         "steady_window_s": steady_window,
-        "duration_s": (t[-1] - t[0]) if t else 0.0,
+        "duration_s": (t[-1] - t[0]) if len(t) else 0.0,
         "joints": joints,
         "max_abs_torque": max((abs(u) for u in torque if math.isfinite(u)), default=0.0),
         "switches": switches,

@@ -96,7 +96,8 @@ class PlantSimulator(Node):
     def on_command(self, msg):
         if self.mode == "lockstep":
             if not self.awaiting:
-                self.get_logger().warning("torque command arrived while no sample was waiting for one; ignored")
+                if not self.done and self.k < (self.steps or math.inf):
+                    self.get_logger().warning("torque command arrived while no sample was waiting for one; ignored")
                 return
             self.awaiting = False
             self.advance(self.valid_command(msg.data))
