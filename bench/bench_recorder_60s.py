@@ -9,6 +9,7 @@ Needs the workspace built and sourced (source tools/env.sh); uses ROS_DOMAIN_ID 
 import argparse
 import json
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -37,22 +38,24 @@ def main():
             sys.exit(f"publisher failed: {pub.stderr}")
         published = json.loads(pub.stdout.strip().splitlines()[-1])
         stop_at = time.monotonic()
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)   # the publisher's, already waited for
         rec.send_signal(signal.SIGINT)
-        _, status, usage = os.wait4(rec.pid, 0)
+        rec.wait(timeout=60)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
         closed = time.monotonic() - stop_at
         wall = time.monotonic() - t0
         info = bag_info(bag)
         recorded = {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"}
         lost = {t: published[t] - recorded.get(t, 0) for t in published if published[t] != recorded.get(t, 0)}
         total = sum(published.values())
-        cpu = usage.ru_utime + usage.ru_stime
+        cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
         size = os.path.getsize(bag)
         print(f"recorder bench: {args.rate:g} Hz x {args.duration:g} s, {len(published)} topics")
         print(f"  published {total} messages, recorded {sum(recorded.get(t, 0) for t in published)}, "
               f"lost {sum(lost.values())} {lost if lost else ''}")
         print(f"  per topic: " + ", ".join(f"{t} {published[t]}/{recorded.get(t, 0)}" for t in sorted(published)))
         print(f"  recorder CPU {cpu:.1f} s over {wall:.1f} s wall ({100 * cpu / wall:.0f} % of one core), "
-              f"max RSS {usage.ru_maxrss / 1024:.0f} MiB")
+              f"max RSS of the children {after.ru_maxrss / 1024:.0f} MiB")
         print(f"  bag {size / 2**20:.2f} MiB ({size / max(total, 1):.1f} B/message, zstd), complete={info.complete}, "
               f"closed {closed:.2f} s after the stop signal")
         return 0 if not lost and info.complete else 1
