@@ -139,7 +139,10 @@ def test_command_timeout_sends_duty_zero_at_the_deadline():
     last_command = max(t for t, f in loop.drives() if f.signed_args()[0] != 0 and t < 0.2 + 1e-9)
     zero = [t for t, f in loop.drives(since=last_command) if f.signed_args()[0] == 0]
     assert zero, "duty 0 was never sent"
-    assert SessionConfig().command_timeout - 1e-9 <= zero[0] - last_command <= SessionConfig().command_timeout + TICK
+    c = SessionConfig()
+    # sent one host frame time and half a period early, so that the board has it by the timeout
+    expected = c.command_timeout - c.host_frame_time - 0.5 * c.period
+    assert expected - 1e-9 <= zero[0] - last_command <= expected + TICK
     assert loop.s.stats.command_timeouts == 1 and loop.s.stats.board_watchdog_trips == 0
 
 

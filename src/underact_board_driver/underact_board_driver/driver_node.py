@@ -106,6 +106,7 @@ class BoardDriverNode(Node):
         except OSError as exc:
             raise ParameterError(f"parameter trace_file: cannot write {trace_path}: {exc}") from None
 
+        self.trace_flushed = 0.0
         self.session = BoardSession(c)
         self.session.on_drive_sent = self._trace_drive if self.trace else None
         self.lock = threading.Lock()
@@ -148,11 +149,19 @@ class BoardDriverNode(Node):
 
     def log_events(self, events):
         log = self.get_logger()
-        for e in events:
-            {"info": log.info, "warn": log.warning, "error": log.error}[e.level](e.text)
+        for e in events:     # one call site per severity: rclpy refuses mixing them on one line
+            if e.level == "error":
+                log.error(e.text)
+            elif e.level == "warn":
+                log.warning(e.text)
+            else:
+                log.info(e.text)
 
     def _trace_drive(self, seq, command_time, sent_time):
         self.trace.write(f"{seq},{'' if command_time is None else f'{command_time:.6f}'},{sent_time:.6f}\n")
+        if sent_time - self.trace_flushed > 0.02:
+            self.trace.flush()
+            self.trace_flushed = sent_time
 
     # ------------------------------------------------------------------ commands
     def on_command(self, msg):

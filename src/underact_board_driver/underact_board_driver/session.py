@@ -18,7 +18,8 @@ count continues across the gap; if not, it was reset, and the encoders are zeroe
 
 Safety rules kept here
   - a non-finite command raises CommandError and never changes the duty;
-  - no command for command_timeout: duty 0 is sent at once (then kept alive as 0);
+  - no command for command_timeout: duty 0 reaches the board by then (it is sent one host
+    frame time and half a period earlier), and is kept alive as 0;
   - a DRIVE frame (the held duty, recomputed for the held torque at the present speed)
     is sent at least every keepalive period while running, so the board watchdog only
     trips when the host or the link dies;
@@ -71,6 +72,9 @@ class SessionConfig:
             link_budget(float(r), self.baud)
         except LinkCapacityError as exc:
             raise ParameterError(str(exc)) from None
+        if self.command_timeout < 2.0 * self.host_frame_time or self.command_timeout < 1.0 / r:
+            raise ParameterError(f"parameter command_timeout must be at least a frame period and two host frame "
+                                 f"times ({max(1.0 / r, 2.0 * self.host_frame_time):g} s), got {self.command_timeout!r}")
         if self.link_timeout <= 2.0 / r:
             raise ParameterError(f"parameter link_timeout must exceed two frame periods ({2.0 / r:g} s), "
                                  f"got {self.link_timeout!r}")
@@ -135,7 +139,10 @@ class BoardSession:
         self.config = config
         self.parser = board_parser()
         self.stats = LinkStatistics()
-        self.watchdog = CommandWatchdog(config.command_timeout)
+        # The timeout holds at the actuator, not at the port: duty 0 leaves one host frame time
+        # (its time on the line) plus half a period (scheduling slack) early, so that the board
+        # has it between command_timeout - one period and command_timeout after the last command.
+        self.watchdog = CommandWatchdog(config.command_timeout - config.host_frame_time - 0.5 * config.period)
         self.shoulder = JointChannel(config.shoulder, config.velocity_cutoff_hz)
         self.elbow = JointChannel(config.elbow, config.velocity_cutoff_hz)
         self.state = None                # None until connect()

@@ -1,0 +1,156 @@
+"""The board emulator: its arm, its fault injection, its command line, and the board's side of
+the protocol on a real pty read by pyserial (no ROS here)."""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from underact_board_driver import protocol as p
+from underact_board_driver.emulator import ArmPlant, LinkFaults
+from underact_core.model import PROTOTYPE_MOTOR
+
+
+def test_full_duty_spins_the_shoulder_to_the_free_run_speed():
+    plant = ArmPlant(8192)
+    plant.set_drive(p.DUTY_FULL_SCALE, True)
+    plant.advance(1.0)
+    m = PROTOTYPE_MOTOR
+    free_run = m.supply_voltage / (m.ke * m.gear_ratio)      # no friction on joint 1
+    assert plant.x[1] == pytest.approx(free_run, rel=0.02)
+
+
+def test_disabled_bridge_coasts_and_duty_zero_brakes():
+    coast, brake = ArmPlant(8192, (0.0, 10.0, 0.0, 0.0)), ArmPlant(8192, (0.0, 10.0, 0.0, 0.0))
+    coast.set_drive(0, False)
+    brake.set_drive(0, True)
+    coast.advance(0.3)
+    brake.advance(0.3)
+    assert abs(brake.x[1]) < 0.1 * abs(coast.x[1])
+    assert abs(coast.x[1]) > 5.0
+
+
+def test_fault_rates_are_what_was_asked():
+    f = LinkFaults(flip_rate=0.01, seed=1)
+    data = bytes(200000)
+    out = f.apply(data)
+    assert len(out) == len(data)
+    flipped = sum(1 for b in out if b)
+    assert flipped == f.flipped and 0.008 < flipped / len(data) < 0.012
+    assert all(bin(b).count("1") == 1 for b in out if b)
+    d = LinkFaults(drop_rate=0.05, seed=2)
+    assert 0.04 < 1 - len(d.apply(data)) / len(data) < 0.06
+
+
+def run_emulator(*args, timeout=10):
+    return subprocess.run([sys.executable, "-m", "underact_board_driver.emulator", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--drop-rate", "1.5"], "--drop-rate"),
+    (["--baud", "fast"], "--baud"),
+    (["--flip-rate", "-0.1"], "--flip-rate"),
+    (["--disconnect-after", "2"], "needs --link"),
+    (["--reconnect-after", "2"], "needs --disconnect-after"),
+    (["--link", "/nonexistent-dir/x"], "does not exist"),
+    (["--initial-state", "1,2,3"], "--initial-state"),
+    (["--no-such-option"], "unrecognized"),
+    (["--port", "/dev/underact-no-such-port", "--duration", "1"], "cannot open serial port")])
+def test_bad_arguments_give_one_line_and_exit_2(args, words):
+    r = run_emulator(*args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr and words in lines[0], r.stderr
+
+
+def test_link_that_is_a_regular_file_is_not_replaced(tmp_path):
+    f = tmp_path / "precious"
+    f.write_text("keep")
+    r = run_emulator("--link", str(f))
+    assert r.returncode == 2 and "not a symlink" in r.stderr and f.read_text() == "keep"
+
+
+class EmulatorProcess:
+    def __init__(self, tmp_path, *args):
+        self.link = str(tmp_path / "board")
+        self.proc = subprocess.Popen([sys.executable, "-m", "underact_board_driver.emulator", "--link", self.link,
+                                      *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        line = self.proc.stdout.readline()
+        assert "serial device" in line, line
+
+    def stop(self, sig=signal.SIGTERM):
+        self.proc.send_signal(sig)
+        out, _ = self.proc.communicate(timeout=5)
+        return self.proc.returncode, out
+
+
+def read_frames(port, seconds):
+    parser = p.board_parser()
+    frames = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        data = port.read(max(1, port.in_waiting))
+        t = time.monotonic()
+        frames += [(t, f) for f in parser.feed(data)]
+    return frames, parser
+
+
+def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
+    import serial
+    emu = EmulatorProcess(tmp_path)
+    try:
+        port = serial.Serial(emu.link, 115200, timeout=0.01)
+        assert read_frames(port, 0.2)[0] == []               # silent until configured
+        port.write(p.encode_configure(0, 500, 50) + p.encode_zero(1))
+        frames, parser = read_frames(port, 1.0)
+        assert 450 <= len(frames) <= 520 and parser.crc_errors == 0
+        assert frames[-1][1].zeroed and frames[-1][1].watchdog and not frames[-1][1].enabled
+        seqs = [f.seq for _, f in frames]
+        assert all(p.sequence_gap(a, b) == 0 for a, b in zip(seqs, seqs[1:]))
+        # full duty for 0.3 s, kept alive every 20 ms: the shoulder turns, the applied duty shows
+        t_end = time.monotonic() + 0.3
+        seq = 2
+        got = []
+        while time.monotonic() < t_end:
+            port.write(p.encode_drive(seq, p.DUTY_FULL_SCALE, 0, True))
+            last_drive = time.monotonic()
+            seq += 1
+            got += read_frames(port, 0.02)[0]
+        assert got[-1][1].enabled and got[-1][1].duty == p.DUTY_FULL_SCALE and not got[-1][1].watchdog
+        after, _ = read_frames(port, 0.3)
+        tripped = [t for t, f in after if f.watchdog]
+        assert tripped and all(f.duty == 0 for t, f in after if f.watchdog)
+        # the frame showing the trip arrives within the 50 ms watchdog plus a few frames and the read slack
+        assert 0.04 < tripped[0] - last_drive < 0.05 + 0.03
+        counts = p.decode_board(p.encode_board(0, after[-1][1].count1, 0, 0, 0)).count1
+        assert counts > 1000            # more than a quarter turn at 4288 counts/rev
+        port.close()
+    finally:
+        code, out = emu.stop()
+    assert code == 0 and "stopped: bridge enabled, duty 0" in out
+    assert not os.path.lexists(emu.link)
+
+
+def test_wire_timing_follows_the_baud_rate(tmp_path):
+    """At 9600 baud a 10-byte frame takes 10.4 ms on the line, so 100 frames/s can not all pass."""
+    import serial
+    emu = EmulatorProcess(tmp_path, "--baud", "9600")
+    try:
+        port = serial.Serial(emu.link, 9600, timeout=0.01)
+        port.write(p.encode_configure(0, 500, 100))
+        read_frames(port, 0.3)
+        frames, _ = read_frames(port, 1.0)
+        port.close()
+    finally:
+        emu.stop()
+    assert 85 <= len(frames) <= 97          # clamped to 96 frames/s by the line
+
+
+def test_sigint_stops_the_emulator_cleanly(tmp_path):
+    emu = EmulatorProcess(tmp_path)
+    code, out = emu.stop(signal.SIGINT)
+    assert code == 0 and "Traceback" not in out and "stopped" in out

@@ -1,0 +1,304 @@
+"""board_driver against board_emulator over a real pty (pyserial on the driver side).
+
+The emulator's trace is the truth (the arm's state at each sample, each host frame the
+board applied, in time.monotonic seconds shared by all processes); a probe node in this
+process publishes torque commands and reads what the driver publishes.
+"""
+import math
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from std_msgs.msg import Float64, String                     # noqa: E402
+from sensor_msgs.msg import JointState                       # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray              # noqa: E402
+
+from underact_core.node_support import reliable_qos          # noqa: E402
+from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER  # noqa: E402
+from underact_board_driver.harness import EmulatorProcess, read_drive_log, read_trace, wait_until  # noqa: E402
+from underact_board_driver.protocol import CMD_DRIVE          # noqa: E402
+from underact_bringup.processes import NodeSpec, ProcessGroup  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DRIVER_CONFIG = ROOT / "config" / "board_driver.yaml"
+COMMAND_TIMEOUT = 0.05
+PERIOD = 1e-3
+
+
+class Probe:
+    """Publishes torque_command; records joint_states, board/status and diagnostics."""
+
+    def __init__(self):
+        self.node = rclpy.create_node("board_test_probe")
+        self.pub = self.node.create_publisher(Float64, "torque_command", reliable_qos())
+        self.lock = threading.Lock()
+        self.states = []        # (monotonic receive time, position, velocity, effort)
+        self.status = []
+        self.diagnostics = None
+        self.node.create_subscription(JointState, "joint_states", self.on_state, reliable_qos())
+        self.node.create_subscription(String, "board/status", self.on_status, reliable_qos(depth=10, latched=True))
+        self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, reliable_qos(depth=10))
+        self.executor = rclpy.executors.SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.spin, daemon=True)
+        self.running = True
+        self.thread.start()
+        self.publishing = None
+        self.last_publish = None
+
+    def spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def on_state(self, msg):
+        with self.lock:
+            self.states.append((time.monotonic(), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort),
+                                tuple(msg.name)))
+
+    def on_status(self, msg):
+        with self.lock:
+            self.status.append((time.monotonic(), msg.data))
+
+    def on_diag(self, msg):
+        with self.lock:
+            self.diagnostics = {kv.key: kv.value for kv in msg.status[0].values}
+
+    def publish(self, torque):
+        self.pub.publish(Float64(data=float(torque)))
+        self.last_publish = time.monotonic()
+
+    def stream(self, torque_of_t, duration, rate=200.0):
+        """Publish torque_of_t(elapsed) at `rate` for `duration` seconds (blocking)."""
+        t0 = time.monotonic()
+        k = 0
+        while True:
+            now = time.monotonic()
+            if now - t0 >= duration:
+                return
+            self.publish(torque_of_t(now - t0))
+            k += 1
+            time.sleep(max(0.0, t0 + k / rate - time.monotonic()))
+
+    def latest(self):
+        with self.lock:
+            return self.states[-1] if self.states else None
+
+    def states_since(self, t):
+        with self.lock:
+            return [s for s in self.states if s[0] >= t]
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=2)
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope="module")
+def ros():
+    rclpy.init()
+    yield
+    rclpy.shutdown()
+
+
+@pytest.fixture
+def probe(ros):
+    p = Probe()
+    yield p
+    p.close()
+
+
+class Rig:
+    """Emulator + driver processes in a temporary directory."""
+
+    def __init__(self, tmp_path, emulator_args=(), driver_params=None):
+        self.dir = tmp_path
+        self.link = str(tmp_path / "board")
+        self.trace_path = str(tmp_path / "emulator.csv")
+        self.drive_log = str(tmp_path / "driver.csv")
+        self.emulator = EmulatorProcess(self.link, self.trace_path, *emulator_args)
+        self.group = ProcessGroup(output=open(tmp_path / "processes.log", "w"))
+        params = {"port": self.link, "trace_file": self.drive_log, "log_period": 1.0}
+        params.update(driver_params or {})
+        self.driver_spec = NodeSpec("underact_board_driver", "board_driver", params_files=[DRIVER_CONFIG],
+                                    params=params)
+        self.driver = self.group.start(self.driver_spec)
+
+    def trace(self):
+        return read_trace(self.trace_path)
+
+    def log(self):
+        return "\n".join(self.group.lines.get("board_driver", [])) + "\n" + "\n".join(self.emulator.lines)
+
+    def stop(self):
+        self.group.stop()
+        self.emulator.stop()
+
+
+@pytest.fixture
+def rig_factory(tmp_path):
+    rigs = []
+
+    def make(**kwargs):
+        r = Rig(tmp_path, **kwargs)
+        rigs.append(r)
+        return r
+    yield make
+    for r in rigs:
+        r.stop()
+
+
+def wait_for_states(probe, rig, timeout=15.0):
+    assert wait_until(lambda: len(probe.states) > 50, timeout), "no joint_states from the driver\n" + rig.log()
+
+
+def settle(probe, quiet=0.3, timeout=3.0):
+    """Stop commanding (the driver's watchdog then brakes) and wait until both joints are still."""
+    def still():
+        latest = probe.latest()
+        return latest is not None and max(abs(v) for v in latest[2]) < 0.05
+    assert wait_until(still, timeout)
+    time.sleep(quiet)
+
+
+def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
+    rig = rig_factory()
+    wait_for_states(probe, rig)
+    assert probe.latest()[4] == ("shoulder", "elbow")
+    checks = []
+    for torque, seconds in ((10.0, 2.6), (-10.0, 5.0)):
+        t_start = time.monotonic()
+        probe.stream(lambda t: torque, seconds)
+        settle(probe)
+        moving = probe.states_since(t_start)
+        steps = [abs(b[1][0] - a[1][0]) for a, b in zip(moving, moving[1:])]
+        # continuity: at most ~45 rad/s x a few ms between messages, never a 16-bit jump (~15 turns)
+        assert max(steps) < 0.5, max(steps)
+        t_rest = time.monotonic()
+        truth = rig.trace().state_at(t_rest)
+        measured = probe.latest()
+        checks.append((truth.x[0], measured[1][0]))
+        assert abs(measured[1][0] - truth.x[0]) <= 2 * SHOULDER_ENCODER.radians_per_count
+        assert abs(measured[1][1] - truth.x[2]) <= 2 * ELBOW_ENCODER.radians_per_count
+    turns_up, turns_down = checks[0][0] / (2 * math.pi), checks[1][0] / (2 * math.pi)
+    # the 16-bit shoulder counter (15.3 turns at 4288 counts/rev) wrapped going up and coming back down
+    assert turns_up > 16.0 and turns_down < -3.0, (turns_up, turns_down)
+    raw = [s.counts[0] for s in rig.trace().samples]
+    wraps = sum(1 for a, b in zip(raw, raw[1:]) if abs(b - a) > 32768)
+    assert wraps >= 2
+
+
+def test_command_watchdog_sets_duty_zero_within_timeout_plus_one_frame(probe, rig_factory):
+    rig = rig_factory()
+    wait_for_states(probe, rig)
+    probe.stream(lambda t: 0.05, 0.4)
+    time.sleep(0.3)
+    trace = rig.trace()
+    commands = [r for r in read_drive_log(rig.drive_log) if r[1] is not None]
+    last_command = commands[-1][1]          # when the driver received the last torque_command
+    drives = [a for a in trace.applied if a.command == CMD_DRIVE]
+    before = [a for a in drives if a.t <= last_command + COMMAND_TIMEOUT - PERIOD]
+    assert before[-1].duty != 0              # it was driving until shortly before the timeout
+    zero = next(a for a in drives if a.t > last_command and a.duty == 0)
+    late = zero.t - last_command
+    assert COMMAND_TIMEOUT - PERIOD <= late <= COMMAND_TIMEOUT + PERIOD, late
+    after = [s for s in trace.samples if s.t > zero.t + PERIOD]
+    assert after and all(s.duty == 0 for s in after)
+    assert trace.watchdog == []              # keep-alive frames: the board's own watchdog stays quiet
+
+
+def test_board_watchdog_stops_the_motor_when_the_driver_dies(probe, rig_factory):
+    rig = rig_factory()
+    wait_for_states(probe, rig)
+    t_end = time.monotonic() + 0.5
+    while time.monotonic() < t_end:
+        probe.publish(0.05)
+        time.sleep(0.005)
+    rig.driver.send_signal(signal.SIGKILL)      # no chance to clean up
+    rig.driver.wait(timeout=5)
+    time.sleep(0.3)
+    trace = rig.trace()
+    last = [a for a in trace.applied if a.command == CMD_DRIVE][-1]
+    assert last.duty != 0 and last.flags & 1
+    assert trace.watchdog, "the board watchdog never tripped"
+    assert 0.1 - 2e-6 <= trace.watchdog[0] - last.t <= 0.1 + PERIOD   # trace times have 1 us resolution
+    after = [s for s in trace.samples if s.t > trace.watchdog[0]]
+    assert after and all(s.duty == 0 and s.flags & 2 for s in after)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_to_the_driver_leaves_the_board_at_duty_zero(probe, rig_factory, sig):
+    rig = rig_factory()
+    wait_for_states(probe, rig)
+    stop = threading.Event()
+
+    def keep_commanding():
+        while not stop.is_set():
+            probe.publish(0.2)
+            time.sleep(0.002)
+
+    commander = threading.Thread(target=keep_commanding)
+    commander.start()
+    try:
+        time.sleep(0.5)
+        assert rig.trace().samples[-1].duty != 0
+        rig.driver.send_signal(sig)
+        code = rig.driver.wait(timeout=10)
+    finally:
+        stop.set()
+        commander.join()
+    assert code == 0, rig.log()
+    time.sleep(0.2)
+    trace = rig.trace()
+    drives = [a for a in trace.applied if a.command == CMD_DRIVE]
+    assert drives[-1].duty == 0 and not drives[-1].flags & 1          # last word: duty 0, bridge off
+    assert trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1
+    assert rig.emulator.stop() == 0
+    assert "bridge disabled, duty 0" in rig.emulator.summary()
+    assert "Traceback" not in rig.log()
+
+
+def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_factory):
+    rig = rig_factory(emulator_args=("--disconnect-after", "3.0", "--reconnect-after", "1.5"))
+    wait_for_states(probe, rig)
+    stop = threading.Event()
+
+    def keep_commanding():
+        while not stop.is_set():
+            probe.publish(0.01)
+            time.sleep(0.005)
+
+    commander = threading.Thread(target=keep_commanding)
+    commander.start()
+    try:
+        assert wait_until(lambda: rig.trace().disconnects, 10.0)
+        t_cut = rig.trace().disconnects[0]
+        assert wait_until(lambda: rig.trace().reconnects, 5.0)
+        t_back = rig.trace().reconnects[0]
+        assert wait_until(lambda: probe.states_since(t_back + 0.2), 5.0), "no joint_states after reconnect\n" + \
+            rig.log()
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        commander.join()
+    assert rig.driver.poll() is None, "the driver died\n" + rig.log()
+    trace = rig.trace()
+    outage = [s for s in trace.samples if t_cut + 0.1 + PERIOD < s.t < t_back]
+    assert outage and all(s.duty == 0 for s in outage)             # the board watchdog stopped the motor
+    assert trace.watchdog and t_cut < trace.watchdog[0] <= t_cut + 0.1 + PERIOD
+    statuses = [text for t, text in probe.status]
+    assert any(s.startswith("disconnected") for s in statuses), statuses
+    assert statuses[-1] == "running", statuses
+    assert not [s for s in probe.states_since(t_cut + 0.05) if s[0] < t_back]   # nothing while unplugged
+    # the count continued across the gap: the driver still agrees with the arm
+    truth = trace.state_at(probe.latest()[0] - 0.002)
+    assert abs(probe.latest()[1][0] - truth.x[0]) < 0.05
+    assert wait_until(lambda: probe.diagnostics and probe.diagnostics.get("resumes") == "1", 3.0), probe.diagnostics
+    assert int(probe.diagnostics["gaps"]) >= 1 and probe.diagnostics["rezeroes"] == "0"
+    resumed = [a for a in trace.applied if a.command == CMD_DRIVE and a.t > t_back]
+    assert resumed and any(a.duty != 0 for a in resumed)       # commands flow again
