@@ -73,7 +73,9 @@ def run_graph(specs, output=None, timeout=None) -> tuple:
     code = 0
     try:
         for spec in specs:
-            group.start(spec)
+            proc = group.start(spec)
+            if output is not None:
+                print(f"[bringup] started {spec.label} (pid {proc.pid})", file=output, flush=True)
         ended = group.wait_required(timeout)
         if ended is None:
             print("bringup: run did not end in time; stopping the graph", file=sys.stderr)
@@ -103,7 +105,7 @@ def main(argv=None):
             for spec in specs:
                 print(spec.ros2_run_line())
             return 0
-        code, _ = run_graph(specs)
+        code, _ = run_graph(specs, output=sys.stdout)
         return code
     except (ParameterError, LaunchError) as exc:
         print(f"bringup: {exc}", file=sys.stderr)

@@ -10,6 +10,7 @@ import os
 import subprocess
 from dataclasses import asdict, dataclass, field
 
+from underact_core.closed_loop import Rates
 from underact_core.control_laws import THESIS_GAINS
 from underact_core.model import ParameterError
 
@@ -84,6 +85,7 @@ class RunConfig:
             raise ParameterError(f"outer loop must be 'pd' or 'pid', got {self.outer_loop!r}")
         if self.clock_mode not in ("lockstep", "realtime"):
             raise ParameterError(f"clock mode must be 'lockstep' or 'realtime', got {self.clock_mode!r}")
+        Rates(self.control_rate, self.physics_rate)   # raises ParameterError naming the rate
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
                 raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")

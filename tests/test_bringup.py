@@ -1,0 +1,85 @@
+"""The bringup starts the graph as separate processes and stops all of them."""
+import os
+import re
+import signal
+import subprocess
+import time
+
+import pytest
+
+from underact_bringup.processes import executable_path, graph_environment
+
+
+def alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie still answers kill(0); look at its state
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().split(")")[-1].split()[0] != "Z"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_to_bringup_stops_every_node(sig):
+    proc = subprocess.Popen([executable_path("underact_bringup", "bringup"), "--duration", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=graph_environment())
+    lines, pids = [], {}
+    deadline = time.monotonic() + 30
+    try:
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            lines.append(line)
+            m = re.match(r"\[bringup\] started (\S+) \(pid (\d+)\)", line)
+            if m:
+                pids[m.group(1)] = int(m.group(2))
+            if "graph matched" in line:
+                break
+        assert set(pids) == {"plant_simulator", "controller1", "controller2", "supervisor", "reference"}, lines
+        time.sleep(1.0)  # the run is going
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    lines += out.splitlines()
+    assert proc.returncode == 130
+    assert not [label for label, pid in pids.items() if alive(pid)]
+    # logs arrive prefixed with the node's name
+    assert any(line.startswith("[controller1] ") for line in lines)
+    assert any(line.startswith("[plant_simulator] ") for line in lines)
+
+
+def test_bringup_sets_loopback_discovery_unless_chosen():
+    env = dict(os.environ)
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+    assert graph_environment(env)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    assert graph_environment(env)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+
+
+def test_print_commands_gives_ros2_run_lines():
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--print-commands", "--case", "x1"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 0
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("ros2 run underact_sim plant_simulator --ros-args -r __node:=plant_simulator")
+    assert "initial_state:=[2.0, 0.0, 0.0, 0.0]" in lines[0]
+    assert [line.split()[2:4] for line in lines] == [["underact_sim", "plant_simulator"],
+                                                     ["underact_control", "collocated_controller"],
+                                                     ["underact_control", "noncollocated_controller"],
+                                                     ["underact_control", "supervisor"],
+                                                     ["underact_control", "reference"]]
+
+
+def test_bad_arguments_are_one_line_errors():
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--physics-rate", "150",
+                             "--control-rate", "100", "--print-commands"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip() == "bringup: physics_rate 150 Hz is not an integer multiple of control_rate 100 Hz"
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--plant-arm", "nope.yaml"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip().startswith("bringup: parameter file 'nope.yaml' not found")
+    assert len(result.stderr.strip().splitlines()) == 1
