@@ -64,3 +64,18 @@ def test_lockstep_graph_with_pid_hysteresis_and_model_error_matches_in_process_l
     plain = simulate(SIMULATION_ARM, THESIS_CASES["x2"], (0, 0, 0, 0), 5.0)
     assert max(abs(a - b) for a, b in zip(plain.x[-1], expected.x[-1])) > 1e-3
     assert all(math.isfinite(v) for v in states[-1][1])
+
+
+def test_lockstep_graph_at_the_thesis_hardware_rate_2048_hz():
+    """Control at 1/2048 s (chapter V's sample time), physics at 4096 Hz: stamps that are not
+    whole nanoseconds still pair, and the graph still equals the in-process loop."""
+    run = RunConfig(scenario="x3", initial_state=THESIS_CASES["x3"], duration=1.0, control_rate=2048.0,
+                    physics_rate=4096.0, extra_subscribers=1)
+    codes, collector, group = run_specs(sim_graph(run), TOPICS)
+    assert codes["plant_simulator"] == 0
+    expected = simulate(SIMULATION_ARM, THESIS_CASES["x3"], (0, 0, 0, 0), 1.0, Rates(2048.0, 4096.0))
+    states = collector.states()
+    assert len(states) == len(expected.x) == 2049
+    assert states[1][0] == 488281  # round(1e9 / 2048) ns
+    worst = max(abs(a - b) for (_, x, _), xe in zip(states, expected.x) for a, b in zip(x, xe))
+    assert worst <= 1e-9
