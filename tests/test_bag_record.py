@@ -102,6 +102,31 @@ def test_sigterm_closes_the_file_and_a_topic_list_records_only_those(tmp_path):
         "/joint_states": published["joint_states"], "/torque_command": published["torque_command"]}
 
 
+def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
+    """Frozen for 0.8 s (SIGSTOP) mid-run, the recorder has a backlog in its queues; stopped
+    right after the last message it still takes every one before closing the file."""
+    bag = tmp_path / "behind.mcap"
+    rec = start_recorder(tmp_path, output=str(bag))  # with drain_timeout 0.3 some 300 a topic are lost
+    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
+                            "--duration", "2.5"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
+            time.sleep(0.05)
+        time.sleep(1.5)                      # about the end of the publishing
+        rec.send_signal(signal.SIGSTOP)
+        time.sleep(0.8)
+        rec.send_signal(signal.SIGCONT)
+        rec.send_signal(signal.SIGINT)       # stop at once: the backlog is still queued
+        published = json.loads(pub.communicate(timeout=60)[0].strip().splitlines()[-1])
+    finally:
+        rec.send_signal(signal.SIGCONT)
+        code = rec.wait(timeout=20)
+    assert code == 0, (tmp_path / "recorder.err").read_text()
+    info = bag_info(str(bag))
+    assert {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"} == published
+
+
 def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_bound(tmp_path):
     bag = tmp_path / "killed.mcap"
     bound = 0.5

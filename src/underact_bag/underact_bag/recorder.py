@@ -12,10 +12,13 @@ Parameters (all optional):
   chunk_interval  float  s, a chunk is closed when its oldest message is this old (0.5)
   chunk_size      int    bytes, a chunk is closed at this size (1 MiB)
   min_free_mb     float  stop cleanly when less is free on the bag's disk (16)
-  queue_depth     int    subscription history depth (1000)
+  queue_depth     int    subscription history depth (10000: 10 s of a 1 kHz topic the
+                         recorder may fall behind without losing a message)
   discovery_period float s between looks for new topics (0.2)
   duration        float  s, stop by itself after this long; 0 = until Ctrl-C / SIGTERM
-  drain_time      float  s spent taking queued messages after a stop request (0.3)
+  drain_time      float  after a stop request, keep taking queued messages until none came
+                         for this long (0.3 s) ...
+  drain_timeout   float  ... or this long has passed (4 s; the bringup escalates at 5 s)
 """
 from __future__ import annotations
 
@@ -114,10 +117,12 @@ def make_recorder_class():
             self.chunk_interval = _declare_positive(self, "chunk_interval", 0.5)
             chunk_size = int(_declare_positive(self, "chunk_size", 1024 * 1024))
             min_free_mb = _declare_positive(self, "min_free_mb", 16.0, allow_zero=True)
-            self.depth = int(_declare_positive(self, "queue_depth", 1000))
+            self.depth = int(_declare_positive(self, "queue_depth", 10000))
             discovery_period = _declare_positive(self, "discovery_period", 0.2)
             self.duration = _declare_positive(self, "duration", 0.0, allow_zero=True)
             self.drain_time = _declare_positive(self, "drain_time", 0.3, allow_zero=True)
+            self.drain_timeout = _declare_positive(self, "drain_timeout", 4.0, allow_zero=True)
+            self.last_message = time.monotonic()
             if self.chunk_interval > 1.0:
                 raise ParameterError(f"parameter chunk_interval must be at most 1 s, got {self.chunk_interval:g}")
             try:
@@ -243,6 +248,7 @@ def make_recorder_class():
             try:
                 if not self.bag.has_topic(topic):
                     self._register(topic)
+                self.last_message = time.monotonic()
                 received = info.get("received_timestamp") or time.time_ns()
                 self.bag.write(topic, data, received, info.get("source_timestamp") or None,
                                info.get("publication_sequence_number") or 0)
@@ -298,9 +304,13 @@ def main(args=None) -> int:
         try:
             while not stop and not node.done:
                 executor.spin_once(timeout_sec=0.1)
-            # take what is already queued before closing the file
-            deadline = time.monotonic() + (node.drain_time if not node.error else 0.0)
-            while time.monotonic() < deadline:
+            # take what is already queued before closing the file: until the queues are quiet
+            # for drain_time (a recorder that fell behind catches up), at most drain_timeout
+            stopped = time.monotonic()
+            while not node.error:
+                now = time.monotonic()
+                if now - max(stopped, node.last_message) >= node.drain_time or now - stopped >= node.drain_timeout:
+                    break
                 executor.spin_once(timeout_sec=0.02)
         except ExternalShutdownException:
             pass

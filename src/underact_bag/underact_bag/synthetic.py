@@ -101,7 +101,9 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
                 m = joint_state(s, (pos[0], vel[0], pos[1], vel[1]), eff[0])
                 pubs[t].publish(m)
                 counts[t] += 1
-    time.sleep(0.5)  # let reliable delivery finish before the publishers go away
+    from rclpy.duration import Duration
+    for p in pubs.values():  # reliable delivery finishes before the publishers go away
+        p.wait_for_all_acked(Duration(seconds=5.0))
     node.destroy_node()
     rclpy.shutdown()
     return counts
