@@ -92,3 +92,13 @@ def test_a_bag_without_states_or_with_bad_options_is_a_clear_error(tmp_path, ste
         analyze(str(path))
     with pytest.raises(ValueError, match="band"):
         analyze(step_bag, band=0)
+
+
+def test_the_command_prints_the_figures_and_shows_progress(step_bag, tmp_path, capsys):
+    from underact_bag.analysis import main
+    assert main([step_bag, "--no-figures", "--progress", "--out-dir", str(tmp_path), "--band", "0.2"]) == 0
+    out, err = capsys.readouterr()
+    assert "settling band +-0.2 rad" in out and "switches 2" in out
+    assert "reading step.mcap:" in err and "(100 %)" in err
+    assert main([str(tmp_path / "missing.mcap")]) == 1
+    assert capsys.readouterr().err.strip().startswith("error: cannot read bag")
