@@ -19,7 +19,8 @@ def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
     assert case["case"] == "x1" and case["outer_loop"] == "pd"
     assert os.path.isfile(case["bag"]) and case["bag"].startswith(str(tmp_path))
     fig = json.load(open(case["figures"]["paths"]["json"]))
-    assert fig["duration_s"] == 2.0 and fig["desired_state"] == [0.0, 0.0, 0.0, 0.0]
+    assert fig["duration_s"] == 2.0, fig
+    assert fig["desired_state"] == [0.0, 0.0, 0.0, 0.0], fig["desired_source"]
     assert fig["run_metadata"]["run"]["outer_loop"] == "pd"
     assert fig["run_metadata"]["run"]["initial_state"] == [2.0, 0.0, 0.0, 0.0]
     for key in ("angles", "velocities", "torque", "active"):
