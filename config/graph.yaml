@@ -15,7 +15,7 @@ controller1:
     kp: 49.0                    # thesis gains: critically damped, wn = 7 rad/s
     kv: 14.0
     ki: 0.0                     # > 0 turns the outer loop into PID
-    integral_limit: 0.5         # rad s, anti-windup clamp of the integral
+    integral_limit: 0.05        # rad s, anti-windup clamp of the integral (docs/design.md)
     control_rate: 100.0
     desired_state: [0.0, 0.0, 0.0, 0.0]
 controller2:
@@ -23,7 +23,7 @@ controller2:
     kp: 225.0                   # wn = 15 rad/s
     kv: 30.0
     ki: 0.0
-    integral_limit: 0.5
+    integral_limit: 0.05
     control_rate: 100.0
     desired_state: [0.0, 0.0, 0.0, 0.0]
 supervisor:

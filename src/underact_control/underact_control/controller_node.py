@@ -18,7 +18,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains, PartlyStableController
+from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains,
+                                        PartlyStableController)
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC, MessageError
 from underact_core.model import ParameterError
 from underact_core.node_support import declare_arm, declare_float, reliable_qos, spin_node, state_of
@@ -33,7 +34,7 @@ class ControllerNode(Node):
         kp, kv = THESIS_GAINS[which]
         gains = OuterLoopGains(kp=declare_float(self, "kp", kp), kv=declare_float(self, "kv", kv),
                                ki=declare_float(self, "ki", 0.0),
-                               integral_limit=declare_float(self, "integral_limit", 0.5))
+                               integral_limit=declare_float(self, "integral_limit", DEFAULT_INTEGRAL_LIMIT))
         rate = declare_float(self, "control_rate", 100.0)
         if rate <= 0:
             raise ParameterError(f"parameter control_rate must be positive, got {rate!r}")

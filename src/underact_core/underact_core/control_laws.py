@@ -19,6 +19,12 @@ NONCOLLOCATED = 2   # controller 2: linearizes the passive elbow q2
 # Critically damped gains of the thesis: wn = 7 rad/s (joint 1) and 15 rad/s (joint 2).
 THESIS_GAINS = {COLLOCATED: (49.0, 14.0), NONCOLLOCATED: (225.0, 30.0)}
 
+# Anti-windup clamp of the PID integral (rad s).  A tight clamp turns the integral into a
+# small bounded bias that breaks the switched loop's slow limit cycle: with ki = kp it takes
+# the thesis cases to 0.003-0.005 rad after 30 s against 0.025-0.028 rad with PD, while a
+# loose clamp (0.5) lets x2 and x3 wind up and never settle (bench/study_outer_loop.py).
+DEFAULT_INTEGRAL_LIMIT = 0.05
+
 
 def collocated_pfl_torque(p: ArmParameters, x, v1: float) -> float:
     """Shoulder torque that makes ddq1 = v1 (eq. 3.23)."""
@@ -55,7 +61,7 @@ class OuterLoopGains:
     kp: float
     kv: float
     ki: float = 0.0                # 0 gives the PD outer loop of the thesis
-    integral_limit: float = 0.5    # |integral of e dt| is clamped here (rad s): anti-windup
+    integral_limit: float = DEFAULT_INTEGRAL_LIMIT  # |integral of e dt| clamp (rad s): anti-windup
 
     def __post_init__(self):
         for name in ("kp", "kv", "ki", "integral_limit"):
