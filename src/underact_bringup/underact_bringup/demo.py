@@ -31,13 +31,16 @@ def main(argv=None):
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--band", type=float, default=DEFAULT_BAND, help="settling band, rad (default 0.05)")
     parser.add_argument("--bag", default="", help="where to record (default bags/<date>_<time>_demo_<case>.mcap)")
+    parser.add_argument("--outer-loop", choices=("pd", "pid"), default="pd",
+                        help="pd: the thesis (default); pid: ki = kp with the anti-windup clamp")
+    parser.add_argument("--hysteresis-ratio", type=float, default=0.0, help="0: the thesis rule (default)")
     parser.add_argument("--quiet", action="store_true", help="do not stream the nodes' logs")
     args = parser.parse_args(argv)
     try:
         bag = os.path.abspath(args.bag) if args.bag else default_bag_path(args.case)
         os.makedirs(os.path.dirname(bag), exist_ok=True)
         run = RunConfig(scenario=args.case, initial_state=THESIS_CASES[args.case], duration=args.duration,
-                        record=bag)
+                        record=bag, outer_loop=args.outer_loop, hysteresis_ratio=args.hysteresis_ratio)
         print(f"demo: thesis case {args.case}(0) = {list(run.initial_state)} -> origin, {args.duration:g} s, "
               f"lockstep, {run.control_rate:g} Hz control / {run.physics_rate:g} Hz physics; recording {bag}",
               flush=True)
@@ -51,7 +54,8 @@ def main(argv=None):
         print(f"demo: {exc}", file=sys.stderr)
         return 2
     print()
-    print(f"thesis case {args.case}(0), PD outer loop, thesis switching rule")
+    rule = "thesis switching rule" if not args.hysteresis_ratio else f"hysteresis ratio {args.hysteresis_ratio:g}"
+    print(f"thesis case {args.case}(0), {args.outer_loop.upper()} outer loop, {rule}")
     print(format_figures(report))
     print()
     print(f"bag:       {bag}")
