@@ -236,3 +236,24 @@ def test_protocol_md_capacity_table_matches_the_code():
                 continue
             assert cell.strip() == f"{budget.board_utilisation:.1%} / {budget.host_utilisation:.1%}".replace(
                 "%", " %")
+
+
+def test_frame_ends_are_reported_where_the_last_byte_was():
+    rng = random.Random(8)
+    frames = _board_frames(40, rng)
+    stream = b"\x00\x01" + b"".join(frames[:3]) + b"\xa5\x07" + b"".join(frames[3:])
+    parser = p.board_parser()
+    ends = []
+    offset = 0
+    for k in (5, 17, 1, 300):
+        chunk = stream[offset:offset + k]
+        ends += [offset + e for _, e in parser.feed_with_ends(chunk)]
+        offset += k
+    expected = []
+    pos = 2
+    for i, f in enumerate(frames):
+        if i == 3:
+            pos += 2
+        pos += len(f)
+        expected.append(pos - 1)
+    assert ends == expected

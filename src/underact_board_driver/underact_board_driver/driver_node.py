@@ -29,7 +29,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC
 from underact_core.model import ParameterError
 from underact_core.node_support import (declare, declare_float, declare_motor, declare_vector, joint_state,
-                                        reliable_qos, spin_node)
+                                        reliable_qos)
 
 from .drive import CommandError
 from .encoders import EncoderGeometry
@@ -98,6 +98,8 @@ class BoardDriverNode(Node):
         self.reconnect_interval = declare_positive(self, "reconnect_interval", 0.5)
         self.log_period = declare_positive(self, "log_period", 10.0)
         diagnostics_period = declare_positive(self, "diagnostics_period", 1.0)
+        # CSV, one line per DRIVE frame: host seq, time the torque command came (empty for a
+        # keep-alive), send time, board seq of the latest sample then (time.monotonic seconds)
         trace_path = declare(self, "trace_file", "")
         if not isinstance(trace_path, str):
             raise ParameterError(f"parameter trace_file must be a path or empty, got {trace_path!r}")
@@ -157,8 +159,10 @@ class BoardDriverNode(Node):
             else:
                 log.info(e.text)
 
-    def _trace_drive(self, seq, command_time, sent_time):
-        self.trace.write(f"{seq},{'' if command_time is None else f'{command_time:.6f}'},{sent_time:.6f}\n")
+    def _trace_drive(self, seq, command_time, sent_time, board_seq):
+        command = "" if command_time is None else f"{command_time:.6f}"
+        sample = "" if board_seq is None else str(board_seq)
+        self.trace.write(f"{seq},{command},{sent_time:.6f},{sample}\n")
         if sent_time - self.trace_flushed > 0.02:
             self.trace.flush()
             self.trace_flushed = sent_time
@@ -313,5 +317,47 @@ class BoardDriverNode(Node):
             self.trace.close()
 
 
+def make_executor():
+    """rclpy's EventsExecutor where it exists (its per-callback cost is a fraction of the
+    SingleThreadedExecutor's, which matters at 1-2 kHz of commands), else the classic one."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+
+
+def spin(args=None) -> int:
+    """node_support.spin_node's contract (one-line ParameterError and exit 2; close() on
+    every way out) with the executor above."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = BoardDriverNode()
+        except ParameterError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.done:
+            executor.spin_once(timeout_sec=0.1)
+        code = node.exit_code
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
 def main(args=None):
-    raise SystemExit(spin_node(BoardDriverNode, args))
+    raise SystemExit(spin(args))

@@ -48,6 +48,9 @@ class UsageError(ValueError):
     pass
 
 
+STALL = 0.002     # s between two looks at the port beyond which this process was starved
+
+
 # ----------------------------------------------------------------------------- the arm
 
 class ArmPlant:
@@ -252,7 +255,7 @@ class BoardEmulator:
         self.out = out
         self.stop_requested = False
         self.connected = False
-        self.rx = deque()          # (delivery time, byte) host -> board, on the wire
+        self.rx = deque()          # (time its last byte arrives, HostFrame) host -> board, on the wire
         self.tx = deque()          # (arrival time, frame bytes) board -> host, on the wire
         self.rx_free = 0.0
         self.tx_free = 0.0
@@ -261,6 +264,7 @@ class BoardEmulator:
         self.stream_k = 0
         self.frames_sent = 0
         self.tx_overflow = 0
+        self.stalls = 0            # times host bytes were found after a CPU stall of this process
 
     # ---------------------------------------------------------------- helpers
     def say(self, text: str):
@@ -281,22 +285,25 @@ class BoardEmulator:
 
     # ---------------------------------------------------------------- events
     def on_host_bytes(self, data: bytes, now: float):
+        """Bytes the host wrote: they cross the wire one byte time apart, after any latency;
+        each frame takes effect when its last byte has arrived."""
         data = self.faults_to_board.apply(data)
-        for b in data:
-            t = max(now + self.latency, self.rx_free) + self.byte_time
-            self.rx_free = t
-            self.rx.append((t, b))
+        if not data:
+            return
+        start = max(now + self.latency, self.rx_free)
+        self.rx_free = start + len(data) * self.byte_time
+        for frame, end in self.firmware.parser.feed_with_ends(data):
+            self.rx.append((start + (end + 1) * self.byte_time, frame))
 
-    def deliver(self, t: float, byte: int):
+    def deliver(self, t: float, frame):
         fw = self.firmware
-        for frame in fw.parser.feed(bytes((byte,))):
-            self.plant.advance(t)
-            if fw.apply(frame, t, self.counts()):
-                self.trace.write(f"C,{t:.6f},{frame.seq},{frame.command},{frame.flags},{frame.arg0},{frame.arg1}")
-                if frame.command == CMD_CONFIGURE and fw.stream_rate != self.stream_rate:
-                    self.stream_rate = fw.stream_rate
-                    self.stream_start, self.stream_k = t, 0
-                self.apply_outputs()
+        self.plant.advance(t)
+        if fw.apply(frame, t, self.counts()):
+            self.trace.write(f"C,{t:.6f},{frame.seq},{frame.command},{frame.flags},{frame.arg0},{frame.arg1}")
+            if frame.command == CMD_CONFIGURE and fw.stream_rate != self.stream_rate:
+                self.stream_rate = fw.stream_rate
+                self.stream_start, self.stream_k = t, 0
+            self.apply_outputs()
 
     def sample(self, t: float):
         self.plant.advance(t)
@@ -352,6 +359,7 @@ class BoardEmulator:
         fault_at = t0 + self.fault_after if self.fault_after is not None else None
         end_at = t0 + duration if duration is not None else None
         fw = self.firmware
+        last_look = t0
         try:
             while not self.stop_requested:
                 now = self.clock()
@@ -366,6 +374,7 @@ class BoardEmulator:
                 pending = [c for c in candidates if c is not None]
                 wait = min(0.05, max(0.0, min(pending) - now)) if pending else 0.05
                 if self.connected:
+                    look_start = self.clock()
                     try:
                         ready, _, _ = select.select([self.endpoint.fd], [], [], wait)
                     except InterruptedError:
@@ -378,8 +387,18 @@ class BoardEmulator:
                         except OSError:
                             data = b""   # EIO: no process has the slave open right now
                             time.sleep(min(wait, 0.001))
+                        now = self.clock()
                         if data:
-                            self.on_host_bytes(data, self.clock())
+                            # A UART takes bytes as they come.  Bytes found at once when this
+                            # process came back to the port after more than STALL away from it
+                            # (it was starved of CPU) may have waited there: date them STALL / 2
+                            # after it stopped looking, not now.
+                            arrival = now
+                            if now - look_start < 1e-4 and look_start - last_look > STALL:
+                                arrival = last_look + STALL / 2
+                                self.stalls += 1
+                            self.on_host_bytes(data, arrival)
+                    last_look = self.clock()
                 elif wait > 0:
                     time.sleep(wait)
                 now = self.clock()
@@ -415,8 +434,8 @@ class BoardEmulator:
                             self.trace.write(f"W,{t:.6f}")
                             self.apply_outputs()
                     elif kind == 2:
-                        _, b = self.rx.popleft()
-                        self.deliver(t, b)
+                        _, frame = self.rx.popleft()
+                        self.deliver(t, frame)
                     elif kind == 3:
                         _, data = self.tx.popleft()
                         self.write_out(data)
@@ -444,7 +463,7 @@ class BoardEmulator:
             self.say(f"stopped: bridge {'enabled' if fw.bridge_enabled else 'disabled'}, duty {duties[0]}, "
                      f"{self.frames_sent} frames sent, {fw.frames_accepted} host frames accepted, "
                      f"{fw.parser.crc_errors} with a bad CRC, {fw.frames_rejected} rejected, "
-                     f"{fw.watchdog_trips} watchdog trips")
+                     f"{fw.watchdog_trips} watchdog trips, {self.stalls} stalls")
 
 
 # ----------------------------------------------------------------------------- command line

@@ -82,18 +82,53 @@ def read_trace(path: str) -> TraceData:
 
 
 def read_drive_log(path: str) -> list:
-    """The driver's trace_file: (seq, command time or None, send time) per DRIVE frame."""
+    """The driver's trace_file: (host seq, command time or None, send time, board seq or None)
+    per DRIVE frame."""
     rows = []
     with open(path) as f:
         for line in f:
             parts = line.strip().split(",")
-            if len(parts) != 3:
+            if len(parts) != 4:
                 continue
             try:
-                rows.append((int(parts[0]), float(parts[1]) if parts[1] else None, float(parts[2])))
+                rows.append((int(parts[0]), float(parts[1]) if parts[1] else None, float(parts[2]),
+                             int(parts[3]) if parts[3] else None))
             except ValueError:
                 continue
     return rows
+
+
+def match_commands(drive_log: list, trace: "TraceData") -> list:
+    """(command time, board-applied time, latched time of the sample the command followed or None)
+    for every commanded DRIVE frame that the board applied.  Host and board sequence numbers
+    wrap at 256, so each is matched to the first applied frame / latest sample with that number
+    in a window around the send time."""
+    from .protocol import CMD_DRIVE
+    applied = [a for a in trace.applied if a.command == CMD_DRIVE]
+    samples = trace.samples
+    out = []
+    i = j = 0
+    for seq, command_time, sent, board_seq in drive_log:
+        if command_time is None:
+            continue
+        while i < len(applied) and applied[i].t < sent:
+            i += 1
+        k = i
+        while k < len(applied) and applied[k].t < sent + 0.2 and applied[k].seq != seq:
+            k += 1
+        if k >= len(applied) or applied[k].seq != seq:
+            continue
+        latched = None
+        if board_seq is not None:
+            while j < len(samples) and samples[j].t < command_time:
+                j += 1
+            m = j - 1
+            while m >= 0 and samples[m].t > command_time - 0.2 and samples[m].seq != board_seq:
+                m -= 1
+            if m >= 0 and samples[m].seq == board_seq:
+                latched = samples[m].t
+        out.append((command_time, applied[k].t, latched))
+    return out
 
 
 def emulator_executable() -> str:
@@ -137,6 +172,86 @@ class EmulatorProcess:
 
     def summary(self) -> str:
         return next((l for l in reversed(self.lines) if "stopped:" in l), "")
+
+
+PROTOTYPE_ARM_FILE = "config/arm_prototype.yaml"     # Table 5.1, relative to the workspace
+DRIVER_FILE = "config/board_driver.yaml"
+
+
+class ClosedLoop:
+    """Emulator + driver + both controllers + supervisor, as separate processes.
+
+    The controllers get the Table 5.1 arm (arm.* from config/arm_prototype.yaml), the thesis
+    gains (their defaults) and control_rate = the stream rate; every node gets desired_state.
+    Uses underact_bringup.processes for the ROS nodes (imported here, lazily, so the nodes
+    never depend on it).
+    """
+
+    def __init__(self, workspace: str, workdir: str, desired, stream_rate: float = 1000.0, baud: int = 115200,
+                 emulator_args=(), driver_params=None, supervisor_params=None, output=None):
+        from underact_bringup.processes import NodeSpec, ProcessGroup
+        self.desired = tuple(float(v) for v in desired)
+        self.link = os.path.join(workdir, "board")
+        self.trace_path = os.path.join(workdir, "emulator.csv")
+        self.drive_log = os.path.join(workdir, "driver.csv")
+        self.emulator = EmulatorProcess(self.link, self.trace_path, "--baud", baud, *emulator_args)
+        self.group = ProcessGroup(output=output if output is not None else open(os.path.join(workdir, "nodes.log"), "w"))
+        arm_file = os.path.join(workspace, PROTOTYPE_ARM_FILE)
+        params = {"port": self.link, "baud": int(baud), "stream_rate": float(stream_rate),
+                  "trace_file": self.drive_log, "log_period": 5.0}
+        params.update(driver_params or {})
+        specs = [NodeSpec("underact_board_driver", "board_driver", params_files=[os.path.join(workspace, DRIVER_FILE)],
+                          params=params)]
+        for exe in ("collocated_controller", "noncollocated_controller"):
+            specs.append(NodeSpec("underact_control", exe, params_files=[arm_file],
+                                  params={"desired_state": list(self.desired), "control_rate": float(stream_rate)}))
+        sup = {"desired_state": list(self.desired)}
+        sup.update(supervisor_params or {})
+        specs.append(NodeSpec("underact_control", "supervisor", params=sup))
+        self.specs = specs
+        for spec in specs:
+            self.group.start(spec)
+        self.t0 = None
+
+    def trace(self) -> TraceData:
+        return read_trace(self.trace_path)
+
+    def wait_closed(self, timeout: float = 30.0) -> float:
+        """Block until the board applies the first non-zero duty; returns that time (t0)."""
+        from .protocol import CMD_DRIVE
+
+        def first():
+            for a in self.trace().applied:
+                if a.command == CMD_DRIVE and a.duty != 0 and a.flags & 1:
+                    return a.t
+            return None
+        if not wait_until(lambda: first() is not None, timeout, 0.1):
+            raise RuntimeError("the loop never closed: no non-zero duty reached the board\n" + self.log())
+        self.t0 = first()
+        return self.t0
+
+    def run(self, seconds: float):
+        """Let the loop run until t0 + seconds (times of the shared monotonic clock)."""
+        while time.monotonic() < self.t0 + seconds + 0.05:
+            dead = [label for label, p in self.group.procs.items() if p.poll() is not None]
+            if dead or self.emulator.proc.poll() is not None:
+                raise RuntimeError(f"process ended during the run: {dead or ['board_emulator']}\n" + self.log())
+            time.sleep(0.1)
+
+    def final_error(self, seconds: float) -> tuple:
+        """(e1, e2): q_d - q of the true arm at t0 + seconds."""
+        s = self.trace().state_at(self.t0 + seconds)
+        return (self.desired[0] - s.x[0], self.desired[2] - s.x[2])
+
+    def log(self) -> str:
+        lines = []
+        for label, got in self.group.lines.items():
+            lines += [f"[{label}] {l}" for l in got[-30:]]
+        return "\n".join(lines + self.emulator.lines[-10:])
+
+    def stop(self):
+        self.group.stop()
+        self.emulator.stop()
 
 
 def wait_until(predicate, timeout: float, period: float = 0.02) -> bool:

@@ -5,6 +5,7 @@ the driver has one thing to catch before it reconnects.
 """
 from __future__ import annotations
 
+import os
 import select
 
 
@@ -39,10 +40,13 @@ class SerialPort:
         import serial
         s = self.serial
         try:
-            ready, _, _ = select.select([s.fileno()], [], [], max(0.0, timeout))
+            fd = s.fileno()
+            ready, _, _ = select.select([fd], [], [], max(0.0, timeout))
             if not ready:
                 return b""
-            data = s.read(max(1, s.in_waiting))
+            data = os.read(fd, 4096)     # what pyserial's read does, without its own select loop
+        except BlockingIOError:
+            return b""
         except (serial.SerialException, OSError, TypeError, ValueError) as exc:
             raise PortLost(f"{self.path}: {exc}") from None
         if not data:

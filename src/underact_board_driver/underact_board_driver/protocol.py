@@ -242,11 +242,18 @@ class FrameParser:
         self.buffer.clear()
 
     def feed(self, data) -> list:
+        """Frames completed by `data`, in order."""
+        return [f for f, _ in self.feed_with_ends(data)]
+
+    def feed_with_ends(self, data) -> list:
+        """(frame, index in `data` of the frame's last byte) for each frame completed by `data`."""
         buf = self.buffer
+        carried = len(buf)
         buf.extend(data)
         out = []
         sync = self.sync
         n = self.length
+        consumed = 0
         while True:
             start = buf.find(sync)
             if start < 0:
@@ -256,16 +263,19 @@ class FrameParser:
             if start:
                 self.garbage_bytes += start
                 del buf[:start]
+                consumed += start
             if len(buf) < n:
                 return out
             candidate = bytes(buf[:n])
             if crc16(candidate) == 0:
-                out.append(self.decode(candidate))
+                out.append((self.decode(candidate), consumed + n - 1 - carried))
                 self.frames += 1
                 del buf[:n]
+                consumed += n
             else:
                 self.crc_errors += 1
                 del buf[:1]
+                consumed += 1
 
 
 def board_parser() -> FrameParser:

@@ -156,7 +156,9 @@ class BoardSession:
         self.handshake_sent = None
         self.pending_zero = False
         self.pending_command_time = None
-        self.on_drive_sent = None        # optional callback(seq, command time or None, send time)
+        self.on_drive_sent = None        # optional callback(seq, command time or None, send time,
+        #                                  board seq of the latest sample when the command came)
+        self.pending_command_sample = None
         self.last_frame = None           # BoardFrame
         self.last_frame_time = None
         self.board_watchdog_seen = False
@@ -185,8 +187,9 @@ class BoardSession:
         self.stats.drive_frames_sent += 1
         seq = self._next_seq()
         if self.on_drive_sent is not None:
-            self.on_drive_sent(seq, self.pending_command_time, now)
+            self.on_drive_sent(seq, self.pending_command_time, now, self.pending_command_sample)
         self.pending_command_time = None
+        self.pending_command_sample = None
         return encode_drive(seq, duty, 0, enable)
 
     def _configure_frame(self, now: float) -> bytes:
@@ -314,6 +317,7 @@ class BoardSession:
         self.duty = self._held_duty()
         self.pending_send = True
         self.pending_command_time = now
+        self.pending_command_sample = self.last_frame.seq if self.last_frame is not None else None
         return self._send_if_due(now)
 
     def _send_if_due(self, now: float) -> bytes:
