@@ -245,7 +245,7 @@ def test_frame_ends_are_reported_where_the_last_byte_was():
     parser = p.board_parser()
     ends = []
     offset = 0
-    for k in (5, 17, 1, 300):
+    for k in (5, 17, 1, 300, 1000):
         chunk = stream[offset:offset + k]
         ends += [offset + e for _, e in parser.feed_with_ends(chunk)]
         offset += k
