@@ -197,7 +197,8 @@ def test_command_watchdog_sets_duty_zero_within_timeout_plus_one_frame(probe, ri
     rig = rig_factory()
     wait_for_states(probe, rig)
     probe.stream(lambda t: 0.05, 0.4)
-    time.sleep(0.3)
+    # non-finite commands are refused: they neither reach the board nor keep the motor going
+    probe.stream(lambda t: (math.nan, math.inf, -math.inf)[int(t * 200) % 3], 0.3)
     trace = rig.trace()
     commands = [r for r in read_drive_log(rig.drive_log) if r[1] is not None]
     last_command = commands[-1][1]          # when the driver received the last torque_command
@@ -210,6 +211,9 @@ def test_command_watchdog_sets_duty_zero_within_timeout_plus_one_frame(probe, ri
     after = [s for s in trace.samples if s.t > zero.t + PERIOD]
     assert after and all(s.duty == 0 for s in after)
     assert trace.watchdog == []              # keep-alive frames: the board's own watchdog stays quiet
+    assert wait_until(lambda: probe.diagnostics and int(probe.diagnostics["commands_rejected"]) >= 50, 3.0), \
+        probe.diagnostics
+    assert 900 < float(probe.diagnostics["frame_rate_hz"]) < 1100 and probe.diagnostics["bad_frames"] == "0"
 
 
 def test_board_watchdog_stops_the_motor_when_the_driver_dies(probe, rig_factory):
@@ -302,3 +306,112 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     assert int(probe.diagnostics["gaps"]) >= 1 and probe.diagnostics["rezeroes"] == "0"
     resumed = [a for a in trace.applied if a.command == CMD_DRIVE and a.t > t_back]
     assert resumed and any(a.duty != 0 for a in resumed)       # commands flow again
+
+
+def test_bad_parameters_are_one_line_and_exit_2():
+    import subprocess
+    from underact_bringup.processes import executable_path
+    exe = executable_path("underact_board_driver", "board_driver")
+    for params, words in ((["stream_rate:=2048.0"], "use 230400 baud"), (["baud:=57600"], "57600 baud"),
+                          (["encoder.quadrature:=3"], "quadrature"), (["command_timeout:=0.0001"], "command_timeout"),
+                          (["velocity_cutoff_hz:=-1.0"], "cutoff")):
+        cmd = [exe, "--ros-args", "--params-file", str(DRIVER_CONFIG)]
+        for p in params:
+            cmd += ["-p", p]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
+        lines = [l for l in r.stderr.splitlines() if l.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and words in lines[0] and "Traceback" not in r.stderr, \
+            (params, r.stderr)
+
+
+def test_driver_waits_for_a_port_that_is_not_there_yet(probe, tmp_path):
+    link = str(tmp_path / "later")
+    group = ProcessGroup(output=open(tmp_path / "processes.log", "w"))
+    emulator = None
+    try:
+        driver = group.start(NodeSpec("underact_board_driver", "board_driver", params_files=[DRIVER_CONFIG],
+                                      params={"port": link, "reconnect_interval": 0.2}))
+        assert wait_until(lambda: any(t.startswith("disconnected: cannot open") for _, t in probe.status), 15.0), \
+            probe.status
+        time.sleep(1.0)
+        assert driver.poll() is None and not probe.states
+        emulator = EmulatorProcess(link, str(tmp_path / "emulator.csv"))
+        assert wait_until(lambda: len(probe.states) > 20, 10.0), probe.status
+        assert probe.status[-1][1] == "running"
+    finally:
+        group.stop()
+        if emulator:
+            emulator.stop()
+
+
+class InProcessDriver:
+    """The driver node in this process (to break it on purpose), run as its main() runs it."""
+
+    def __init__(self, link):
+        from rclpy.parameter import Parameter
+        from underact_board_driver.driver_node import BoardDriverNode, make_executor, run_until_done
+        self.node = BoardDriverNode(parameter_overrides=[Parameter("port", value=link)])
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+        self.result = None
+        self.error = None
+
+        def run():
+            try:
+                self.result = run_until_done(self.node, self.executor)
+            except Exception as exc:
+                self.error = exc
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+
+    def finish(self):
+        self.thread.join(timeout=10)
+        assert not self.thread.is_alive()
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+def _break_and_check(probe, tmp_path, breaker):
+    link = str(tmp_path / "board")
+    trace_path = str(tmp_path / "emulator.csv")
+    emulator = EmulatorProcess(link, trace_path)
+    try:
+        driver = InProcessDriver(link)
+        assert wait_until(lambda: len(probe.states) > 50, 15.0)
+        t_end = time.monotonic() + 0.3
+        while time.monotonic() < t_end:
+            probe.publish(0.2)
+            time.sleep(0.005)
+        assert read_trace(trace_path).samples[-1].duty != 0
+        breaker(driver.node)
+        t_end = time.monotonic() + 0.3
+        while time.monotonic() < t_end:
+            probe.publish(0.2)
+            time.sleep(0.005)
+        driver.finish()
+        time.sleep(0.1)
+        trace = read_trace(trace_path)
+        drives = [a for a in trace.applied if a.command == CMD_DRIVE]
+        assert drives[-1].duty == 0 and not drives[-1].flags & 1
+        assert trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1
+        return driver
+    finally:
+        emulator.stop()
+
+
+def test_an_exception_in_the_io_thread_leaves_duty_zero(probe, tmp_path):
+    def breaker(node):
+        def broken(*args):
+            raise RuntimeError("injected failure")
+        node.session.receive = broken
+    driver = _break_and_check(probe, tmp_path, breaker)
+    assert driver.result == 1 and driver.error is None
+
+
+def test_an_exception_in_a_callback_leaves_duty_zero(probe, tmp_path):
+    def breaker(node):
+        def broken(*args):
+            raise RuntimeError("injected failure")
+        node.session.command = broken
+    driver = _break_and_check(probe, tmp_path, breaker)
+    assert isinstance(driver.error, RuntimeError)

@@ -87,8 +87,8 @@ def config_from_parameters(node) -> SessionConfig:
 
 
 class BoardDriverNode(Node):
-    def __init__(self):
-        super().__init__("board_driver")
+    def __init__(self, **node_options):
+        super().__init__("board_driver", **node_options)
         self.config = config_from_parameters(self)
         c = self.config
         if c.velocity_cutoff_hz < 0:
@@ -345,18 +345,28 @@ def spin(args=None) -> int:
             return 2
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
-        code = node.exit_code
+        code = run_until_done(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            node.close()
+            node.close()          # idempotent: run_until_done has closed it already
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def run_until_done(node: BoardDriverNode, executor) -> int:
+    """Spin until the context ends or the node is done; close the node (duty 0, bridge off)
+    however this ends, an exception in a callback included, which then propagates."""
+    import rclpy
+    try:
+        while rclpy.ok(context=node.context) and not node.done:
+            executor.spin_once(timeout_sec=0.1)
+        return node.exit_code
+    finally:
+        node.close()
 
 
 def main(args=None):
