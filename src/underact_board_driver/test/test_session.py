@@ -259,3 +259,17 @@ def test_thesis_rate_at_230400():
     loop.connect()
     loop.run(0.5, torque=lambda t: 0.2, command_period=1 / 2048)
     assert 0.5 * 2048 * 0.95 < len(loop.samples) and loop.s.stats.dropped_frames == 0
+
+
+def test_a_silent_board_is_reported_after_a_second():
+    loop = Loop()
+    loop.board_link = False
+    loop.fw.stream_rate = 0
+    loop.s.connect(0.0)                 # nothing reaches the board, nothing comes back
+    t = 0.0
+    while t < 1.05:
+        t += 0.01
+        loop.s.poll(t)
+    texts = [e.text for e in loop.s.drain_events()]
+    assert any("no answer from the board after 5 tries" in e and "115200 baud" in e for e in texts), texts
+    assert loop.s.state == CONFIGURE and loop.s.stats.handshake_retries == 5

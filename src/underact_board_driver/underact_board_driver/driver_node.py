@@ -237,6 +237,7 @@ class BoardDriverNode(Node):
             events = self.session.drain_events()
             state = self.session.state
             fault = self.session.fault_latched
+            referenced = self.session.referenced
         for s in samples:
             self.publish_sample(s)
         if events:
@@ -244,6 +245,9 @@ class BoardDriverNode(Node):
         if state == RUN:
             self.set_status("fault" if fault else "running",
                             "H-bridge fault, motor off until restart" if fault else "")
+        elif referenced:
+            self.set_status("disconnected", f"no frames from the board on {self.port.path}; motor off, "
+                                            f"asking it to stream again")
         else:
             self.set_status("connecting", f"configuring the board on {self.port.path}")
 

@@ -155,6 +155,7 @@ class BoardSession:
         self.pending_send = False
         self.handshake_sent = None
         self.pending_zero = False
+        self.silent_retries = 0          # handshake retries since the board last answered
         self.pending_command_time = None
         self.on_drive_sent = None        # optional callback(seq, command time or None, send time,
         #                                  board seq of the latest sample when the command came)
@@ -239,6 +240,7 @@ class BoardSession:
     def _frame(self, f: BoardFrame, now: float):
         st = self.stats
         st.frames += 1
+        self.silent_retries = 0
         previous, previous_time = self.last_frame, self.last_frame_time
         self.last_frame, self.last_frame_time = f, now
         if self.state == CONFIGURE:
@@ -282,6 +284,7 @@ class BoardSession:
 
     def _enter_run(self, f: BoardFrame, now: float):
         self.state = RUN
+        self.silent_retries = 0
         self.board_watchdog_seen = f.watchdog
         self.x = (self.shoulder.angle, 0.0, self.elbow.angle, 0.0)
         self.pending_send = True        # tell the board the present command at once
@@ -336,6 +339,11 @@ class BoardSession:
                 return self._zero_frame(now)
             if now - self.handshake_sent >= c.handshake_timeout:
                 self.stats.handshake_retries += 1
+                self.silent_retries += 1
+                if self.silent_retries in (5, 50) or self.silent_retries % 300 == 0:
+                    self._event("error", f"no answer from the board after {self.silent_retries} tries "
+                                         f"({self.silent_retries * c.handshake_timeout:.1f} s): is it powered, "
+                                         f"and set to {c.baud} baud?")
                 return self._configure_frame(now) if self.state == CONFIGURE else self._zero_frame(now)
             return b""
         # RUN
