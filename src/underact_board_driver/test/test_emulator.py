@@ -59,7 +59,8 @@ def run_emulator(*args, timeout=10):
     (["--link", "/nonexistent-dir/x"], "does not exist"),
     (["--initial-state", "1,2,3"], "--initial-state"),
     (["--no-such-option"], "unrecognized"),
-    (["--port", "/dev/underact-no-such-port", "--duration", "1"], "cannot open serial port")])
+    (["--port", "/dev/underact-no-such-port", "--duration", "1"], "cannot open serial port"),
+    (["--trace", "/nonexistent-dir/trace.csv"], "trace.csv")])
 def test_bad_arguments_give_one_line_and_exit_2(args, words):
     r = run_emulator(*args)
     assert r.returncode == 2
@@ -154,3 +155,30 @@ def test_sigint_stops_the_emulator_cleanly(tmp_path):
     emu = EmulatorProcess(tmp_path)
     code, out = emu.stop(signal.SIGINT)
     assert code == 0 and "Traceback" not in out and "stopped" in out
+
+
+def test_emulator_on_a_given_serial_port(tmp_path):
+    """--port: the emulator opens an existing serial device (here the slave of a pty pair whose
+    master plays the host)."""
+    import tty
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    name = os.ttyname(slave)
+    proc = subprocess.Popen([sys.executable, "-m", "underact_board_driver.emulator", "--port", name,
+                             "--duration", "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert "serial device " + name in proc.stdout.readline()
+        os.write(master, p.encode_configure(0, 200, 100))
+        parser = p.board_parser()
+        frames = []
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            import select
+            if select.select([master], [], [], 0.05)[0]:
+                frames += parser.feed(os.read(master, 4096))
+        assert 80 <= len(frames) <= 110 and parser.crc_errors == 0
+    finally:
+        proc.wait(timeout=10)
+        os.close(master)
+        os.close(slave)
+    assert proc.returncode == 0
