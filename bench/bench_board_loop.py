@@ -14,7 +14,9 @@ a ROS domain of its own (not 0), and prints for each run:
     both wire times), p50 / p99;
   - bad frames (CRC) and dropped frames (sequence gaps) the driver counted, host frames the
     board rejected, board watchdog trips, and the final error.
-Times come from the emulator's and the driver's traces, both on time.monotonic().
+Times come from the emulator's and the driver's traces, both on time.monotonic().  When the
+emulator itself was starved of CPU ("stalls") it dates the host bytes it then finds early
+(emulator.STALL), which can make a few latencies read short, even negative.
 """
 import argparse
 import os
@@ -61,13 +63,15 @@ def one_run(rate, baud, seconds, xd, flip_rate):
                    if "stopped:" in l), None)
     frames, bad, dropped = (int(v) for v in counts.groups()) if counts else (0, 0, 0)
     host_bad = re.search(r"(\d+) with a bad CRC, (\d+) rejected", summary)
+    stalls = re.search(r"(\d+) stalls", summary)
     trips = len([w for w in trace.watchdog if t0 <= w < t1])
     budget = link_budget(rate, baud)
     print(f"{rate:g} Hz at {baud} baud ({budget.board_utilisation:.1%} / {budget.host_utilisation:.1%} of the "
           f"line), {seconds:g} s of x_d={list(xd)}" + (f", {flip_rate:.1%} bytes flipped" if flip_rate else ""))
     print(f"  frames: board->host {len(board_frames) / seconds:.1f} /s latched, driver got {frames} "
           f"({bad} bad CRC, {dropped} dropped); host->board {len(drives) / seconds:.1f} DRIVE /s applied "
-          f"({host_bad.group(1) if host_bad else '?'} bad CRC at the board); board watchdog trips {trips}")
+          f"({host_bad.group(1) if host_bad else '?'} bad CRC at the board); board watchdog trips {trips}; "
+          f"emulator CPU stalls {stalls.group(1) if stalls else '?'}")
     print(f"  command-to-board latency: p50 {percentile(command_latency, 0.5) * 1e3:.3f} ms, "
           f"p99 {percentile(command_latency, 0.99) * 1e3:.3f} ms ({len(command_latency)} commands)")
     print(f"  sample-to-actuation latency: p50 {percentile(loop_latency, 0.5) * 1e3:.3f} ms, "

@@ -98,36 +98,44 @@ def read_drive_log(path: str) -> list:
     return rows
 
 
-def match_commands(drive_log: list, trace: "TraceData") -> list:
+def match_commands(drive_log: list, trace: "TraceData", window: float = 0.05) -> list:
     """(command time, board-applied time, latched time of the sample the command followed or None)
-    for every commanded DRIVE frame that the board applied.  Host and board sequence numbers
-    wrap at 256, so each is matched to the first applied frame / latest sample with that number
-    in a window around the send time."""
+    for every commanded DRIVE frame that the board applied.
+
+    Host and board sequence numbers wrap at 256 (every 0.1-0.3 s here), so a DRIVE frame is
+    matched to the applied frame with its sequence number nearest its send time, within
+    `window`; likewise the sample.  (After a CPU stall of its own the emulator dates the
+    bytes it finds early, see emulator.STALL, so an applied time can precede the send time.)"""
+    import bisect
     from .protocol import CMD_DRIVE
     applied = [a for a in trace.applied if a.command == CMD_DRIVE]
+    a_times = [a.t for a in applied]
     samples = trace.samples
+    s_times = [s.t for s in samples]
+
+    def nearest(times, items, t, key, lo_t, hi_t):
+        lo = bisect.bisect_left(times, lo_t)
+        hi = bisect.bisect_right(times, hi_t)
+        best = None
+        for k in range(lo, hi):
+            if key(items[k]) and (best is None or abs(times[k] - t) < abs(times[best] - t)):
+                best = k
+        return best
+
     out = []
-    i = j = 0
     for seq, command_time, sent, board_seq in drive_log:
         if command_time is None:
             continue
-        while i < len(applied) and applied[i].t < sent:
-            i += 1
-        k = i
-        while k < len(applied) and applied[k].t < sent + 0.2 and applied[k].seq != seq:
-            k += 1
-        if k >= len(applied) or applied[k].seq != seq:
+        k = nearest(a_times, applied, sent, lambda a: a.seq == seq, sent - window, sent + window)
+        if k is None:
             continue
         latched = None
         if board_seq is not None:
-            while j < len(samples) and samples[j].t < command_time:
-                j += 1
-            m = j - 1
-            while m >= 0 and samples[m].t > command_time - 0.2 and samples[m].seq != board_seq:
-                m -= 1
-            if m >= 0 and samples[m].seq == board_seq:
-                latched = samples[m].t
-        out.append((command_time, applied[k].t, latched))
+            m = nearest(s_times, samples, command_time, lambda s: s.seq == board_seq,
+                        command_time - window, command_time)
+            if m is not None:
+                latched = s_times[m]
+        out.append((command_time, a_times[k], latched))
     return out
 
 
