@@ -101,9 +101,12 @@ class Probe:
 
 @pytest.fixture(scope="module")
 def ros():
-    rclpy.init()
+    mine = not rclpy.ok()      # other test modules may have left the default context running
+    if mine:
+        rclpy.init()
     yield
-    rclpy.shutdown()
+    if mine:
+        rclpy.shutdown()
 
 
 @pytest.fixture
