@@ -184,6 +184,7 @@ def test_silent_link_stops_the_motor_and_resumes_the_count():
     loop.board_link = True
     loop.run(0.3, torque=lambda t: 0.3)
     assert loop.s.state == RUN and loop.s.stats.resumes == 1 and loop.s.stats.rezeroes == 0
+    assert loop.s.stats.board_watchdog_trips == 1           # the board stopped the motor meanwhile
     truth = dict(loop.truth)
     last = loop.samples[-1]
     assert abs(last.x[0] - truth[last.time][0]) <= SHOULDER_ENCODER.radians_per_count + 1e-12

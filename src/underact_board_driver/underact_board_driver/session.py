@@ -246,6 +246,8 @@ class BoardSession:
         if self.state == CONFIGURE:
             if self.referenced and (f.enabled or self.fault_latched):
                 st.resumes += 1
+                if f.watchdog:
+                    st.board_watchdog_trips += 1      # it stopped the motor during the gap, as it should
                 self._event("warn", "board frames are back and the board kept its state: "
                                     "encoder counts continue across the gap")
                 self.shoulder.resume(f.count1)
