@@ -1,6 +1,7 @@
 """The hardware loop over a pty: board_emulator <-> board_driver <-> controllers <-> supervisor.
 
     python bench/bench_board_loop.py [--seconds 10] [--case 2,0,0,0] [--flip-rate 0]
+                                     [--gains config/gains_prototype.yaml] [--rates 1000:115200,2048:230400]
 
 Runs the thesis prototype case x_d1 (by default) at 1 kHz over 115200 baud and at 2048 Hz
 (the thesis's 1/2048 s) over 230400 baud, real time, every process on loopback discovery in
@@ -39,10 +40,11 @@ def percentile(values, q):
     return values[min(len(values) - 1, int(round(q * (len(values) - 1))))]
 
 
-def one_run(rate, baud, seconds, xd, flip_rate):
+def one_run(rate, baud, seconds, xd, flip_rate, gains_file=None):
     with tempfile.TemporaryDirectory() as tmp:
         args = ("--flip-rate", str(flip_rate), "--seed", "1") if flip_rate else ()
-        loop = ClosedLoop(WORKSPACE, tmp, xd, stream_rate=rate, baud=baud, emulator_args=args)
+        loop = ClosedLoop(WORKSPACE, tmp, xd, stream_rate=rate, baud=baud, emulator_args=args,
+                          controller_params_files=[gains_file] if gains_file else ())
         try:
             t0 = loop.wait_closed()
             loop.run(seconds)
@@ -84,6 +86,8 @@ def main():
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--case", default="2,0,0,0", help="desired state qd1,dqd1,qd2,dqd2")
     parser.add_argument("--flip-rate", type=float, default=0.0, help="share of bytes with a flipped bit")
+    parser.add_argument("--gains", help="params file for the controllers (default: the thesis gains)")
+    parser.add_argument("--rates", default="1000:115200,2048:230400", help="rate:baud pairs to run")
     args = parser.parse_args()
     try:
         xd = tuple(float(v) for v in args.case.split(","))
@@ -92,8 +96,14 @@ def main():
         sys.exit(f"bench_board_loop: --case must be four numbers, got {args.case!r}")
     domain = isolate_this_run()
     print(f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
-    for rate, baud in ((1000.0, 115200), (2048.0, 230400)):
-        one_run(rate, baud, args.seconds, xd, args.flip_rate)
+    try:
+        pairs = [(float(p.split(":")[0]), int(p.split(":")[1])) for p in args.rates.split(",")]
+    except (ValueError, IndexError):
+        sys.exit(f"bench_board_loop: --rates must be rate:baud pairs, got {args.rates!r}")
+    if args.gains and not os.path.isfile(args.gains):
+        sys.exit(f"bench_board_loop: --gains {args.gains}: no such file")
+    for rate, baud in pairs:
+        one_run(rate, baud, args.seconds, xd, args.flip_rate, args.gains)
 
 
 if __name__ == "__main__":

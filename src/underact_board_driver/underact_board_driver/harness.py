@@ -190,13 +190,15 @@ class ClosedLoop:
     """Emulator + driver + both controllers + supervisor, as separate processes.
 
     The controllers get the Table 5.1 arm (arm.* from config/arm_prototype.yaml), the thesis
-    gains (their defaults) and control_rate = the stream rate; every node gets desired_state.
+    gains (their defaults) unless controller_params_files say otherwise, and control_rate =
+    the stream rate; every node gets desired_state.
     Uses underact_bringup.processes for the ROS nodes (imported here, lazily, so the nodes
     never depend on it).
     """
 
     def __init__(self, workspace: str, workdir: str, desired, stream_rate: float = 1000.0, baud: int = 115200,
-                 emulator_args=(), driver_params=None, supervisor_params=None, output=None):
+                 emulator_args=(), driver_params=None, supervisor_params=None, output=None,
+                 controller_params_files=()):
         from underact_bringup.processes import NodeSpec, ProcessGroup
         self.desired = tuple(float(v) for v in desired)
         self.link = os.path.join(workdir, "board")
@@ -211,7 +213,7 @@ class ClosedLoop:
         specs = [NodeSpec("underact_board_driver", "board_driver", params_files=[os.path.join(workspace, DRIVER_FILE)],
                           params=params)]
         for exe in ("collocated_controller", "noncollocated_controller"):
-            specs.append(NodeSpec("underact_control", exe, params_files=[arm_file],
+            specs.append(NodeSpec("underact_control", exe, params_files=[arm_file, *controller_params_files],
                                   params={"desired_state": list(self.desired), "control_rate": float(stream_rate)}))
         sup = {"desired_state": list(self.desired)}
         sup.update(supervisor_params or {})
