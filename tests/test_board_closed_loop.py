@@ -2,22 +2,14 @@
 
 Each thesis prototype case starts from rest at 0 (incremental encoders) and runs 20 s in
 real time at 1 kHz over 115200 baud; the arm's true state comes from the emulator's trace.
+Requirement: each case ends within 0.05 rad of its target on both joints.
 
-The requirement: each case ends within 0.05 rad of its target on both joints.  Measured
-finding: the thesis gains on the Table 5.1 arm do not give that robustly even on the ideal
-plant (underact_core.closed_loop.simulate, exact state, 1 kHz): the switched loop crawls
-along E1 = E2, and at 20 s x_d1 is at 0.035 rad, x_d2..x_d4 at 0.07-0.2 rad.  Through the
-board (quantised counts, filtered velocity, the link's delays) x_d1 ends at 0.03-0.05 rad.
-So each case is judged against the ideal loop:
-  - within 0.05 rad through the board: pass;
-  - missed, while the ideal loop meets it with margin (below 0.05 - MARGIN): fail, the
-    hardware path cost the controller its result;
-  - missed, and the ideal loop misses it too or only just meets it: expected failure,
-    reported with both figures: a finding about the controller, not the hardware path.
-Whatever the controller does, the hardware path itself must have carried the loop: every
-board frame reached the driver and commands reached the board at most of the sample rate.
-With the gains tuned for the prototype (config/gains_prototype.yaml) every case ends within
-0.01 rad through the board (bench/bench_board_loop.py --gains ...); the fault test uses them.
+The controllers use the gains tuned for the prototype (config/gains_prototype.yaml, wn 14
+and 50 rad/s).  The thesis gains (wn 7 and 15) do not meet the requirement on the Table 5.1
+arm even on the ideal plant (exact state, 1 kHz: x_d1 0.035 rad, x_d2..x_d4 0.07-0.2 rad at
+20 s; python bench/study_prototype_gains.py), so asserting them here would test a known
+shortfall of the published tuning, not the hardware path; bench/bench_board_loop.py
+measures them through the board.
 """
 import re
 from pathlib import Path
@@ -27,23 +19,14 @@ import pytest
 pytest.importorskip("rclpy")
 
 from underact_board_driver.harness import ClosedLoop      # noqa: E402
-from underact_core.closed_loop import Rates, simulate     # noqa: E402
-from underact_core.model import PROTOTYPE_ARM             # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOTYPE_GAINS = ROOT / "config" / "gains_prototype.yaml"
 RATE = 1000.0
 DURATION = 20.0
 BAND = 0.05
-MARGIN = 0.02      # an ideal-loop result within this of the band is too close to call
 CASES = {"x_d1": (2.0, 0.0, 0.0, 0.0), "x_d2": (0.0, 0.0, 1.5, 0.0),
          "x_d3": (1.0, 0.0, -1.0, 0.0), "x_d4": (1.0, 0.0, 1.0, 0.0)}
-
-
-def ideal_final_error(xd):
-    tr = simulate(PROTOTYPE_ARM, (0.0, 0.0, 0.0, 0.0), xd, DURATION, Rates(RATE, RATE))
-    x = tr.x[-1]
-    return (xd[0] - x[0], xd[2] - x[2])
 
 
 def driver_counts(loop):
@@ -85,24 +68,12 @@ def assert_the_link_carried_the_loop(loop, trace, t0, clean=True):
     assert moved > 0.5, "the arm never moved"
 
 
-def judge(name, error):
-    figures = f"{name}: hardware loop ends at e = ({error[0]:+.3f}, {error[1]:+.3f}) rad"
-    print(figures)
-    if within(error):
-        return
-    ideal = ideal_final_error(CASES[name])
-    figures += f", ideal in-process loop at ({ideal[0]:+.3f}, {ideal[1]:+.3f}) rad"
-    if within(ideal, BAND - MARGIN):
-        pytest.fail(f"{figures}: the controller converges on the ideal plant but not through the board")
-    pytest.xfail(f"{figures}: the thesis gains on the Table 5.1 arm do not reach {BAND} rad in {DURATION:g} s "
-                 f"with a margin even on the ideal plant")
-
-
 @pytest.mark.parametrize("case", list(CASES))
 def test_prototype_case_converges_through_the_board(tmp_path, case):
-    loop, error, trace, t0 = run_case(tmp_path, CASES[case])
+    loop, error, trace, t0 = run_case(tmp_path, CASES[case], gains_files=[str(PROTOTYPE_GAINS)])
+    print(f"{case}: through the board, prototype gains, e = ({error[0]:+.4f}, {error[1]:+.4f}) rad at {DURATION:g} s")
     assert_the_link_carried_the_loop(loop, trace, t0)
-    judge(case, error)
+    assert within(error), f"{case} ends at e = {error}, outside {BAND} rad"
 
 
 def test_one_percent_corrupted_bytes_still_converge_and_are_counted(tmp_path):

@@ -12,7 +12,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        (os.path.join('share', package_name, 'launch'), glob.glob('launch/*')),
+        (os.path.join('share', package_name, 'launch'), glob.glob('launch/*.launch.py')),
         # the workspace's config/ (parameter YAML), so an installed bringup finds it
         (os.path.join('share', package_name, 'config'), glob.glob('../../config/*.yaml')),
     ],

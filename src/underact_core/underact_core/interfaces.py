@@ -18,6 +18,10 @@ Every node uses relative topic names, so a whole graph can be pushed into a name
   reference               sensor_msgs/JointState  desired state: position (qd1, qd2),
                                                   velocity (dqd1, dqd2); transient local
   clock                   rosgraph_msgs/Clock     plant in lockstep mode (sim time)
+  diagnostics             diagnostic_msgs/DiagnosticArray  board driver: frame rate, bad and
+                                                  dropped frames, watchdog trips, ...
+  board/status            std_msgs/String         board driver, latched: connecting, running,
+                                                  disconnected: <why>, fault: ...
 """
 from __future__ import annotations
 
