@@ -83,3 +83,38 @@ def test_bad_arguments_are_one_line_errors():
     assert result.returncode == 2
     assert result.stderr.strip().startswith("bringup: parameter file 'nope.yaml' not found")
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
+    """The hardware path from the same command: emulator, driver, controllers, supervisor;
+    the run ends after --duration with every process stopped and the board at duty 0.
+    (No recorder here: at 1 kHz it costs most of a core, and on this 2-core machine the
+    loop with the prototype gains then misses commands; see README.)"""
+    from sensor_msgs.msg import JointState
+    from graph_harness import Collector
+    collector = Collector({"joint_states": JointState})
+    link = tmp_path / "board"
+    try:
+        result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
+                                 "--prototype-case", "xd4", "--duration", "8"],
+                                capture_output=True, text=True, timeout=90, env=graph_environment())
+    finally:
+        collector.close()
+    out = result.stdout + result.stderr
+    assert result.returncode == 0, out[-3000:]
+    assert "Traceback" not in out and "FATAL" not in out
+    started = set(re.findall(r"\[bringup\] started (\S+) \(pid", out))
+    assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference"}
+    assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
+    states = collector.states()
+    assert len(states) > 4000                       # the driver streamed at about 1 kHz
+    q1, _, q2, _ = states[-1][1]
+    # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 8 s
+    assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)
+
+
+def test_emulate_without_a_board_path_is_a_one_line_error():
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--emulate"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip() == "bringup: --emulate needs --board PATH (where the emulator's pty link goes)"

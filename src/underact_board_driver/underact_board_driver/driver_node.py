@@ -337,8 +337,13 @@ def spin(args=None) -> int:
     every way out) with the executor above."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    from underact_core.node_support import stop_on_signals
+
+    signals = stop_on_signals()
+    stop = signals.__enter__()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
@@ -349,7 +354,7 @@ def spin(args=None) -> int:
             return 2
         executor = make_executor()
         executor.add_node(node)
-        code = run_until_done(node, executor)
+        code = run_until_done(node, executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -358,15 +363,17 @@ def spin(args=None) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        signals.__exit__()
     return code
 
 
-def run_until_done(node: BoardDriverNode, executor) -> int:
-    """Spin until the context ends or the node is done; close the node (duty 0, bridge off)
-    however this ends, an exception in a callback included, which then propagates."""
+def run_until_done(node: BoardDriverNode, executor, stop=None) -> int:
+    """Spin until the context ends, the node is done or `stop` (SIGINT/SIGTERM) is set;
+    close the node (duty 0, bridge off) however this ends, an exception in a callback
+    included, which then propagates."""
     import rclpy
     try:
-        while rclpy.ok(context=node.context) and not node.done:
+        while rclpy.ok(context=node.context) and not node.done and not (stop is not None and stop.is_set()):
             executor.spin_once(timeout_sec=0.1)
         return node.exit_code
     finally:

@@ -7,6 +7,8 @@ environment already chose a range.
     ros2 run underact_bringup bringup --case x3            # thesis case x3(0), lockstep, 30 s
     ros2 run underact_bringup bringup --initial-state 0 0 2 0 --clock-mode realtime
     ros2 run underact_bringup bringup --print-commands     # the equivalent ros2 run lines
+    ros2 run underact_bringup bringup --board /dev/ttyUSB0 --prototype-case xd3   # the real arm
+    ros2 run underact_bringup bringup --board /tmp/board --emulate --prototype-case xd1
 """
 from __future__ import annotations
 
@@ -18,6 +20,8 @@ import time
 from underact_core.model import ParameterError
 
 from .graph import PROTOTYPE_CASES, THESIS_CASES, RunConfig, sim_graph
+
+BOARD_GAINS = "gains_prototype.yaml"
 from .processes import LaunchError, ProcessGroup
 
 
@@ -43,19 +47,47 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--min-dwell", type=float, default=0.0, help="s between switches (default 0)")
     parser.add_argument("--record", nargs="?", const="auto", default="",
                         help="record to MCAP (default name under bags/), or to the path given")
+    parser.add_argument("--record-topics", nargs="+", default=(), metavar="TOPIC",
+                        help="record only these topics (default: all)")
     parser.add_argument("--timing-report", default="", help="realtime mode: write latency figures to this JSON")
+    parser.add_argument("--gains", default=None,
+                        help="params file with the controllers' kp/kv (default: the thesis gains; with --board "
+                             f"config/{BOARD_GAINS})")
+    hw = parser.add_argument_group("hardware path (the board driver replaces the simulator)")
+    hw.add_argument("--board", metavar="PORT", default="",
+                    help="serial device of the control board, or the link path of --emulate")
+    hw.add_argument("--emulate", action="store_true", help="also start board_emulator behind PORT (a pty symlink)")
+    hw.add_argument("--baud", type=int, default=115200)
+    hw.add_argument("--prototype-case", choices=sorted(PROTOTYPE_CASES),
+                    help="chapter V desired state (the arm starts wherever it is: encoders zero at start)")
 
 
 def run_config_from(args) -> RunConfig:
     initial = tuple(args.initial_state) if args.initial_state else THESIS_CASES[args.case]
     scenario = args.case if not args.initial_state else "custom"
-    return RunConfig(scenario=scenario, initial_state=initial,
-                     desired_state=tuple(args.desired_state) if args.desired_state else (0.0, 0.0, 0.0, 0.0),
-                     duration=args.duration, clock_mode=args.clock_mode, control_rate=args.control_rate,
-                     physics_rate=args.physics_rate, torque_limit=args.torque_limit, plant_arm=args.plant_arm,
-                     controller_arm=args.controller_arm, outer_loop=args.outer_loop,
+    desired = tuple(args.desired_state) if args.desired_state else (0.0, 0.0, 0.0, 0.0)
+    controller_arm, gains, rate = args.controller_arm, args.gains or "", args.control_rate
+    if args.board:
+        # the prototype: Table 5.1 model, gains tuned for it, the board's 1 kHz stream
+        controller_arm = controller_arm or "arm_prototype.yaml"
+        gains = BOARD_GAINS if args.gains is None else args.gains
+        rate = args.control_rate if args.control_rate != 100.0 else 1000.0
+        initial = (0.0, 0.0, 0.0, 0.0)
+        scenario = "board"
+    if args.prototype_case:
+        desired = PROTOTYPE_CASES[args.prototype_case]
+        scenario = f"{scenario}_{args.prototype_case}"
+    elif args.emulate and not args.board:
+        raise ParameterError("--emulate needs --board PATH (where the emulator's pty link goes)")
+    return RunConfig(scenario=scenario, initial_state=initial, desired_state=desired,
+                     duration=args.duration, clock_mode=args.clock_mode, control_rate=rate,
+                     physics_rate=args.physics_rate if not args.board else rate,
+                     torque_limit=args.torque_limit, plant_arm=args.plant_arm,
+                     controller_arm=controller_arm, outer_loop=args.outer_loop,
                      hysteresis_ratio=args.hysteresis_ratio, hysteresis_band=args.hysteresis_band,
-                     min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report)
+                     min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report,
+                     record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
+                     emulate_board=args.emulate)
 
 
 class _Terminated(Exception):
@@ -66,8 +98,12 @@ def _on_sigterm(signum, frame):
     raise _Terminated()
 
 
-def run_graph(specs, output=None, timeout=None) -> tuple:
-    """Start the specs, wait for the run to end, stop everything; (exit code, group)."""
+def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
+    """Start the specs, wait for the run to end, stop everything; (exit code, group).
+
+    The run ends when a required node (the simulator) exits, or after `run_for` seconds
+    when no node is required (the board: it runs until stopped; None = until Ctrl-C).
+    """
     group = ProcessGroup(output=output)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     code = 0
@@ -76,25 +112,35 @@ def run_graph(specs, output=None, timeout=None) -> tuple:
             proc = group.start(spec)
             if output is not None:
                 print(f"[bringup] started {spec.label} (pid {proc.pid})", file=output, flush=True)
-        ended = group.wait_required(timeout)
-        if ended is None:
+        timed = not any(spec.required for spec in specs)
+        ended = group.wait_required(run_for if timed else timeout)
+        if ended is None and timed:
+            code = 0                      # the board run's time is up: a normal end
+        elif ended is None:
             print("bringup: run did not end in time; stopping the graph", file=sys.stderr)
             code = 1
         else:
             code = group.returncodes()[ended] or 0
+            if timed:
+                print(f"bringup: {ended} exited (code {code}); stopping the graph", file=sys.stderr)
+                code = code or 1
             time.sleep(0.3)  # let the last messages reach the other nodes
     except (KeyboardInterrupt, _Terminated):
         code = 130
     finally:
-        # the recorder is signalled last, so it sees everything the nodes sent
-        order = [s.label for s in specs if s.executable != "recorder"]
-        group.stop(order=order)
+        # In stages: the nodes (the board driver sends duty 0 and disables the bridge), then
+        # the board emulator (so it still hears that), then the recorder, so it sees
+        # everything the others sent.
+        last = ("board_emulator", "recorder")
+        group.stop(only=[s.label for s in specs if s.executable not in last])
+        group.stop(only=[s.label for s in specs if s.executable == "board_emulator"])
+        group.stop()
         signal.signal(signal.SIGTERM, previous)
     return code, group
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="bringup", description="Start the simulated underact graph.")
+    parser = argparse.ArgumentParser(prog="bringup", description="Start the underact graph: simulator (default) or board (--board).")
     add_run_arguments(parser)
     parser.add_argument("--print-commands", action="store_true", help="print the ros2 run lines and exit")
     args = parser.parse_args(argv)
@@ -105,7 +151,8 @@ def main(argv=None):
             for spec in specs:
                 print(spec.ros2_run_line())
             return 0
-        code, _ = run_graph(specs, output=sys.stdout)
+        run_for = run.duration if (run.board_port and run.duration > 0) else None
+        code, _ = run_graph(specs, output=sys.stdout, run_for=run_for)
         return code
     except (ParameterError, LaunchError) as exc:
         print(f"bringup: {exc}", file=sys.stderr)

@@ -77,8 +77,14 @@ class RunConfig:
     hysteresis_band: float = 0.0
     min_dwell: float = 0.0
     record: str = ""                  # "": no recording; a path or "auto" (bags/<date>_<scenario>.mcap)
+    record_topics: tuple = ()         # () = every topic of the graph
     timing_report: str = ""
     extra_subscribers: int = 0        # other readers of joint_states the plant must wait for
+    controller_gains: str = ""        # params file with kp/kv per controller ("" = thesis gains)
+    # the hardware path: a serial port replaces the simulator with the board driver
+    board_port: str = ""              # "" = simulator; else the board's device (or the emulator's link)
+    board_baud: int = 115200
+    emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
 
     def __post_init__(self):
         if self.outer_loop not in ("pd", "pid"):
@@ -117,35 +123,58 @@ def run_metadata(run: RunConfig) -> dict:
     plant_file = config_file(run.plant_arm)
     controller_file = config_file(run.controller_arm) if run.controller_arm else plant_file
     ki1, ki2 = (PID_INTEGRAL_GAINS[1], PID_INTEGRAL_GAINS[2]) if run.outer_loop == "pid" else (0.0, 0.0)
+    gains = {1: THESIS_GAINS[1], 2: THESIS_GAINS[2]}
+    if run.controller_gains:
+        with open(config_file(run.controller_gains)) as f:
+            doc = yaml.safe_load(f) or {}
+        for which in (1, 2):
+            p = doc.get(f"controller{which}", {}).get("ros__parameters", {})
+            gains[which] = (float(p.get("kp", gains[which][0])), float(p.get("kv", gains[which][1])))
     return {
         "run": {k: json.dumps(v) if not isinstance(v, str) else v for k, v in asdict(run).items()},
         "plant_arm": {k: repr(v) for k, v in arm_of(plant_file).items()},
         "controller_arm": {k: repr(v) for k, v in arm_of(controller_file).items()},
-        "controllers": {"kp1": repr(THESIS_GAINS[1][0]), "kv1": repr(THESIS_GAINS[1][1]), "ki1": repr(ki1),
-                        "kp2": repr(THESIS_GAINS[2][0]), "kv2": repr(THESIS_GAINS[2][1]), "ki2": repr(ki2)},
+        "controllers": {"kp1": repr(gains[1][0]), "kv1": repr(gains[1][1]), "ki1": repr(ki1),
+                        "kp2": repr(gains[2][0]), "kv2": repr(gains[2][1]), "ki2": repr(ki2)},
         "software": {"version": software_version()},
     }
 
 
-def sim_graph(run: RunConfig) -> list:
-    """NodeSpecs for plant, both controllers, supervisor and reference (plus the recorder)."""
-    graph_file = config_file("graph.yaml")
-    plant_arm = config_file(run.plant_arm)
-    controller_arm = config_file(run.controller_arm) if run.controller_arm else plant_arm
-    desired = [float(v) for v in run.desired_state]
+def plant_specs(run: RunConfig) -> list:
+    """The simulator, or on the hardware path the board driver (and the emulator if asked)."""
+    if run.board_port:
+        specs = []
+        if run.emulate_board:
+            specs.append(NodeSpec("underact_board_driver", "board_emulator", "board_emulator", ros=False,
+                                  args=["--link", run.board_port, "--baud", str(run.board_baud)]))
+        specs.append(NodeSpec("underact_board_driver", "board_driver", "board_driver",
+                              params_files=[config_file("board_driver.yaml")],
+                              params={"port": run.board_port, "baud": int(run.board_baud),
+                                      "stream_rate": float(run.control_rate)}))
+        return specs
     subscribers = 3 + run.extra_subscribers + (1 if run.record else 0)
-    plant = NodeSpec("underact_sim", "plant_simulator", "plant_simulator",
-                     params_files=[graph_file, plant_arm], required=True,
+    return [NodeSpec("underact_sim", "plant_simulator", "plant_simulator",
+                     params_files=[config_file("graph.yaml"), config_file(run.plant_arm)], required=True,
                      params={"clock_mode": run.clock_mode, "control_rate": float(run.control_rate),
                              "physics_rate": float(run.physics_rate), "duration": float(run.duration),
                              "initial_state": [float(v) for v in run.initial_state],
                              "torque_limit": float(run.torque_limit), "lockstep_subscribers": subscribers,
-                             "timing_report": run.timing_report})
-    specs = [plant]
+                             "timing_report": run.timing_report})]
+
+
+def sim_graph(run: RunConfig) -> list:
+    """NodeSpecs for plant (or board driver), both controllers, supervisor and reference
+    (plus the recorder)."""
+    graph_file = config_file("graph.yaml")
+    plant_arm = config_file(run.plant_arm)
+    controller_arm = config_file(run.controller_arm) if run.controller_arm else plant_arm
+    gains = [config_file(run.controller_gains)] if run.controller_gains else []
+    desired = [float(v) for v in run.desired_state]
+    specs = plant_specs(run)
     for which, exe in ((1, "collocated_controller"), (2, "noncollocated_controller")):
         ki = PID_INTEGRAL_GAINS[which] if run.outer_loop == "pid" else 0.0
         specs.append(NodeSpec("underact_control", exe, f"controller{which}",
-                              params_files=[graph_file, controller_arm],
+                              params_files=[graph_file, controller_arm, *gains],
                               params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired}))
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
                           params={"desired_state": desired, "hysteresis_ratio": float(run.hysteresis_ratio),
@@ -159,6 +188,8 @@ def sim_graph(run: RunConfig) -> list:
 
 def recorder_spec(run: RunConfig) -> NodeSpec:
     params = {"scenario": run.scenario, "run_metadata": json.dumps(run_metadata(run))}
+    if run.record_topics:
+        params["topics"] = [str(t) for t in run.record_topics]
     if run.record != "auto":
         params["output"] = os.path.abspath(run.record)
     return NodeSpec("underact_bag", "recorder", "recorder", params=params)

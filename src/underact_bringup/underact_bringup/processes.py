@@ -93,12 +93,15 @@ class NodeSpec:
     remaps: dict = field(default_factory=dict)
     args: list = field(default_factory=list)
     required: bool = False   # the run ends when a required node exits
+    ros: bool = True         # False: a plain program (no --ros-args), e.g. the board emulator
 
     @property
     def label(self) -> str:
         return self.name or self.executable
 
     def command(self) -> list:
+        if not self.ros:
+            return [executable_path(self.package, self.executable), *[str(a) for a in self.args]]
         cmd = [executable_path(self.package, self.executable), *self.args, "--ros-args"]
         if self.name:
             cmd += ["-r", f"__node:={self.name}"]
@@ -172,9 +175,12 @@ class ProcessGroup:
                 return None
             time.sleep(0.05)
 
-    def stop(self, sig=signal.SIGINT, timeout: float = 5.0, order=None):
-        """Signal every live process (in `order` first, if given), then escalate."""
+    def stop(self, sig=signal.SIGINT, timeout: float = 5.0, order=None, only=None):
+        """Signal every live process (in `order` first, if given; or just those in `only`),
+        wait for them, and escalate to SIGTERM and SIGKILL for any that stay."""
         labels = list(order or []) + [k for k in self.procs if k not in (order or [])]
+        if only is not None:
+            labels = [k for k in labels if k in only]
         for label in labels:
             proc = self.procs[label]
             if proc.poll() is None:
@@ -183,21 +189,23 @@ class ProcessGroup:
                 except ProcessLookupError:
                     pass
         deadline = time.monotonic() + timeout
+        procs = [self.procs[k] for k in labels]
         for escalate in (signal.SIGTERM, signal.SIGKILL):
-            for proc in self.procs.values():
+            for proc in procs:
                 remaining = max(0.0, deadline - time.monotonic())
                 try:
                     proc.wait(timeout=remaining)
                 except subprocess.TimeoutExpired:
                     pass
-            alive = [p for p in self.procs.values() if p.poll() is None]
+            alive = [p for p in procs if p.poll() is None]
             if not alive:
                 break
             for p in alive:
                 p.send_signal(escalate)
             deadline = time.monotonic() + 2.0
-        for t in self._threads:
-            t.join(timeout=1.0)
+        if only is None:
+            for t in self._threads:
+                t.join(timeout=1.0)
 
     def returncodes(self) -> dict:
         return {k: p.poll() for k, p in self.procs.items()}

@@ -80,16 +80,44 @@ def reliable_qos(depth: int = 5000, latched: bool = False):
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+class stop_on_signals:
+    """Context manager: SIGINT and SIGTERM set the yielded threading.Event instead of
+    letting rclpy tear the context down under running callbacks.  Use with
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO), spin while the event is
+    clear, then close the node and shut rclpy down."""
+
+    def __enter__(self):
+        import signal
+        import threading
+        self.stop = threading.Event()
+        self.previous = {sig: signal.signal(sig, lambda signum, frame: self.stop.set())
+                         for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self.stop
+
+    def __exit__(self, *exc):
+        import signal
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        return False
+
+
 def spin_node(make_node, args=None) -> int:
     """Start rclpy, build the node, spin until Ctrl-C, SIGTERM or node.done; return exit code.
 
     A ParameterError while building the node is one line on stderr and exit code 2.
+    SIGINT and SIGTERM are handled here, not by rclpy: they stop the spin loop, and only
+    then are the node closed and the context shut down, so no callback ever runs against
+    a context that is already gone.
     """
     import os
+
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    signals = stop_on_signals()
+    stop = signals.__enter__()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
@@ -104,9 +132,10 @@ def spin_node(make_node, args=None) -> int:
         else:
             executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not getattr(node, "done", False):
+        while not stop.is_set() and rclpy.ok() and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.1)
         code = getattr(node, "exit_code", 0)
+        executor.remove_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -117,6 +146,7 @@ def spin_node(make_node, args=None) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        signals.__exit__()
     return code
 
 
