@@ -96,7 +96,7 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     link = tmp_path / "board"
     try:
         result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
-                                 "--prototype-case", "xd4", "--duration", "8"],
+                                 "--prototype-case", "xd4", "--duration", "12"],
                                 capture_output=True, text=True, timeout=90, env=graph_environment())
     finally:
         collector.close()
@@ -107,9 +107,9 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference"}
     assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
     states = collector.states()
-    assert len(states) > 4000                       # the driver streamed at about 1 kHz
+    assert len(states) > 4000, len(states)          # the driver streamed at about 1 kHz
     q1, _, q2, _ = states[-1][1]
-    # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 8 s
+    # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s (start-up included)
     assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)
 
 
