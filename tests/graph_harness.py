@@ -74,6 +74,16 @@ class Collector:
                  m.effort[0]) for m in self.messages.get("joint_states", [])]
 
 
+def wait_for(predicate, timeout=20.0, poll=0.02) -> bool:
+    """Poll predicate until it is true (True) or timeout seconds pass (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return False
+
+
 def run_specs(specs, topics=None, timeout=120.0):
     """Run the graph until the required node exits; returns (returncodes, collector, group)."""
     collector = Collector(topics or {"joint_states": JointState, "torque_command": Float64})

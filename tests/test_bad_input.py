@@ -9,7 +9,7 @@ import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import Collector
+from graph_harness import Collector, wait_for
 from underact_bringup.processes import NodeSpec, ProcessGroup, graph_environment
 from underact_core.model import SIMULATION_ARM, integrate
 from underact_core.node_support import joint_state, reliable_qos
@@ -38,14 +38,6 @@ def test_invalid_parameter_stops_node_with_one_line(package, executable, params,
     assert len(lines) == 1, result.stderr
     assert named in lines[0] and "Traceback" not in result.stderr
 
-
-def wait_for(predicate, timeout=15.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def test_non_finite_torque_never_reaches_the_plant():

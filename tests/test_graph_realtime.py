@@ -7,18 +7,10 @@ from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import Collector
+from graph_harness import Collector, wait_for
 from underact_bringup.graph import RunConfig, sim_graph
 from underact_bringup.processes import ProcessGroup
 
-
-def wait_for(predicate, timeout=20.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop():

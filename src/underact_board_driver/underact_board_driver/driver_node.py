@@ -17,7 +17,6 @@ Topics (relative names)
 """
 from __future__ import annotations
 
-import sys
 import threading
 import time
 
@@ -29,7 +28,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC
 from underact_core.model import ParameterError
 from underact_core.node_support import (declare, declare_float, declare_motor, declare_vector, joint_state,
-                                        reliable_qos)
+                                        make_executor, reliable_qos, run_until_done, spin_node)  # noqa: F401
 
 from .drive import CommandError
 from .encoders import EncoderGeometry
@@ -321,63 +320,11 @@ class BoardDriverNode(Node):
             self.trace.close()
 
 
-def make_executor():
-    """rclpy's EventsExecutor where it exists (its per-callback cost is a fraction of the
-    SingleThreadedExecutor's, which matters at 1-2 kHz of commands), else the classic one."""
-    try:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    except ImportError:
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor()
-
-
 def spin(args=None) -> int:
-    """node_support.spin_node's contract (one-line ParameterError and exit 2; close() on
-    every way out) with the executor above."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.signals import SignalHandlerOptions
-
-    from underact_core.node_support import stop_on_signals
-
-    signals = stop_on_signals()
-    stop = signals.__enter__()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    code = 0
-    try:
-        try:
-            node = BoardDriverNode()
-        except ParameterError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        executor = make_executor()
-        executor.add_node(node)
-        code = run_until_done(node, executor, stop)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()          # idempotent: run_until_done has closed it already
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-        signals.__exit__()
-    return code
-
-
-def run_until_done(node: BoardDriverNode, executor, stop=None) -> int:
-    """Spin until the context ends, the node is done or `stop` (SIGINT/SIGTERM) is set;
-    close the node (duty 0, bridge off) however this ends, an exception in a callback
-    included, which then propagates."""
-    import rclpy
-    try:
-        while rclpy.ok(context=node.context) and not node.done and not (stop is not None and stop.is_set()):
-            executor.spin_once(timeout_sec=0.1)
-        return node.exit_code
-    finally:
-        node.close()
+    """The node's life as `ros2 run` gives it: node_support.spin_node (one-line
+    ParameterError and exit 2; SIGINT/SIGTERM stop the loop before the context goes;
+    close(), i.e. duty 0 and bridge off, on every way out, an exception included)."""
+    return spin_node(BoardDriverNode, args)
 
 
 def main(args=None):

@@ -20,9 +20,9 @@ from std_msgs.msg import Float64
 
 from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains,
                                         PartlyStableController)
-from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC, MessageError
+from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
 from underact_core.model import ParameterError
-from underact_core.node_support import declare_arm, declare_float, reliable_qos, spin_node, state_of
+from underact_core.node_support import accepted_state, declare_arm, declare_float, reliable_qos, spin_node
 
 from .reference_input import ReferenceFollower
 
@@ -51,11 +51,10 @@ class ControllerNode(Node):
                                f"desired {list(self.reference.value)}")
 
     def on_state(self, msg):
-        try:
-            stamp, x = state_of(msg)
-        except MessageError as exc:
-            self.get_logger().warning(f"joint_states rejected: {exc}")
+        sample = accepted_state(self, msg)
+        if sample is None:
             return
+        stamp, x = sample
         if stamp != self.last_stamp:
             self.last_torque = self.controller.torque(x, self.reference.value, self.dt)
             self.last_stamp = stamp

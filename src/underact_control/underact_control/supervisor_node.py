@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
-                                      STATE_TOPIC, MessageError, stamp_to_ns)
-from underact_core.node_support import declare_float, reliable_qos, spin_node, state_of
+                                      STATE_TOPIC, stamp_to_ns)
+from underact_core.node_support import accepted_state, declare_float, reliable_qos, spin_node
 from underact_core.switching import Supervisor, SwitchingConfig
 
 from .reference_input import ReferenceFollower
@@ -105,11 +105,10 @@ class SupervisorNode(Node):
             self.get_logger().info("both controllers matched; torque_command open")
 
     def on_state(self, msg):
-        try:
-            stamp, x = state_of(msg)
-        except MessageError as exc:
-            self.get_logger().warning(f"joint_states rejected: {exc}")
+        sample = accepted_state(self, msg)
+        if sample is None:
             return
+        stamp, x = sample
         if stamp in self.pairing.answered or stamp in self.pairing.decisions:
             return  # a re-sent sample: decided already
         previous = self.logic.active

@@ -69,6 +69,15 @@ def state_of(msg) -> tuple:
     return stamp_to_ns(msg.header.stamp), state_from_arrays(msg.name, msg.position, msg.velocity)
 
 
+def accepted_state(node, msg, topic: str = "joint_states"):
+    """(stamp_ns, x) of a JointState, or None after a warning that says what is wrong."""
+    try:
+        return state_of(msg)
+    except MessageError as exc:
+        node.get_logger().warning(f"{topic} rejected: {exc}")
+        return None
+
+
 def reliable_qos(depth: int = 5000, latched: bool = False):
     """Reliable, keep-last `depth`.  The deep default matters for publishers: a reliable
     writer overwrites samples a slow reader (a recorder, a test collector) has not yet
@@ -101,6 +110,37 @@ class stop_on_signals:
         return False
 
 
+def make_executor():
+    """rclpy's EventsExecutor (its per-callback cost is a fraction of the
+    SingleThreadedExecutor's, which matters at 1-2 kHz); UNDERACT_EXECUTOR=single, or an
+    rclpy without it, gives the SingleThreadedExecutor."""
+    import os
+    if os.environ.get("UNDERACT_EXECUTOR", "events") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def run_until_done(node, executor, stop=None) -> int:
+    """Spin until the context ends, node.done, or `stop` (SIGINT/SIGTERM) is set; then
+    node.close() if it has one (the board driver: duty 0, bridge off), however this ends,
+    an exception in a callback included, which then propagates.  Returns node.exit_code."""
+    import rclpy
+    try:
+        while (rclpy.ok(context=node.context) and not getattr(node, "done", False)
+               and not (stop is not None and stop.is_set())):
+            executor.spin_once(timeout_sec=0.1)
+        return getattr(node, "exit_code", 0)
+    finally:
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+
+
 def spin_node(make_node, args=None) -> int:
     """Start rclpy, build the node, spin until Ctrl-C, SIGTERM or node.done; return exit code.
 
@@ -109,10 +149,8 @@ def spin_node(make_node, args=None) -> int:
     then are the node closed and the context shut down, so no callback ever runs against
     a context that is already gone.
     """
-    import os
-
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
     signals = stop_on_signals()
@@ -126,23 +164,14 @@ def spin_node(make_node, args=None) -> int:
         except ParameterError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        if os.environ.get("UNDERACT_EXECUTOR", "events") == "events":
-            from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok() and not getattr(node, "done", False):
-            executor.spin_once(timeout_sec=0.1)
-        code = getattr(node, "exit_code", 0)
+        code = run_until_done(node, executor, stop)
         executor.remove_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
@@ -150,5 +179,6 @@ def spin_node(make_node, args=None) -> int:
     return code
 
 
-__all__ = ["declare", "declare_float", "declare_vector", "declare_arm", "declare_motor",
-           "joint_state", "state_of", "reliable_qos", "spin_node", "MessageError", "ParameterError"]
+__all__ = ["declare", "declare_float", "declare_vector", "declare_arm", "declare_motor", "joint_state",
+           "state_of", "accepted_state", "reliable_qos", "make_executor", "run_until_done", "spin_node",
+           "stop_on_signals", "MessageError", "ParameterError"]
