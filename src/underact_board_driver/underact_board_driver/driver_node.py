@@ -17,6 +17,7 @@ Topics (relative names)
 """
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
