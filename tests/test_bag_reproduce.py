@@ -34,7 +34,22 @@ def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
     assert os.path.basename(fig["paths"]["angles"]) in text
 
 
-def test_the_prototype_hook_says_it_is_not_there_yet():
-    out = subprocess.run([executable_path("underact_bag", "reproduce_thesis"), "--prototype"],
+def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_path):
+    out = subprocess.run([executable_path("underact_bag", "reproduce_thesis"), "--prototype", "--cases", "xd4",
+                          "--gains", "prototype", "--duration", "12", "--out-dir", str(tmp_path), "--no-figures"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    report = next(line.split(": ", 1)[1] for line in out.stdout.splitlines() if line.startswith("report: "))
+    text = open(report).read()
+    row = next(line for line in text.splitlines() if line.startswith("| xd4 | prototype |"))
+    finals = [float(v) for v in row.split("|")[3].split("/")]
+    assert len(finals) == 2 and max(finals) < 0.05, row       # x_d4 reached through the board
+    bags = [p for p in os.listdir(tmp_path) if p.endswith(".mcap")]
+    assert len(bags) == 1 and "prototype_xd4_prototype" in bags[0]
+
+
+def test_a_simulation_case_name_is_refused_for_the_prototype():
+    out = subprocess.run([executable_path("underact_bag", "reproduce_thesis"), "--prototype", "--cases", "x1"],
                          capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2 and "not available yet" in out.stderr
+    assert out.returncode == 2
+    assert out.stderr.strip() == "error: case x1 is not a prototype case (xd1, xd2, xd3, xd4)"

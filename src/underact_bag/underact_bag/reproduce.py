@@ -9,13 +9,16 @@ reference and the recorder, as separate processes in lockstep).
 The thesis gives one figure per case; ours are per joint, and the case's figure is the
 worse joint's (largest overshoot in percent, latest settling, largest steady-state error).
 
-Hook for the prototype runs (chapter V, x_d1..x_d4 from rest, 20 s): a case kind has a
-graph builder; PROTOTYPE_KIND has none yet (the board driver / emulator graph is a later
-step) and `--prototype` says so.  To add it, give GRAPH_BUILDERS["prototype"] a function
-(case, outer_loop, duration, bag path) -> [NodeSpec] built on underact_bringup.
+`--prototype` runs the prototype cases of chapter V instead: x_d1..x_d4 from rest, 20 s
+in real time, through board_emulator + board_driver (the bringup's --board --emulate
+graph) at 1 kHz / 115200 baud, with the thesis gains and with the gains tuned for the
+prototype (config/gains_prototype.yaml).  The thesis gives these only as plots, so the
+report lists our figures.  Only the topics the analysis needs are recorded: all of them
+at 1 kHz would take most of a core from the loop on a 2-core machine.
 
 usage: reproduce_thesis [--cases x1 x2 x3] [--outer-loops pd pid] [--duration 30]
                         [--band 0.05] [--steady-window 1] [--out-dir bags/] [--no-figures]
+       reproduce_thesis --prototype [--cases xd1 .. xd4] [--gains thesis prototype] [--duration 20]
 """
 from __future__ import annotations
 
@@ -52,19 +55,38 @@ def sim_case_specs(case: str, outer_loop: str, duration: float, bag_path: str, c
     return sim_graph(run)
 
 
-GRAPH_BUILDERS = {"sim": sim_case_specs, PROTOTYPE_KIND: None}
+PROTOTYPE_CASES = ("xd1", "xd2", "xd3", "xd4")
+PROTOTYPE_GAINS = {"thesis": "", "prototype": "gains_prototype.yaml"}
+PROTOTYPE_TOPICS = ("joint_states", "reference", "supervisor/active_controller", "torque_command")
+
+
+def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, control_rate: float = 1000.0):
+    """The board graph with the emulator behind a pty link next to the bag."""
+    from underact_bringup.graph import PROTOTYPE_CASES as DESIRED, RunConfig, sim_graph
+    run = RunConfig(scenario=f"prototype_{case}_{gains}", initial_state=(0.0, 0.0, 0.0, 0.0),
+                    desired_state=DESIRED[case], duration=duration, control_rate=control_rate,
+                    physics_rate=control_rate, controller_arm="arm_prototype.yaml",
+                    controller_gains=PROTOTYPE_GAINS[gains], board_port=bag_path[:-len(".mcap")] + ".board",
+                    emulate_board=True, record=bag_path, record_topics=PROTOTYPE_TOPICS)
+    return sim_graph(run)
+
+
+GRAPH_BUILDERS = {"sim": sim_case_specs, PROTOTYPE_KIND: prototype_case_specs}
 
 
 def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: str = "sim",
              timeout: float = 600.0, control_rate: float = 100.0) -> str:
-    """Run one case through the bringup, recording it; returns the bag's path."""
+    """Run one case through the bringup, recording it; returns the bag's path.
+
+    For the prototype kind `outer_loop` names the gains ("thesis" or "prototype") and the
+    run lasts `duration` seconds of wall time (the board has no end of its own)."""
     from underact_bringup.bringup import run_graph
-    builder = GRAPH_BUILDERS.get(kind)
-    if builder is None:
-        raise CaseFailed(f"{kind} runs are not available yet (board driver / emulator graph: a later step)")
-    bag = os.path.join(out_dir, default_bag_name(f"thesis_{case}_{outer_loop}"))
+    builder = GRAPH_BUILDERS[kind]
+    prefix = "thesis" if kind == "sim" else "prototype"
+    bag = os.path.join(out_dir, default_bag_name(f"{prefix}_{case}_{outer_loop}"))
     specs = builder(case, outer_loop, duration, bag, control_rate)
-    code, group = run_graph(specs, output=None, timeout=timeout)
+    run_for = duration if kind == PROTOTYPE_KIND else None
+    code, group = run_graph(specs, output=None, timeout=timeout, run_for=run_for)
     if code != 0 or not os.path.exists(bag):
         tail = "\n".join(f"  [{k}] {line}" for k, lines in group.lines.items() for line in lines[-3:])
         raise CaseFailed(f"case {case} ({outer_loop}) ended with code {code}:\n{tail}")
@@ -143,27 +165,91 @@ def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, 
     return {"results": results, "report": report, "json": report_json}
 
 
+def prototype_report_markdown(results: list, band: float, steady_window: float, duration: float) -> str:
+    lines = ["# Thesis prototype cases (chapter V), through the board driver and the emulator", "",
+             f"x_d1..x_d4 from rest at 0, {duration:g} s of real time from the start of the graph, 1 kHz over "
+             f"115200 baud, Table 5.1 arm behind board_emulator. Band +-{band:g} rad; steady-state error = mean |e| "
+             f"over the last {steady_window:g} s. Gains: thesis (Kp1 49, Kv1 14, Kp2 225, Kv2 30) and ours for the "
+             "prototype (config/gains_prototype.yaml: Kp1 196, Kv1 28, Kp2 2500, Kv2 100). The thesis shows these "
+             "runs as plots only. Per joint: shoulder / elbow.", "",
+             "| case | gains | final error (rad) | steady-state error (rad) | settling | overshoot | switches | "
+             "max torque (N m) |", "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        fig = r["figures"]
+        js = list(fig["joints"].values())
+        per = lambda key, fmt: " / ".join(_fmt(j[key], fmt) for j in js)  # noqa: E731
+        lines.append(f"| {r['case']} | {r['outer_loop']} | {per('final_error', '.4f')} | "
+                     f"{per('steady_state_error', '.4f')} | {per('settling_time', '.2f')} s | "
+                     f"{per('overshoot_percent', '.0f')} % | {fig['switches']} | {fig['max_abs_torque']:.3f} |")
+    lines += ["", "## Figures", ""]
+    for r in results:
+        lines.append(f"### {r['case']}, {r['outer_loop']} gains  ({os.path.basename(r['bag'])})")
+        lines.append("")
+        for key in ("angles", "velocities", "torque", "active"):
+            if key in r["figures"]["paths"]:
+                lines.append(f"![{key}]({os.path.basename(r['figures']['paths'][key])})")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def reproduce_prototype(cases=PROTOTYPE_CASES, gains=tuple(PROTOTYPE_GAINS), duration: float = 20.0,
+                        out_dir: str | None = None, band: float = DEFAULT_BAND,
+                        steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True, log=print) -> dict:
+    out_dir = os.path.abspath(out_dir or default_bag_dir())
+    os.makedirs(out_dir, exist_ok=True)
+    results = []
+    for g in gains:
+        for case in cases:
+            log(f"reproduce_thesis: prototype case {case} with the {g} gains ({duration:g} s, board emulator)")
+            bag = run_case(case, g, duration, out_dir, kind=PROTOTYPE_KIND, control_rate=1000.0)
+            fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
+            worst = max(j["final_error"] for j in fig["joints"].values())
+            log(f"reproduce_thesis:   {os.path.basename(bag)}: final error {worst:.4f} rad")
+            results.append({"case": case, "outer_loop": g, "bag": bag, "figures": fig})
+    stem = os.path.join(out_dir, default_bag_name("prototype_report")[:-len(".mcap")])
+    report, report_json = stem + ".md", stem + ".json"
+    with open(report, "w") as f:
+        f.write(prototype_report_markdown(results, band, steady_window, duration))
+    with open(report_json, "w") as f:
+        json.dump({"band_rad": band, "steady_window_s": steady_window, "duration_s": duration,
+                   "cases": results}, f, indent=2, default=str)
+    return {"results": results, "report": report, "json": report_json}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="reproduce_thesis", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--cases", nargs="+", choices=SIM_CASES, default=list(SIM_CASES))
+    parser.add_argument("--cases", nargs="+", choices=SIM_CASES + PROTOTYPE_CASES, default=None,
+                        help="default: x1 x2 x3, or xd1..xd4 with --prototype")
     parser.add_argument("--outer-loops", nargs="+", choices=OUTER_LOOPS, default=list(OUTER_LOOPS))
-    parser.add_argument("--duration", type=float, default=30.0, help="s per run (thesis: 30)")
+    parser.add_argument("--duration", type=float, default=None, help="s per run (thesis: 30, prototype: 20)")
+    parser.add_argument("--gains", nargs="+", choices=tuple(PROTOTYPE_GAINS), default=list(PROTOTYPE_GAINS),
+                        help="with --prototype: which gains to run (default both)")
     parser.add_argument("--band", type=float, default=DEFAULT_BAND, help=f"settling band, rad (default {DEFAULT_BAND:g})")
     parser.add_argument("--steady-window", type=float, default=DEFAULT_STEADY_WINDOW,
                         help=f"s averaged for the steady-state error (default {DEFAULT_STEADY_WINDOW:g})")
     parser.add_argument("--out-dir", help="where bags, figures and the report go (default <workspace>/bags)")
     parser.add_argument("--no-figures", action="store_true")
-    parser.add_argument("--prototype", action="store_true", help="the prototype cases of chapter V (not yet available)")
+    parser.add_argument("--prototype", action="store_true",
+                        help="the prototype cases of chapter V through the board driver and the emulator")
     args = parser.parse_args(argv)
-    if args.prototype:
-        print("error: prototype runs through the board driver / emulator are not available yet", file=sys.stderr)
+    allowed = PROTOTYPE_CASES if args.prototype else SIM_CASES
+    cases = args.cases or list(allowed)
+    wrong = [c for c in cases if c not in allowed]
+    if wrong:
+        print(f"error: case {wrong[0]} is not a {'prototype' if args.prototype else 'simulation'} case "
+              f"({', '.join(allowed)})", file=sys.stderr)
         return 2
-    if not args.duration > 0:
-        print(f"error: --duration must be positive, got {args.duration:g}", file=sys.stderr)
+    duration = args.duration if args.duration is not None else (20.0 if args.prototype else 30.0)
+    if not duration > 0:
+        print(f"error: --duration must be positive, got {duration:g}", file=sys.stderr)
         return 2
     try:
-        out = reproduce(args.cases, args.outer_loops, args.duration, args.out_dir, args.band, args.steady_window,
-                        not args.no_figures)
+        if args.prototype:
+            out = reproduce_prototype(cases, args.gains, duration, args.out_dir, args.band, args.steady_window,
+                                      not args.no_figures)
+        else:
+            out = reproduce(cases, args.outer_loops, duration, args.out_dir, args.band, args.steady_window,
+                            not args.no_figures)
     except CaseFailed as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
