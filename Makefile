@@ -19,7 +19,8 @@ setup: $(DEPS_STAMP)
 
 $(DEPS_STAMP): requirements.txt
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python 3.11 or newer is needed (ROS 2 Jazzy wheels are cp311/cp312)")'
-	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV) || { rm -rf $(VENV); \
+	  echo "make: cannot create a virtual environment; on Debian/Ubuntu: sudo apt install python3-venv" >&2; exit 1; }
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -r requirements.txt
 	touch $@
