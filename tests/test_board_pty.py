@@ -302,9 +302,13 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     assert any(s.startswith("disconnected") for s in statuses), statuses
     assert statuses[-1] == "running", statuses
     assert not [s for s in probe.states_since(t_cut + 0.05) if s[0] < t_back]   # nothing while unplugged
-    # the count continued across the gap: the driver still agrees with the arm
-    truth = trace.state_at(probe.latest()[0] - 0.002)
-    assert abs(probe.latest()[1][0] - truth.x[0]) < 0.05
+    # the count continued across the gap: the driver still agrees with the arm.  The arm may be
+    # spinning fast here, so a stamp a few ms off under load moves the angle a lot: compare
+    # with the true samples within +-20 ms (a lost or re-zeroed count would be off by the
+    # whole angle travelled, ~10 rad, not by a few hundredths)
+    stamp, angles = probe.latest()[:2]
+    near = [s for s in trace.samples if abs(s.t - stamp) < 0.02]
+    assert near and min(abs(angles[0] - s.x[0]) for s in near) < 0.05, (angles[0], [s.x[0] for s in near][:5])
     assert wait_until(lambda: probe.diagnostics and probe.diagnostics.get("resumes") == "1", 3.0), probe.diagnostics
     assert int(probe.diagnostics["gaps"]) >= 1 and probe.diagnostics["rezeroes"] == "0"
     resumed = [a for a in trace.applied if a.command == CMD_DRIVE and a.t > t_back]
