@@ -301,7 +301,10 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     statuses = [text for t, text in probe.status]
     assert any(s.startswith("disconnected") for s in statuses), statuses
     assert statuses[-1] == "running", statuses
-    assert not [s for s in probe.states_since(t_cut + 0.05) if s[0] < t_back]   # nothing while unplugged
+    # nothing while unplugged: frames the board sent before the cut may still sit in the pty
+    # and be read (and stamped) late on a loaded machine, so allow the driver's link_timeout
+    # (0.25 s, after which it declares the gap) to drain them
+    assert not [s for s in probe.states_since(t_cut + 0.25) if s[0] < t_back]
     # the count continued across the gap: the driver still agrees with the arm.  The arm may be
     # spinning fast here, so a stamp a few ms off under load moves the angle a lot: compare
     # with the true samples within +-20 ms (a lost or re-zeroed count would be off by the
