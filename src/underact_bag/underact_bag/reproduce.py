@@ -106,6 +106,34 @@ def _fmt(v, fmt, unit=""):
     return "never" if v is None else f"{format(v, fmt)}{unit}"
 
 
+def per_joint(fig: dict):
+    """per(key, fmt) -> 'shoulder / elbow' values of one figure of a run."""
+    joints = list(fig["joints"].values())
+    return lambda key, fmt: " / ".join(_fmt(j[key], fmt) for j in joints)
+
+
+def figure_sections(results: list, heading) -> list:
+    """Markdown lines linking each run's plots under a heading of heading(result)."""
+    lines = ["", "## Figures", ""]
+    for r in results:
+        lines += [f"### {heading(r)}  ({os.path.basename(r['bag'])})", ""]
+        for key in ("angles", "velocities", "torque", "active"):
+            if key in r["figures"]["paths"]:
+                lines.append(f"![{key}]({os.path.basename(r['figures']['paths'][key])})")
+        lines.append("")
+    return lines
+
+
+def write_report(out_dir: str, name: str, markdown: str, payload: dict) -> tuple:
+    """<out_dir>/<date>_<name>.md and .json; returns their paths."""
+    stem = os.path.join(out_dir, default_bag_name(name)[:-len(".mcap")])
+    with open(stem + ".md", "w") as f:
+        f.write(markdown)
+    with open(stem + ".json", "w") as f:
+        json.dump(payload, f, indent=2, default=str)
+    return stem + ".md", stem + ".json"
+
+
 def report_markdown(results: list, band: float, steady_window: float, duration: float) -> str:
     lines = ["# Thesis Table 4.2, reproduced through the node graph", "",
              f"Simulation cases of chapter IV, target the origin, {duration:g} s, lockstep at 100 Hz, "
@@ -120,20 +148,12 @@ def report_markdown(results: list, band: float, steady_window: float, duration: 
         fig = r["figures"]
         th = THESIS_TABLE_4_2.get((r["outer_loop"], r["case"]))
         ov, st, ss = case_figures(fig)
-        js = list(fig["joints"].values())
-        per = lambda key, fmt: " / ".join(_fmt(j[key], fmt) for j in js)  # noqa: E731
+        per = per_joint(fig)
         lines.append(
             f"| {r['outer_loop'].upper()} | {r['case']}(0) | {th[0]:g} % | {ov:.0f} % ({per('overshoot_percent', '.0f')}) | "
             f"{th[1]:g} s | {_fmt(st, '.2f', ' s')} ({per('settling_time', '.2f')}) | {th[2]:g} rad | "
             f"{ss:.4f} rad ({per('steady_state_error', '.4f')}) | {fig['switches']} | {fig['max_abs_torque']:.3f} |")
-    lines += ["", "## Figures", ""]
-    for r in results:
-        lines.append(f"### {r['outer_loop'].upper()}, {r['case']}(0)  ({os.path.basename(r['bag'])})")
-        lines.append("")
-        for key in ("angles", "velocities", "torque", "active"):
-            if key in r["figures"]["paths"]:
-                lines.append(f"![{key}]({os.path.basename(r['figures']['paths'][key])})")
-        lines.append("")
+    lines += figure_sections(results, lambda r: f"{r['outer_loop'].upper()}, {r['case']}(0)")
     return "\n".join(lines)
 
 
@@ -155,13 +175,9 @@ def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, 
             results.append({"case": case, "outer_loop": outer_loop, "bag": bag, "figures": fig,
                             "thesis": dict(zip(("overshoot_percent", "settling_time_s", "steady_state_error_rad"),
                                                THESIS_TABLE_4_2[(outer_loop, case)]))})
-    stem = os.path.join(out_dir, default_bag_name("thesis_report")[:-len(".mcap")])
-    report, report_json = stem + ".md", stem + ".json"
-    with open(report, "w") as f:
-        f.write(report_markdown(results, band, steady_window, duration))
-    with open(report_json, "w") as f:
-        json.dump({"band_rad": band, "steady_window_s": steady_window, "duration_s": duration,
-                   "cases": [{k: v for k, v in r.items()} for r in results]}, f, indent=2, default=str)
+    report, report_json = write_report(
+        out_dir, "thesis_report", report_markdown(results, band, steady_window, duration),
+        {"band_rad": band, "steady_window_s": steady_window, "duration_s": duration, "cases": results})
     return {"results": results, "report": report, "json": report_json}
 
 
@@ -176,19 +192,11 @@ def prototype_report_markdown(results: list, band: float, steady_window: float, 
              "max torque (N m) |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
         fig = r["figures"]
-        js = list(fig["joints"].values())
-        per = lambda key, fmt: " / ".join(_fmt(j[key], fmt) for j in js)  # noqa: E731
+        per = per_joint(fig)
         lines.append(f"| {r['case']} | {r['outer_loop']} | {per('final_error', '.4f')} | "
                      f"{per('steady_state_error', '.4f')} | {per('settling_time', '.2f')} s | "
                      f"{per('overshoot_percent', '.0f')} % | {fig['switches']} | {fig['max_abs_torque']:.3f} |")
-    lines += ["", "## Figures", ""]
-    for r in results:
-        lines.append(f"### {r['case']}, {r['outer_loop']} gains  ({os.path.basename(r['bag'])})")
-        lines.append("")
-        for key in ("angles", "velocities", "torque", "active"):
-            if key in r["figures"]["paths"]:
-                lines.append(f"![{key}]({os.path.basename(r['figures']['paths'][key])})")
-        lines.append("")
+    lines += figure_sections(results, lambda r: f"{r['case']}, {r['outer_loop']} gains")
     return "\n".join(lines)
 
 
@@ -206,13 +214,9 @@ def reproduce_prototype(cases=PROTOTYPE_CASES, gains=tuple(PROTOTYPE_GAINS), dur
             worst = max(j["final_error"] for j in fig["joints"].values())
             log(f"reproduce_thesis:   {os.path.basename(bag)}: final error {worst:.4f} rad")
             results.append({"case": case, "outer_loop": g, "bag": bag, "figures": fig})
-    stem = os.path.join(out_dir, default_bag_name("prototype_report")[:-len(".mcap")])
-    report, report_json = stem + ".md", stem + ".json"
-    with open(report, "w") as f:
-        f.write(prototype_report_markdown(results, band, steady_window, duration))
-    with open(report_json, "w") as f:
-        json.dump({"band_rad": band, "steady_window_s": steady_window, "duration_s": duration,
-                   "cases": results}, f, indent=2, default=str)
+    report, report_json = write_report(
+        out_dir, "prototype_report", prototype_report_markdown(results, band, steady_window, duration),
+        {"band_rad": band, "steady_window_s": steady_window, "duration_s": duration, "cases": results})
     return {"results": results, "report": report, "json": report_json}
 
 
