@@ -25,6 +25,7 @@ def test_signal_to_bringup_stops_every_node(sig):
     proc = subprocess.Popen([executable_path("underact_bringup", "bringup"), "--duration", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=graph_environment())
     lines, pids = [], {}
+    matched = seen_controller = False
     deadline = time.monotonic() + 30
     try:
         while time.monotonic() < deadline:
@@ -33,7 +34,10 @@ def test_signal_to_bringup_stops_every_node(sig):
             m = re.match(r"\[bringup\] started (\S+) \(pid (\d+)\)", line)
             if m:
                 pids[m.group(1)] = int(m.group(2))
+            seen_controller = seen_controller or line.startswith("[controller1] ")
             if "graph matched" in line:
+                matched = True
+            if matched and seen_controller:
                 break
         assert set(pids) == {"plant_simulator", "controller1", "controller2", "supervisor", "reference"}, lines
         time.sleep(1.0)  # the run is going
