@@ -35,6 +35,7 @@ class Collector:
         # Subscribe joint_states only once every other topic is matched: the lockstep plant
         # counts us among its readers, so it cannot start before we hear everything.
         self.match_deadline = time.monotonic() + match_timeout
+        self.matched_at = None
         self.timer = self.node.create_timer(0.02, self._open_states)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -48,8 +49,14 @@ class Collector:
                                              reliable_qos(100000))
 
     def _open_states(self):
+        # A reader that sees a writer is not yet seen by it: samples sent before the writer
+        # matches us are lost.  Wait a settle time after our side matched (1 s: under load
+        # a lockstep run lost its first samples with less).
+        now = time.monotonic()
         matched = all(s.get_publisher_count() >= 1 for s in self.subs.values())
-        if matched or time.monotonic() > self.match_deadline:
+        if matched and self.matched_at is None:
+            self.matched_at = now
+        if (matched and now - self.matched_at >= 1.0) or now > self.match_deadline:
             self.timer.cancel()
             if "joint_states" in self.topics:
                 self.subs["joint_states"] = self._subscribe("joint_states", self.topics["joint_states"])

@@ -310,7 +310,9 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     # with the true samples within +-20 ms (a lost or re-zeroed count would be off by the
     # whole angle travelled, ~10 rad, not by a few hundredths)
     stamp, angles = probe.latest()[:2]
-    near = [s for s in trace.samples if abs(s.t - stamp) < 0.02]
+    # the emulator's trace is read while it runs: wait until it covers the window
+    assert wait_until(lambda: rig.trace().samples[-1].t > stamp + 0.02, 3.0)
+    near = [s for s in rig.trace().samples if abs(s.t - stamp) < 0.02]
     assert near and min(abs(angles[0] - s.x[0]) for s in near) < 0.05, (angles[0], [s.x[0] for s in near][:5])
     assert wait_until(lambda: probe.diagnostics and probe.diagnostics.get("resumes") == "1", 3.0), probe.diagnostics
     assert int(probe.diagnostics["gaps"]) >= 1 and probe.diagnostics["rezeroes"] == "0"
