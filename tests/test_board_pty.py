@@ -270,6 +270,9 @@ def test_signal_to_the_driver_leaves_the_board_at_duty_zero(probe, rig_factory, 
     assert "Traceback" not in rig.log()
 
 
+# Timing across three processes (emulator, driver, probe) on a loaded 2-core machine: it
+# failed twice in fresh-clone CI runs; one rerun, same assertions.
+@pytest.mark.flaky(reruns=1)
 def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_factory):
     rig = rig_factory(emulator_args=("--disconnect-after", "3.0", "--reconnect-after", "1.5"))
     wait_for_states(probe, rig)
