@@ -69,7 +69,7 @@ def assert_the_link_carried_the_loop(loop, trace, t0, clean=True):
 
 
 # The high-gain loop through the emulated board is sensitive to CPU starvation on a
-# 2-core machine (a run in three failed in fresh-clone CI): one rerun, same assertions.
+# 2-core machine (failures in most fresh-clone CI runs before this): one rerun, same assertions.
 @pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize("case", list(CASES))
 def test_prototype_case_converges_through_the_board(tmp_path, case):
@@ -80,7 +80,7 @@ def test_prototype_case_converges_through_the_board(tmp_path, case):
 
 
 # The high-gain loop through the emulated board is sensitive to CPU starvation on a
-# 2-core machine (a run in three failed in fresh-clone CI): one rerun, same assertions.
+# 2-core machine (failures in most fresh-clone CI runs before this): one rerun, same assertions.
 @pytest.mark.flaky(reruns=1)
 def test_one_percent_corrupted_bytes_still_converge_and_are_counted(tmp_path):
     """With the gains tuned for the prototype (config/gains_prototype.yaml, wn 14 and 50 rad/s:

@@ -90,7 +90,7 @@ def test_bad_arguments_are_one_line_errors():
 
 
 # The high-gain loop through the emulated board is sensitive to CPU starvation on a
-# 2-core machine (a run in three failed in fresh-clone CI): one rerun, same assertions.
+# 2-core machine (failures in most fresh-clone CI runs before this): one rerun, same assertions.
 @pytest.mark.flaky(reruns=1)
 def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     """The hardware path from the same command: emulator, driver, controllers, supervisor;
