@@ -1,0 +1,41 @@
+# Host build of the portable firmware core (firmware/core) with gcc: the shared library the
+# differential tests and `board_emulator --firmware c` load, built warning-free under
+# -Wall -Wextra -Werror -pedantic and gcc's static analyser (-fanalyzer).
+#   make -C firmware           the library, build/libboardcore.so
+#   make -C firmware analyze   the same sources under gcc -fanalyzer (warnings are errors)
+#   make -C firmware clean
+# The dsPIC build is firmware/dspic30f/Makefile (Microchip XC16, not installable here).
+CC = gcc
+CORE := core
+OUT := build
+SRCS := $(CORE)/crc16.c $(CORE)/host_rx.c $(CORE)/board.c
+HDRS := $(wildcard $(CORE)/*.h)
+WARN := -std=c99 -pedantic -Wall -Wextra -Werror -Wshadow -Wconversion -Wsign-conversion \
+        -Wstrict-prototypes -Wmissing-prototypes -Wcast-align -Wundef
+CFLAGS ?= -O2
+LIB := $(OUT)/libboardcore.so
+
+.PHONY: all lib analyze clean
+SHELL := /bin/bash
+
+all: lib analyze
+
+lib: $(LIB)
+
+$(LIB): $(SRCS) $(HDRS) Makefile
+	@mkdir -p $(OUT)
+	$(CC) $(WARN) $(CFLAGS) -fPIC -shared -o $@.tmp $(SRCS)
+	mv $@.tmp $@
+
+analyze: $(OUT)/.analyzed
+
+# One object per source under the analyser; any finding fails the build (-Werror).
+$(OUT)/.analyzed: $(SRCS) $(HDRS) Makefile
+	@mkdir -p $(OUT)/analyzer
+	for s in $(SRCS); do \
+	  $(CC) $(WARN) -O0 -fanalyzer -c $$s -o $(OUT)/analyzer/$$(basename $$s .c).o || exit 1; \
+	done
+	touch $@
+
+clean:
+	rm -rf $(OUT)
