@@ -13,7 +13,7 @@ BUILD_STAMP := install/.built
 PKG_FILES := $(wildcard config/*.yaml) $(shell find src -name package.xml -o -name setup.py -o -name setup.cfg -o -path '*/resource/*' -type f 2>/dev/null)
 ENV := source tools/env.sh &&
 
-.PHONY: setup build demo test bench clean
+.PHONY: setup build firmware demo test bench clean
 
 setup: $(DEPS_STAMP)
 
@@ -36,7 +36,12 @@ $(BUILD_STAMP): $(DEPS_STAMP) $(PKG_FILES)
 demo: $(BUILD_STAMP)
 	$(ENV) python -m underact_bringup.demo
 
-test: $(BUILD_STAMP)
+# The firmware core's host build (gcc -Wall -Wextra -Werror, then gcc -fanalyzer); the
+# differential tests and board_emulator --firmware c load firmware/build/libboardcore.so.
+firmware:
+	$(MAKE) -C firmware
+
+test: $(BUILD_STAMP) firmware
 	$(ENV) python -m pytest
 
 bench: $(BUILD_STAMP)
@@ -44,3 +49,4 @@ bench: $(BUILD_STAMP)
 
 clean:
 	rm -rf build install log
+	$(MAKE) -C firmware clean

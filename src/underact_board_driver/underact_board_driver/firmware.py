@@ -8,13 +8,19 @@ State at power-up: bridge disabled, duty 0, WATCHDOG set (no DRIVE yet), not str
 counters at 0, ZEROED clear.  ENABLE is refused until a ZERO has been applied since
 power-up: the board never drives the motor for a host that has not referenced the
 encoders, and a host that finds the bridge disabled after a gap knows the board was reset.
+
+The watchdog time is kept exact (a Fraction of a second, arg1 / 1000): given exact times
+(Fractions), the deadline is exact, as on the board's tick timer, which is what the
+differential tests of the C core (firmware/core) need; given float times it is a float.
 """
 from __future__ import annotations
+
+from fractions import Fraction
 
 from .protocol import (CMD_CONFIGURE, CMD_DRIVE, CMD_ZERO, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG,
                        FLAG_ZEROED, HostFrame, encode_board, host_frame_problem, host_parser)
 
-DEFAULT_WATCHDOG_S = 0.1
+DEFAULT_WATCHDOG_S = Fraction(100, 1000)
 
 
 class BoardFirmware:
@@ -71,7 +77,7 @@ class BoardFirmware:
             self.referenced = True
         elif f.command == CMD_CONFIGURE:
             self.stream_rate = min(float(f.arg0), self.max_stream_rate)
-            self.watchdog_s = f.arg1 / 1000.0
+            self.watchdog_s = Fraction(f.arg1, 1000)
         return True
 
     # -------------------------------------------------------------- timing
