@@ -225,6 +225,17 @@ uint32_t board_watchdog_remaining(const board_t *b, uint32_t now)
     return elapsed >= ceil_ticks ? 0u : ceil_ticks - elapsed;
 }
 
+uint32_t board_sample_remaining(const board_t *b, uint32_t now)
+{
+    int32_t ahead;
+    uint32_t due;
+    if (b->stream_rate == 0u)
+        return 0xFFFFFFFFu;
+    due = b->sample_base + (b->sample_rem ? 1u : 0u);   /* first whole tick at or after it */
+    ahead = (int32_t)(due - now);
+    return ahead <= 0 ? 0u : (uint32_t)ahead;
+}
+
 uint8_t board_poll(board_t *b, uint32_t now, uint16_t c1, uint16_t c2, uint8_t *out)
 {
     uint8_t sent = 0;

@@ -83,6 +83,9 @@ uint8_t board_poll(board_t *b, uint32_t now, uint16_t c1, uint16_t c2, uint8_t *
 uint8_t board_check_watchdog(board_t *b, uint32_t now);
 /* Ticks from `now` until the watchdog trips (0: due now); 0xFFFFFFFF: not armed. */
 uint32_t board_watchdog_remaining(const board_t *b, uint32_t now);
+/* Ticks from `now` until the next sample is due (0: due now); 0xFFFFFFFF: not streaming.
+ * With board_watchdog_remaining, what a HAL needs to set its alarm timer. */
+uint32_t board_sample_remaining(const board_t *b, uint32_t now);
 /* An H-bridge fault: latched until a DRIVE without ENABLE. */
 void board_fault(board_t *b);
 

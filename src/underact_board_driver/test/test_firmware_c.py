@@ -264,6 +264,10 @@ def run_both(lib, tps, max_rate, t0, c1, c2, steps):
         assert core.state(counts) == ref.state(counts), f"{where}: states differ"
         assert same_mod_wrap(core.deadline_ticks(now), ref.deadline_ticks()), f"{where}: watchdog deadlines differ"
         assert same_mod_wrap(core.sample_ticks(), ref.sample_ticks()), f"{where}: next sample times differ"
+        wd, smp = ref.deadline_ticks(), ref.sample_ticks()
+        c_now = now % WRAP
+        assert lib.board_watchdog_remaining(core.b, c_now) == (0xFFFFFFFF if wd is None else max(0, math.ceil(wd) - now))
+        assert lib.board_sample_remaining(core.b, c_now) == (0xFFFFFFFF if smp is None else max(0, math.ceil(smp) - now))
     return ref, core
 
 
@@ -403,3 +407,32 @@ def test_the_emulator_facade_behaves_as_the_reference(lib):
 def test_the_binding_refuses_a_missing_library_with_one_line(tmp_path):
     with pytest.raises(firmware_c.FirmwareLibraryError, match="does not exist"):
         firmware_c.load_library(tmp_path / "nope.so")
+
+
+# ----------------------------------------------------------------------------- the HAL's arithmetic
+
+FCY = 7_370_000 * 16 // 4          # FRC x PLL16 / 4 clocks per instruction
+
+
+@pytest.mark.parametrize("baud", [9600, 57600, 115200, 230400, 460800, 921600])
+def test_uart_brg_is_the_nearest_divider_and_its_error_is_exact(lib, baud):
+    brg = lib.uart_brg(FCY, baud)
+    error = lambda b: abs(Fraction(FCY, 16 * (b + 1)) - baud)   # noqa: E731
+    assert all(error(brg) <= error(b) for b in (brg - 1, brg + 1) if b >= 0)
+    exact_ppm = (Fraction(FCY, 16 * (brg + 1)) / baud - 1) * 10**6
+    assert abs(lib.uart_error_ppm(FCY, baud) - exact_ppm) <= Fraction(1, 2)
+    assert lib.max_stream_rate(FCY, baud) == math.floor(Fraction(FCY, 16 * (brg + 1)) / 100)
+
+
+def test_the_three_line_rates_are_within_a_tenth_of_a_percent(lib):
+    assert [lib.uart_brg(FCY, b) for b in (115200, 230400, 460800)] == [15, 7, 3]
+    assert all(abs(lib.uart_error_ppm(FCY, b)) < 1000 for b in (115200, 230400, 460800))
+    assert lib.uart_brg(FCY, 10) == 0xFFFF and lib.max_stream_rate(FCY, 10) == 0   # no divider that slow
+
+
+def test_pwm_compare_spans_the_11_bit_period_symmetrically(lib):
+    values = [lib.pwm_compare(d) for d in range(0, 2048)]
+    assert values[0] == 0 and values[2047] == 2048 > 2047          # 2047: above PR2, always on
+    assert all(b - a in (1, 2) for a, b in zip(values, values[1:]))  # monotone, no code skipped twice
+    assert all(lib.pwm_compare(-d) == lib.pwm_compare(d) for d in range(0, 2048, 7))
+    assert lib.pwm_compare(-32768) == lib.pwm_compare(32767) == 2048   # out of range is clipped

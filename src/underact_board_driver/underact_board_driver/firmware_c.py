@@ -117,7 +117,13 @@ def load_library(path: Path | None = None, build: bool = True):
         "board_applied_duty": (i16, [pb, u8]),
         "board_flags": (u8, [pb]),
         "board_register": (u16, [pb, u8, u16]),
+        "board_sample_remaining": (u32, [pb, u32]),
         "board_sizeof": (u32, []),
+        "uart_brg": (u16, [u32, u32]),
+        "uart_actual_baud": (u32, [u32, u16]),
+        "uart_error_ppm": (ctypes.c_int32, [u32, u32]),
+        "max_stream_rate": (u16, [u32, u32]),
+        "pwm_compare": (u16, [i16]),
     }
     for name, (res, args) in sigs.items():
         fn = getattr(lib, name)
