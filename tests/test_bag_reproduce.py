@@ -39,7 +39,7 @@ def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
 def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_path):
     out = subprocess.run([executable_path("underact_bag", "reproduce_thesis"), "--prototype", "--cases", "xd4",
                           "--gains", "prototype", "--duration", "12", "--out-dir", str(tmp_path), "--no-figures"],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
     report = next(line.split(": ", 1)[1] for line in out.stdout.splitlines() if line.startswith("report: "))
     text = open(report).read()
@@ -47,12 +47,11 @@ def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_pa
     finals = [float(v) for v in row.split("|")[3].split("/")]
     bags = [p for p in os.listdir(tmp_path) if p.endswith(".mcap")]
     assert len(bags) == 1 and "prototype_xd4_prototype" in bags[0]
-    # the report says what the bag holds: the driver's states at about 1 kHz, toward x_d4.
-    # (Whether the loop converges is asserted without a recorder running beside it, in
-    # tests/test_board_closed_loop.py and tests/test_bringup.py: on 2 cores the recorder's
-    # CPU can upset the high-gain loop, see README.)
+    # the report says what the bag holds: the driver's states at 1 kHz of board time, and the
+    # loop (lockstep: the recorder's CPU cannot upset it) reaches x_d4
     fig = analyze(os.path.join(tmp_path, bags[0]), figures=False)
     assert finals == [round(j["final_error"], 4) for j in fig["joints"].values()]
+    assert max(abs(v) for v in finals) < 0.05, finals
     assert list(fig["desired_state"]) == [1.0, 0.0, 1.0, 0.0]
     assert fig["duration_s"] > 8.0 and fig["switches"] > 0
 

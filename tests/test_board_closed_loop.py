@@ -1,8 +1,13 @@
 """The closed loop on the hardware path: board_emulator <-> board_driver <-> controllers <-> supervisor.
 
-Each thesis prototype case starts from rest at 0 (incremental encoders) and runs 20 s in
-real time at 1 kHz over 115200 baud; the arm's true state comes from the emulator's trace.
+Each thesis prototype case starts from rest at 0 (incremental encoders) and runs 20 s of
+board time at 1 kHz over 115200 baud; the arm's true state comes from the emulator's trace.
 Requirement: each case ends within 0.05 rad of its target on both joints.
+
+The emulator and the driver run in lockstep (board_emulator --clock lockstep, driver
+clock_mode lockstep): the board advances one period per DRIVE frame, so the result is the
+same on a quiet and on a loaded machine (test_lockstep_runs_are_identical checks it).
+Real-time rates and latencies of this path are measured in bench/bench_board_loop.py.
 
 The controllers use the gains tuned for the prototype (config/gains_prototype.yaml, wn 14
 and 50 rad/s).  The thesis gains (wn 7 and 15) do not meet the requirement on the Table 5.1
@@ -68,9 +73,6 @@ def assert_the_link_carried_the_loop(loop, trace, t0, clean=True):
     assert moved > 0.5, "the arm never moved"
 
 
-# The high-gain loop through the emulated board is sensitive to CPU starvation on a
-# 2-core machine (failures in most fresh-clone CI runs before this): one rerun, same assertions.
-@pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize("case", list(CASES))
 def test_prototype_case_converges_through_the_board(tmp_path, case):
     loop, error, trace, t0 = run_case(tmp_path, CASES[case], gains_files=[str(PROTOTYPE_GAINS)])
@@ -79,9 +81,6 @@ def test_prototype_case_converges_through_the_board(tmp_path, case):
     assert within(error), f"{case} ends at e = {error}, outside {BAND} rad"
 
 
-# The high-gain loop through the emulated board is sensitive to CPU starvation on a
-# 2-core machine (failures in most fresh-clone CI runs before this): one rerun, same assertions.
-@pytest.mark.flaky(reruns=1)
 def test_one_percent_corrupted_bytes_still_converge_and_are_counted(tmp_path):
     """With the gains tuned for the prototype (config/gains_prototype.yaml, wn 14 and 50 rad/s:
     through the board they end every case within 0.01 rad), x_d2, the elbow-only move, must
@@ -102,3 +101,27 @@ def test_one_percent_corrupted_bytes_still_converge_and_are_counted(tmp_path):
     host_bad = int(re.search(r"(\d+) with a bad CRC", loop.emulator.summary()).group(1))
     assert host_bad > 0                         # and host->board damage is caught by the board
     assert_the_link_carried_the_loop(loop, trace, t0, clean=False)
+
+
+def test_lockstep_runs_are_identical(tmp_path):
+    """Two runs of the same case through the board, with the same seeded 1 % byte damage,
+    give the same arm trajectory to the last digit of the trace: nothing in the loop
+    depends on how fast the processes run."""
+    runs = []
+    for k in range(2):
+        workdir = tmp_path / f"run{k}"
+        workdir.mkdir()
+        loop = ClosedLoop(str(ROOT), str(workdir), CASES["x_d3"], stream_rate=RATE, baud=115200,
+                          emulator_args=("--flip-rate", "0.01", "--seed", "5"),
+                          controller_params_files=[str(PROTOTYPE_GAINS)])
+        try:
+            t0 = loop.wait_closed()
+            loop.run(2.0)
+            trace = loop.trace()
+        finally:
+            loop.stop()
+        runs.append([(round(s.t - t0, 6), s.x, s.duty) for s in trace.samples if t0 <= s.t <= t0 + 2.0])
+    first, second = runs
+    assert len(first) == len(second) >= int(2.0 * RATE)
+    assert first == second
+    assert max(abs(x[0]) for _, x, _ in first) > 0.3          # the arm moved: the comparison means something

@@ -89,14 +89,10 @@ def test_bad_arguments_are_one_line_errors():
     assert len(result.stderr.strip().splitlines()) == 1
 
 
-# The high-gain loop through the emulated board is sensitive to CPU starvation on a
-# 2-core machine (failures in most fresh-clone CI runs before this): one rerun, same assertions.
-@pytest.mark.flaky(reruns=1)
 def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     """The hardware path from the same command: emulator, driver, controllers, supervisor;
-    the run ends after --duration with every process stopped and the board at duty 0.
-    (No recorder here: at 1 kHz it costs most of a core, and on this 2-core machine the
-    loop with the prototype gains then misses commands; see README.)"""
+    the run ends after --duration (board time: --emulate runs the emulator and the driver in
+    lockstep by default) with every process stopped and the board at duty 0."""
     from sensor_msgs.msg import JointState
     from graph_harness import Collector
     collector = Collector({"joint_states": JointState})
@@ -104,7 +100,7 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     try:
         result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
                                  "--prototype-case", "xd4", "--duration", "12"],
-                                capture_output=True, text=True, timeout=90, env=graph_environment())
+                                capture_output=True, text=True, timeout=600, env=graph_environment())
     finally:
         collector.close()
     out = result.stdout + result.stderr
@@ -114,9 +110,10 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference"}
     assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
     states = collector.states()
-    assert len(states) > 4000, len(states)          # the driver streamed at about 1 kHz
+    assert len(states) > 10000, len(states)         # 12 s of board time at 1 kHz, start-up aside
+    assert re.search(r"\[board_driver\] .*run of 12 s complete", out), out[-2000:]
     q1, _, q2, _ = states[-1][1]
-    # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s (start-up included)
+    # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s of board time
     assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)
 
 

@@ -10,11 +10,11 @@ The thesis gives one figure per case; ours are per joint, and the case's figure 
 worse joint's (largest overshoot in percent, latest settling, largest steady-state error).
 
 `--prototype` runs the prototype cases of chapter V instead: x_d1..x_d4 from rest, 20 s
-in real time, through board_emulator + board_driver (the bringup's --board --emulate
-graph) at 1 kHz / 115200 baud, with the thesis gains and with the gains tuned for the
-prototype (config/gains_prototype.yaml).  The thesis gives these only as plots, so the
-report lists our figures.  Only the topics the analysis needs are recorded: all of them
-at 1 kHz would take most of a core from the loop on a 2-core machine.
+of board time, through board_emulator + board_driver (the bringup's --board --emulate
+graph, in lockstep: the emulator runs on board time, so the figures do not depend on how
+busy the machine is) at 1 kHz / 115200 baud, with the thesis gains and with the gains
+tuned for the prototype (config/gains_prototype.yaml).  The thesis gives these only as
+plots, so the report lists our figures.  Only the topics the analysis needs are recorded.
 
 usage: reproduce_thesis [--cases x1 x2 x3] [--outer-loops pd pid] [--duration 30]
                         [--band 0.05] [--steady-window 1] [--out-dir bags/] [--no-figures]
@@ -78,15 +78,14 @@ def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: st
              timeout: float = 600.0, control_rate: float = 100.0) -> str:
     """Run one case through the bringup, recording it; returns the bag's path.
 
-    For the prototype kind `outer_loop` names the gains ("thesis" or "prototype") and the
-    run lasts `duration` seconds of wall time (the board has no end of its own)."""
+    For the prototype kind `outer_loop` names the gains ("thesis" or "prototype"); the
+    driver ends the run after `duration` seconds of board time (lockstep)."""
     from underact_bringup.bringup import run_graph
     builder = GRAPH_BUILDERS[kind]
     prefix = "thesis" if kind == "sim" else "prototype"
     bag = os.path.join(out_dir, default_bag_name(f"{prefix}_{case}_{outer_loop}"))
     specs = builder(case, outer_loop, duration, bag, control_rate)
-    run_for = duration if kind == PROTOTYPE_KIND else None
-    code, group = run_graph(specs, output=None, timeout=timeout, run_for=run_for)
+    code, group = run_graph(specs, output=None, timeout=timeout)
     if code != 0 or not os.path.exists(bag):
         tail = "\n".join(f"  [{k}] {line}" for k, lines in group.lines.items() for line in lines[-3:])
         raise CaseFailed(f"case {case} ({outer_loop}) ended with code {code}:\n{tail}")

@@ -102,7 +102,8 @@ def read_frames(port, seconds):
 
 def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
     import serial
-    emu = EmulatorProcess(tmp_path)
+    emu = EmulatorProcess(tmp_path, "--trace", str(tmp_path / "trace.csv"))
+    emu.trace = str(tmp_path / "trace.csv")
     try:
         port = serial.Serial(emu.link, 115200, timeout=0.01)
         assert read_frames(port, 0.2)[0] == []               # silent until configured
@@ -118,15 +119,18 @@ def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
         got = []
         while time.monotonic() < t_end:
             port.write(p.encode_drive(seq, p.DUTY_FULL_SCALE, 0, True))
-            last_drive = time.monotonic()
             seq += 1
             got += read_frames(port, 0.02)[0]
         assert got[-1][1].enabled and got[-1][1].duty == p.DUTY_FULL_SCALE and not got[-1][1].watchdog
         after, _ = read_frames(port, 0.3)
         tripped = [t for t, f in after if f.watchdog]
         assert tripped and all(f.duty == 0 for t, f in after if f.watchdog)
-        # the frame showing the trip arrives within the 50 ms watchdog plus a few frames and the read slack
-        assert 0.04 < tripped[0] - last_drive < 0.05 + 0.03
+        # the board tripped 50 ms after the last DRIVE it applied (its own clock, in the trace;
+        # this process's receive times would say how busy the machine is, not the board)
+        from underact_board_driver.harness import read_trace
+        board = read_trace(emu.trace)
+        last_applied = [a.t for a in board.applied if a.command == p.CMD_DRIVE][-1]
+        assert board.watchdog and board.watchdog[-1] - last_applied == pytest.approx(0.05, abs=2e-6)
         counts = p.decode_board(p.encode_board(0, after[-1][1].count1, 0, 0, 0)).count1
         assert counts > 1000            # more than a quarter turn at 4288 counts/rev
         port.close()
@@ -182,3 +186,41 @@ def test_emulator_on_a_given_serial_port(tmp_path):
         os.close(master)
         os.close(slave)
     assert proc.returncode == 0
+
+
+def test_lockstep_board_sends_one_sample_per_host_frame_and_waits_otherwise(tmp_path):
+    """--clock lockstep: CONFIGURE starts streaming with sample 0 at t = 0; then each host
+    frame gets exactly one next sample, one period later in the trace; without a host frame
+    the board sends nothing, however long the host takes."""
+    import serial
+    trace = tmp_path / "trace.csv"
+    emu = EmulatorProcess(tmp_path, "--clock", "lockstep", "--lockstep-timeout", "60", "--trace", str(trace))
+    try:
+        port = serial.Serial(emu.link, 115200, timeout=0.01)
+        port.write(p.encode_drive(0, 0, 0, False) + p.encode_configure(1, 1000, 100))
+        got = []
+        for seq, frame in enumerate([p.encode_zero(2)] + [p.encode_drive(3 + k, 300, 0, True) for k in range(20)]):
+            assert wait_for_frames(port, got, len(got) + 1), got
+            assert read_frames(port, 0.2)[0] == []          # and no more until the host answers
+            port.write(frame)
+        assert wait_for_frames(port, got, 22)
+        port.close()
+    finally:
+        code, out = emu.stop()
+    assert code == 0 and "0 lockstep timeouts" in out
+    seqs = [f.seq for f in got]
+    assert seqs == list(range(22))
+    assert got[1].zeroed and got[-1].enabled and got[-1].duty == 300
+    from underact_board_driver.harness import read_trace
+    samples = read_trace(str(trace)).samples
+    assert [round(s.t, 6) for s in samples[:22]] == [round(k * 1e-3, 6) for k in range(22)]
+    assert samples[21].x[1] > 0.0                           # the DRIVE frames moved the arm
+
+
+def wait_for_frames(port, got, n, timeout=10.0):
+    parser = getattr(port, "_test_parser", None) or p.board_parser()
+    port._test_parser = parser
+    end = time.monotonic() + timeout
+    while len(got) < n and time.monotonic() < end:
+        got += parser.feed(port.read(max(1, port.in_waiting)))
+    return len(got) >= n

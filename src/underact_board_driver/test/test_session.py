@@ -274,3 +274,38 @@ def test_a_silent_board_is_reported_after_a_second():
     texts = [e.text for e in loop.s.drain_events()]
     assert any("no answer from the board after 5 tries" in e and "115200 baud" in e for e in texts), texts
     assert loop.s.state == CONFIGURE and loop.s.stats.handshake_retries == 5
+
+
+def lockstep_session_in_run():
+    """A lockstep session through the handshake with hand-made board frames; returns it and
+    the time (s) it entered RUN."""
+    s = BoardSession(SessionConfig(lockstep=True))
+    s.connect(0.0)
+    s.receive(p.encode_board(0, 0, 0, 0, p.FLAG_WATCHDOG), 0.001)          # streaming: zero next
+    assert p.host_parser().feed(s.poll(0.001))[0].command == p.CMD_ZERO
+    s.receive(p.encode_board(1, 0, 0, 0, p.FLAG_WATCHDOG | p.FLAG_ZEROED), 0.002)
+    assert s.state == RUN
+    return s, 0.002
+
+
+def test_lockstep_sends_one_drive_per_command_and_nothing_on_its_own():
+    """In lockstep the board waits for the host: nothing time-driven may answer for it (no
+    DRIVE on entering RUN, no keep-alive, no command timeout, no link timeout)."""
+    s, t = lockstep_session_in_run()
+    for k in range(1, 2001):                   # 2 s of silence from the graph and the board
+        now = t + k * 1e-3
+        assert s.poll(now) == b"", now
+        assert s.next_deadline(now) >= now
+    assert s.state == RUN and s.stats.gaps == 0 and s.stats.command_timeouts == 0
+    frames = p.host_parser().feed(s.command(0.2, t + 2.0))
+    assert len(frames) == 1 and frames[0].command == p.CMD_DRIVE and frames[0].enable
+    assert frames[0].signed_args()[0] == s.duty != 0
+    assert s.poll(t + 2.5) == b""               # and no keep-alive after it either
+
+
+def test_lockstep_fault_is_acknowledged_by_the_next_commands_drive():
+    s, t = lockstep_session_in_run()
+    s.receive(p.encode_board(2, 0, 0, 0, p.FLAG_FAULT), t + 0.001)
+    assert s.fault_latched and s.poll(t + 0.002) == b""
+    frames = p.host_parser().feed(s.command(0.5, t + 0.003))
+    assert len(frames) == 1 and not frames[0].enable

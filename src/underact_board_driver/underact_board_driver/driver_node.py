@@ -14,6 +14,16 @@ Topics (relative names)
   torque_command std_msgs/Float64              in (N m at the shoulder)
   diagnostics    diagnostic_msgs/DiagnosticArray  out, every diagnostics_period
   board/status   std_msgs/String (latched)     out, on every change of the link's state
+
+Clock modes (parameter clock_mode)
+  realtime  (default) the board streams on its own clock; samples are stamped with the
+            node's clock at the moment the counts were latched.
+  lockstep  for board_emulator --clock lockstep: the board advances one period per DRIVE, and
+            the session sends one DRIVE per torque command (session.py).  Samples are stamped
+            with board time, k / stream_rate (k counts board sequence numbers, gaps included).
+            As the lockstep plant does, the node opens the port only when
+            `lockstep_subscribers` readers of joint_states and a torque_command publisher are
+            matched, plus `start_delay` seconds, so the first sample is not lost.
 """
 from __future__ import annotations
 
@@ -26,7 +36,7 @@ from std_msgs.msg import Float64, String
 from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC
+from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
 from underact_core.model import ParameterError
 from underact_core.node_support import (declare, declare_float, declare_motor, declare_vector, joint_state,
                                         make_executor, reliable_qos, run_until_done, spin_node)  # noqa: F401
@@ -34,9 +44,10 @@ from underact_core.node_support import (declare, declare_float, declare_motor, d
 from .drive import CommandError
 from .encoders import EncoderGeometry
 from .port import PortLost, SerialPort
-from .protocol import link_budget
+from .protocol import link_budget, sequence_gap
 from .session import RUN, BoardSession, SessionConfig
 
+CLOCK_MODES = ("realtime", "lockstep")
 DIAGNOSTICS_TOPIC = "diagnostics"
 STATUS_TOPIC = "board/status"
 
@@ -74,7 +85,11 @@ def config_from_parameters(node) -> SessionConfig:
     shoulder = EncoderGeometry(ppr[0], quadrature, int(direction[0]))
     elbow = EncoderGeometry(ppr[1], quadrature, int(direction[1]))
     rate = declare_float(node, "stream_rate", 1000.0)
+    clock_mode = declare_string(node, "clock_mode", "realtime")
+    if clock_mode not in CLOCK_MODES:
+        raise ParameterError(f"parameter clock_mode must be one of {list(CLOCK_MODES)}, got {clock_mode!r}")
     return SessionConfig(
+        lockstep=clock_mode == "lockstep",
         stream_rate=rate,
         baud=declare_int(node, "baud", 115200, low=1),
         board_watchdog=declare_float(node, "board_watchdog", 0.1),
@@ -117,17 +132,26 @@ class BoardDriverNode(Node):
         self.exit_code = 0
         self.closed = False
         self.status = None
-        self.last_stamp = 0
+        self.last_stamp = -1
         self.sample_offset_ns = int(c.board_frame_time * 1e9)   # the board latched the counts this earlier
         self.rate_mark = (time.monotonic(), 0)
         self.frame_rate = 0.0
         self.last_log = time.monotonic()
         self.last_open_error = None
+        self.lockstep_subscribers = declare_int(self, "lockstep_subscribers", 3, low=0)
+        self.start_delay = declare_float(self, "start_delay", 0.5)
+        self.board_index = None     # lockstep: board samples since the first (sequence gaps included)
+        self.board_seq = None
+        # stop by itself (duty 0, bridge off, exit 0) after this much board time; 0 = run until stopped
+        self.duration = declare_float(self, "duration", 0.0)
+        if self.duration < 0.0:
+            raise ParameterError(f"parameter duration must be >= 0 s (0 = until stopped), got {self.duration!r}")
+        self.first_stamp = None
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos(depth=10))
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
-        self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
+        self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
         self.create_timer(diagnostics_period, self.publish_diagnostics)
 
         self.get_logger().info(f"port {self.port.path}; {link_budget(c.stream_rate, c.baud).describe()}; "
@@ -183,8 +207,23 @@ class BoardDriverNode(Node):
                     pass          # the I/O thread sees the same failure on its next read
 
     # ------------------------------------------------------------------ the I/O thread
+    def wait_for_the_graph(self):
+        """Lockstep: the board answers nothing until the host does, so a sample published
+        before its readers match would stall the loop; wait until they are matched."""
+        self.set_status("connecting", f"waiting for {self.lockstep_subscribers} joint_states readers and a "
+                                      f"torque_command publisher (lockstep)")
+        while not self.stopping.is_set():
+            if (self.state_pub.get_subscription_count() >= self.lockstep_subscribers
+                    and self.command_sub.get_publisher_count() >= 1):
+                self.get_logger().info("graph matched; opening the port after the settle delay (lockstep)")
+                self.stopping.wait(self.start_delay)
+                return
+            self.stopping.wait(0.02)
+
     def io_loop(self):
         try:
+            if self.config.lockstep:
+                self.wait_for_the_graph()
             while not self.stopping.is_set():
                 if not self.port.is_open:
                     self.try_open()
@@ -252,11 +291,23 @@ class BoardDriverNode(Node):
             self.set_status("connecting", f"configuring the board on {self.port.path}")
 
     def publish_sample(self, s):
-        stamp = self.get_clock().now().nanoseconds - self.sample_offset_ns
+        if self.config.lockstep:
+            seq = s.frame.seq
+            self.board_index = 0 if self.board_index is None else \
+                self.board_index + sequence_gap(self.board_seq, seq) + 1
+            self.board_seq = seq
+            stamp = sample_time_ns(self.board_index, self.config.stream_rate)
+        else:
+            stamp = self.get_clock().now().nanoseconds - self.sample_offset_ns
         if stamp <= self.last_stamp:
             stamp = self.last_stamp + 1     # stamps are keys downstream: strictly increasing
         self.last_stamp = stamp
         self.state_pub.publish(joint_state(stamp, s.x, s.effort))
+        if self.first_stamp is None:
+            self.first_stamp = stamp
+        if self.duration > 0.0 and (stamp - self.first_stamp) * 1e-9 >= self.duration and not self.done:
+            self.get_logger().info(f"run of {self.duration:g} s complete; stopping")
+            self.done = True
 
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self):
@@ -277,7 +328,7 @@ class BoardDriverNode(Node):
         status.hardware_id = self.port.path
         if fault or not self.port.is_open:
             status.level = DiagnosticStatus.ERROR
-        elif state != RUN or self.frame_rate < 0.9 * self.config.stream_rate:
+        elif state != RUN or (not self.config.lockstep and self.frame_rate < 0.9 * self.config.stream_rate):
             status.level = DiagnosticStatus.WARN
         else:
             status.level = DiagnosticStatus.OK

@@ -17,6 +17,10 @@ What it models
   - faults (--drop-rate, --flip-rate, --latency-ms, --disconnect-after/--reconnect-after,
     --fault-after).
 
+Clock: by default the arm runs in real time.  --clock lockstep runs it on a virtual clock
+instead: one stream period per frame the host answers with (run_lockstep), so a closed
+loop through the emulator gives the same result however loaded the machine is.
+
 Disconnect on a pty: the emulator closes the pty (the driver's reads fail as on an
 unplugged USB adapter) and removes the --link symlink; after --reconnect-after seconds it
 opens a new pty and points the symlink at it.  The board itself stays powered: the arm
@@ -466,6 +470,165 @@ class BoardEmulator:
                      f"{fw.watchdog_trips} watchdog trips, {self.stalls} stalls")
 
 
+    # ---------------------------------------------------------------- lockstep (virtual time)
+    def run_lockstep(self, duration: float | None = None, wall_timeout: float = 2.0, wall=time.monotonic):
+        """The board on a virtual clock: one stream period per answer from the host.
+
+        Once streaming, every host frame the board accepts answers the sample it last sent:
+        the board applies it `latency` (at most one period) after that sample, advances the
+        arm to the end of the period, latches the next sample and sends it at once.  The
+        CONFIGURE that starts streaming sends sample 0 at t = 0.  Nothing here depends on
+        how fast the host or this process runs, so a closed loop through the board gives the
+        same result on a quiet and on a loaded machine.
+
+        A frame this emulator's own fault injection damaged is lost, as on the wire: when the
+        board's frame was damaged on its way to the host, or the host's answer on its way to
+        the board, the board does not wait, it holds the duty for the period and goes on.
+        As a safety net, `wall_timeout` seconds of wall time without an answer also advance
+        the board one period (counted as lockstep_timeouts; a healthy run has none).
+        Times in the trace and `duration` are virtual seconds from power-up.
+        """
+        fw = self.firmware
+        self.endpoint.open()
+        self.connected = True
+        self.t0 = 0.0
+        self.plant.t = 0.0
+        self.lockstep_timeouts = 0
+        self.say(f"serial device {self.endpoint.path}" + (
+            f" ({self.endpoint.describe()})" if self.endpoint.describe() != self.endpoint.path else "")
+            + "; lockstep clock")
+        now = 0.0                   # virtual time of the latest sample (or of power-up)
+        waiting_since = None        # wall time the last sample was sent, while its answer is due
+        fault_at = self.fault_after
+
+        def advance_to(t_end):
+            # the arm, the watchdog and an injected fault, in time order, up to t_end
+            nonlocal fault_at
+            while True:
+                events = [(t, kind) for t, kind in ((fw.watchdog_deadline(), "watchdog"), (fault_at, "fault"))
+                          if t is not None and t <= t_end]
+                if not events:
+                    break
+                t, kind = min(events)
+                self.plant.advance(t)
+                if kind == "watchdog" and fw.check_watchdog(t):
+                    self.trace.write(f"W,{t:.6f}")
+                elif kind == "fault":
+                    fault_at = None
+                    fw.inject_fault()
+                    self.trace.write(f"F,{t:.6f}")
+                    self.say(f"H-bridge fault injected at t={t:.3f} s")
+                self.apply_outputs()
+            self.plant.advance(t_end)
+
+        def next_sample(answer=None):
+            """Answer (or None: the period passes without one), then the next sample out.
+            Returns whether that sample reached the wire intact (the host will answer it)."""
+            nonlocal now
+            period = 1.0 / self.stream_rate
+            if answer is not None:
+                applied_at = now + min(self.latency, period)
+                advance_to(applied_at)
+                self.deliver_at(applied_at, answer)
+                if self.stream_rate <= 0.0:        # streaming stopped: nothing to send or wait for
+                    now = applied_at
+                    return True
+            t_next = self.stream_start + self.stream_k / self.stream_rate
+            advance_to(t_next)
+            now = t_next
+            return self.send_sample(now)
+
+        def answer_frames(frames):
+            """Apply host frames; returns True when a sample is out that the host will answer."""
+            nonlocal now
+            out = False
+            for frame in frames:
+                if self.stream_rate > 0.0:
+                    intact = next_sample(frame)
+                else:
+                    self.deliver_at(now, frame)
+                    if self.stream_rate <= 0.0:
+                        continue
+                    intact = self.send_sample(now)     # streaming starts: sample 0, now
+                while not intact and self.stream_rate > 0.0:
+                    intact = next_sample(None)         # damaged on the way: the host never saw it
+                out = intact
+            return out and self.stream_rate > 0.0
+
+        try:
+            while not self.stop_requested:
+                if duration is not None and now >= duration:
+                    break
+                try:
+                    ready, _, _ = select.select([self.endpoint.fd], [], [], 0.05)
+                except InterruptedError:
+                    ready = []
+                data = b""
+                if ready:
+                    try:
+                        data = os.read(self.endpoint.fd, 4096)
+                    except (BlockingIOError, InterruptedError):
+                        data = b""
+                    except OSError:
+                        time.sleep(0.001)      # EIO: no process has the slave open right now
+                if data:
+                    before = (self.faults_to_board.dropped, self.faults_to_board.flipped)
+                    data = self.faults_to_board.apply(data)
+                    damaged = before != (self.faults_to_board.dropped, self.faults_to_board.flipped)
+                    frames = [f for f, _ in self.firmware.parser.feed_with_ends(data)]
+                    if frames:
+                        if answer_frames(frames):
+                            waiting_since = wall()
+                        elif self.stream_rate <= 0.0:
+                            waiting_since = None
+                    elif damaged and waiting_since is not None:
+                        intact = next_sample(None)
+                        while not intact:
+                            intact = next_sample(None)
+                        waiting_since = wall()
+                elif waiting_since is not None and wall() - waiting_since > wall_timeout:
+                    self.lockstep_timeouts += 1
+                    intact = next_sample(None)
+                    while not intact:
+                        intact = next_sample(None)
+                    waiting_since = wall()
+                self.trace.maybe_flush(wall())
+        finally:
+            self.endpoint.close()
+            self.trace.close()
+            duties = fw.applied_duties()
+            self.say(f"stopped: bridge {'enabled' if fw.bridge_enabled else 'disabled'}, "
+                     f"duty {duties[0]}, {self.frames_sent} frames sent, {fw.frames_accepted} host frames accepted, "
+                     f"{fw.parser.crc_errors} with a bad CRC, {fw.frames_rejected} rejected, "
+                     f"{fw.watchdog_trips} watchdog trips, {self.lockstep_timeouts} lockstep timeouts, "
+                     f"board time {now:.3f} s")
+
+    def deliver_at(self, t: float, frame):
+        """Apply one host frame at virtual time t (the arm is already there)."""
+        fw = self.firmware
+        if fw.apply(frame, t, self.counts()):
+            self.trace.write(f"C,{t:.6f},{frame.seq},{frame.command},{frame.flags},{frame.arg0},{frame.arg1}")
+            if frame.command == CMD_CONFIGURE and fw.stream_rate != self.stream_rate:
+                self.stream_rate = fw.stream_rate
+                self.stream_start, self.stream_k = t, 0
+            self.apply_outputs()
+
+    def send_sample(self, t: float) -> bool:
+        """Latch and send a sample at virtual time t at once; False if fault injection damaged it."""
+        counts = self.counts()
+        fw = self.firmware
+        seq = fw.seq
+        frame = fw.board_frame(counts)
+        x = self.plant.x
+        r1, r2 = fw.registers(counts)
+        self.trace.write(f"S,{t:.6f},{seq},{x[0]:.6f},{x[1]:.6f},{x[2]:.6f},{x[3]:.6f},{r1},{r2},"
+                         f"{fw.applied_duties()[0]},{fw.flags()}")
+        self.stream_k += 1
+        sent = self.faults_to_host.apply(frame)
+        self.write_out(sent)
+        return sent == frame
+
+
 # ----------------------------------------------------------------------------- command line
 
 class OneLineParser(argparse.ArgumentParser):
@@ -543,13 +706,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disconnect-after", type=_positive, help="close the port after this many seconds")
     p.add_argument("--reconnect-after", type=_positive, help="reopen it this many seconds after closing")
     p.add_argument("--fault-after", type=_positive, help="latch an H-bridge fault after this many seconds")
-    p.add_argument("--duration", type=_positive, help="stop after this many seconds (default: until signalled)")
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                   help="realtime: the arm runs on the wall clock; lockstep: virtual time, one stream period "
+                        "per answer from the host, so closed-loop results do not depend on machine load "
+                        "(see BoardEmulator.run_lockstep)")
+    p.add_argument("--lockstep-timeout", type=_positive, default=2.0,
+                   help="lockstep: wall seconds without an answer after which the board goes on (default 2)")
+    p.add_argument("--duration", type=_positive,
+                   help="stop after this many seconds (virtual seconds with --clock lockstep; default: until signalled)")
     p.add_argument("--seed", type=int, default=None, help="seed of the fault generator")
     p.add_argument("--trace", help="write a CSV event trace here (see Trace in emulator.py)")
     return p
 
 
 def emulator_from_args(args) -> BoardEmulator:
+    if args.clock == "lockstep" and args.disconnect_after is not None:
+        raise UsageError("--disconnect-after needs --clock realtime (in lockstep nothing moves while unplugged)")
     if args.reconnect_after is not None and args.disconnect_after is None:
         raise UsageError("--reconnect-after needs --disconnect-after")
     if args.disconnect_after is not None and not args.link:
@@ -591,7 +763,10 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     try:
-        emulator.run(args.duration)
+        if args.clock == "lockstep":
+            emulator.run_lockstep(args.duration, args.lockstep_timeout)
+        else:
+            emulator.run(args.duration)
     except UsageError as exc:
         print(f"board_emulator: error: {exc}", file=sys.stderr)
         return 2

@@ -189,6 +189,9 @@ DRIVER_FILE = "config/board_driver.yaml"
 class ClosedLoop:
     """Emulator + driver + both controllers + supervisor, as separate processes.
 
+    clock "lockstep" (the default) runs the emulator and the driver on board time
+    (board_emulator --clock lockstep, driver clock_mode lockstep): results do not depend on
+    how busy the machine is.  clock "realtime" runs them on the wall clock, for benchmarks.
     The controllers get the Table 5.1 arm (arm.* from config/arm_prototype.yaml), the thesis
     gains (their defaults) unless controller_params_files say otherwise, and control_rate =
     the stream rate; every node gets desired_state.
@@ -198,17 +201,19 @@ class ClosedLoop:
 
     def __init__(self, workspace: str, workdir: str, desired, stream_rate: float = 1000.0, baud: int = 115200,
                  emulator_args=(), driver_params=None, supervisor_params=None, output=None,
-                 controller_params_files=()):
+                 controller_params_files=(), clock: str = "lockstep"):
         from underact_bringup.processes import NodeSpec, ProcessGroup
         self.desired = tuple(float(v) for v in desired)
         self.link = os.path.join(workdir, "board")
         self.trace_path = os.path.join(workdir, "emulator.csv")
         self.drive_log = os.path.join(workdir, "driver.csv")
-        self.emulator = EmulatorProcess(self.link, self.trace_path, "--baud", baud, *emulator_args)
+        self.clock = clock
+        self.emulator = EmulatorProcess(self.link, self.trace_path, "--baud", baud, "--clock", clock, *emulator_args)
         self.group = ProcessGroup(output=output if output is not None else open(os.path.join(workdir, "nodes.log"), "w"))
         arm_file = os.path.join(workspace, PROTOTYPE_ARM_FILE)
         params = {"port": self.link, "baud": int(baud), "stream_rate": float(stream_rate),
-                  "trace_file": self.drive_log, "log_period": 5.0}
+                  "trace_file": self.drive_log, "log_period": 5.0, "clock_mode": clock,
+                  "lockstep_subscribers": 3}
         params.update(driver_params or {})
         specs = [NodeSpec("underact_board_driver", "board_driver", params_files=[os.path.join(workspace, DRIVER_FILE)],
                           params=params)]
@@ -240,13 +245,23 @@ class ClosedLoop:
         self.t0 = first()
         return self.t0
 
-    def run(self, seconds: float):
-        """Let the loop run until t0 + seconds (times of the shared monotonic clock)."""
-        while time.monotonic() < self.t0 + seconds + 0.05:
+    def run(self, seconds: float, wall_timeout: float = 900.0):
+        """Let the loop run until t0 + seconds: board time (the trace's) in lockstep, the shared
+        monotonic clock in real time."""
+        def covered():
+            if self.clock != "lockstep":
+                return time.monotonic() >= self.t0 + seconds + 0.05
+            samples = self.trace().samples
+            return bool(samples) and samples[-1].t >= self.t0 + seconds
+        end = time.monotonic() + wall_timeout
+        while not covered():
             dead = [label for label, p in self.group.procs.items() if p.poll() is not None]
             if dead or self.emulator.proc.poll() is not None:
                 raise RuntimeError(f"process ended during the run: {dead or ['board_emulator']}\n" + self.log())
-            time.sleep(0.1)
+            if time.monotonic() > end:
+                raise RuntimeError(f"the loop did not reach t0 + {seconds:g} s within {wall_timeout:g} s of wall "
+                                   f"time\n" + self.log())
+            time.sleep(0.1 if self.clock != "lockstep" else 0.5)
 
     def final_error(self, seconds: float) -> tuple:
         """(e1, e2): q_d - q of the true arm at t0 + seconds."""

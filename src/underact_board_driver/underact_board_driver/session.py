@@ -26,6 +26,12 @@ Safety rules kept here
   - DRIVE frames are never closer than one host frame time (the link's capacity);
   - a FAULT reported by the board latches: the bridge is disabled and stays so;
   - shutdown_bytes(): duty 0 (brake), then bridge disabled, then streaming off.
+
+Lockstep (config.lockstep, for board_emulator --clock lockstep): the board advances one
+period per host frame, so while running the session sends exactly one DRIVE per torque
+command and nothing on its own: no keep-alive, no command timeout, no link timeout (a
+silent board is waiting for the host, not lost), no DRIVE on entering RUN or on a fault
+(the next command's DRIVE carries ENABLE off).  The handshake is the same as in real time.
 """
 from __future__ import annotations
 
@@ -56,6 +62,7 @@ class SessionConfig:
     motor: DCMotor = DCMotor()
     handshake_timeout: float = 0.2     # s before CONFIGURE or ZERO is sent again
     link_timeout: float = 0.25         # s without a good frame while running = a gap
+    lockstep: bool = False             # the board runs on a virtual clock (board_emulator --clock lockstep)
 
     def __post_init__(self):
         for name in ("board_watchdog", "command_timeout", "handshake_timeout", "link_timeout"):
@@ -272,7 +279,7 @@ class BoardSession:
         if self.state != RUN:
             return None
         gap = sequence_gap(previous.seq, f.seq) if previous is not None else 0
-        if previous_time is not None and now - previous_time > 100.0 * self.config.period:
+        if not self.config.lockstep and previous_time is not None and now - previous_time > 100.0 * self.config.period:
             self.shoulder.resume(f.count1)      # the sequence number may have wrapped
             self.elbow.resume(f.count2)
             q1, dq1, q2, dq2 = self.shoulder.angle, 0.0, self.elbow.angle, 0.0
@@ -289,7 +296,7 @@ class BoardSession:
         self.silent_retries = 0
         self.board_watchdog_seen = f.watchdog
         self.x = (self.shoulder.angle, 0.0, self.elbow.angle, 0.0)
-        self.pending_send = True        # tell the board the present command at once
+        self.pending_send = not self.config.lockstep   # tell the board the present command at once
         return self._sample(f, now)
 
     def _sample(self, f: BoardFrame, now: float) -> JointSample:
@@ -300,7 +307,7 @@ class BoardSession:
         if f.fault and not self.fault_latched:
             self.fault_latched = True
             self.stats.faults += 1
-            self.pending_send = True    # the DRIVE without ENABLE that acknowledges it
+            self.pending_send = not self.config.lockstep   # the DRIVE without ENABLE that acknowledges it
             self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
         effort = torque_for_duty(self.config.motor, f.duty, self.x[1]) if f.enabled else 0.0
         return JointSample(now, self.x, effort, f)
@@ -349,6 +356,8 @@ class BoardSession:
                 return self._configure_frame(now) if self.state == CONFIGURE else self._zero_frame(now)
             return b""
         # RUN
+        if c.lockstep:              # one DRIVE per command, nothing time-driven (see the module notes)
+            return self._send_if_due(now) if self.pending_send else b""
         if self.last_frame_time is not None and now - self.last_frame_time > c.link_timeout:
             self.stats.gaps += 1
             self._event("error", f"no board frame for {now - self.last_frame_time:.3f} s: motor off "
@@ -377,6 +386,8 @@ class BoardSession:
             return min(t, self.handshake_sent + c.handshake_timeout)
         if self.state != RUN:
             return t
+        if c.lockstep:
+            return max(now, min(t, (self.last_drive_sent or now) + c.host_frame_time)) if self.pending_send else t
         d = self.watchdog.deadline()
         if d is not None:
             t = min(t, d)

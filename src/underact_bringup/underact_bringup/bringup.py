@@ -33,7 +33,9 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--desired-state", type=float, nargs=4, metavar=("Q1", "DQ1", "Q2", "DQ2"),
                         default=None, help="desired state (default the origin)")
     parser.add_argument("--duration", type=float, default=30.0, help="run length in s (default 30)")
-    parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default=None,
+                        help="lockstep (default; with --board only for --emulate: board time) or realtime "
+                             "(the default for a real board)")
     parser.add_argument("--control-rate", type=float, default=100.0, help="Hz (default 100)")
     parser.add_argument("--physics-rate", type=float, default=1000.0, help="Hz, a multiple of the control rate")
     parser.add_argument("--torque-limit", type=float, default=1.41, help="N m (default 1.41, the stall torque)")
@@ -67,6 +69,7 @@ def run_config_from(args) -> RunConfig:
     scenario = args.case if not args.initial_state else "custom"
     desired = tuple(args.desired_state) if args.desired_state else (0.0, 0.0, 0.0, 0.0)
     controller_arm, gains, rate = args.controller_arm, args.gains or "", args.control_rate
+    clock_mode = args.clock_mode or ("realtime" if args.board and not args.emulate else "lockstep")
     if args.board:
         # the prototype: Table 5.1 model, gains tuned for it, the board's 1 kHz stream
         controller_arm = controller_arm or "arm_prototype.yaml"
@@ -80,7 +83,7 @@ def run_config_from(args) -> RunConfig:
     elif args.emulate and not args.board:
         raise ParameterError("--emulate needs --board PATH (where the emulator's pty link goes)")
     return RunConfig(scenario=scenario, initial_state=initial, desired_state=desired,
-                     duration=args.duration, clock_mode=args.clock_mode, control_rate=rate,
+                     duration=args.duration, clock_mode=clock_mode, control_rate=rate,
                      physics_rate=args.physics_rate if not args.board else rate,
                      torque_limit=args.torque_limit, plant_arm=args.plant_arm,
                      controller_arm=controller_arm, outer_loop=args.outer_loop,
@@ -151,7 +154,8 @@ def main(argv=None):
             for spec in specs:
                 print(spec.ros2_run_line())
             return 0
-        run_for = run.duration if (run.board_port and run.duration > 0) else None
+        realtime_board = run.board_port and not (run.emulate_board and run.clock_mode == "lockstep")
+        run_for = run.duration if (realtime_board and run.duration > 0) else None
         code, _ = run_graph(specs, output=sys.stdout, run_for=run_for)
         return code
     except (ParameterError, LaunchError) as exc:

@@ -91,6 +91,8 @@ class RunConfig:
             raise ParameterError(f"outer loop must be 'pd' or 'pid', got {self.outer_loop!r}")
         if self.clock_mode not in ("lockstep", "realtime"):
             raise ParameterError(f"clock mode must be 'lockstep' or 'realtime', got {self.clock_mode!r}")
+        if self.board_port and not self.emulate_board and self.clock_mode == "lockstep":
+            raise ParameterError("a real board runs in real time: --clock-mode lockstep needs --emulate")
         Rates(self.control_rate, self.physics_rate)   # raises ParameterError naming the rate
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
@@ -142,17 +144,23 @@ def run_metadata(run: RunConfig) -> dict:
 
 def plant_specs(run: RunConfig) -> list:
     """The simulator, or on the hardware path the board driver (and the emulator if asked)."""
+    subscribers = 3 + run.extra_subscribers + (1 if run.record else 0)
     if run.board_port:
+        # a real board runs in real time; the emulator also on board time (lockstep), where the
+        # driver ends the run after `duration` board seconds, as the lockstep plant does
+        lockstep = run.emulate_board and run.clock_mode == "lockstep"
         specs = []
         if run.emulate_board:
             specs.append(NodeSpec("underact_board_driver", "board_emulator", "board_emulator", ros=False,
-                                  args=["--link", run.board_port, "--baud", str(run.board_baud)]))
+                                  args=["--link", run.board_port, "--baud", str(run.board_baud),
+                                        "--clock", "lockstep" if lockstep else "realtime"]))
+        params = {"port": run.board_port, "baud": int(run.board_baud), "stream_rate": float(run.control_rate),
+                  "clock_mode": "lockstep" if lockstep else "realtime"}
+        if lockstep:
+            params.update(lockstep_subscribers=subscribers, duration=float(run.duration))
         specs.append(NodeSpec("underact_board_driver", "board_driver", "board_driver",
-                              params_files=[config_file("board_driver.yaml")],
-                              params={"port": run.board_port, "baud": int(run.board_baud),
-                                      "stream_rate": float(run.control_rate)}))
+                              params_files=[config_file("board_driver.yaml")], params=params, required=lockstep))
         return specs
-    subscribers = 3 + run.extra_subscribers + (1 if run.record else 0)
     return [NodeSpec("underact_sim", "plant_simulator", "plant_simulator",
                      params_files=[config_file("graph.yaml"), config_file(run.plant_arm)], required=True,
                      params={"clock_mode": run.clock_mode, "control_rate": float(run.control_rate),
