@@ -3,8 +3,8 @@
     python firmware/tools/board_check.py --port /dev/ttyUSB0 [--baud 115200] STEP...
 
 Steps, in the order of the checklist:
-  listen     CONFIGURE (100 frames/s, watchdog 100 ms), no DRIVE: frames arrive, SEQ counts
-             without gaps, a board fresh from power-up shows WATCHDOG set, ENABLED and ZEROED clear
+  listen     CONFIGURE (100 frames/s, watchdog 100 ms), no DRIVE: frames arrive (at least a quarter
+             of the rate asked, over 1 s), SEQ counts without gaps, a board fresh from power-up shows WATCHDOG set, ENABLED and ZEROED clear
   zero       ZERO: the next frames show ZEROED and both counters 0
   encoders   print both counters for --seconds while you turn the joints by hand;
              the last line gives the counts moved and the angle they mean
@@ -92,15 +92,16 @@ def signed16(v: int) -> int:
 
 def step_listen(board: Board, args) -> str | None:
     board.configure()              # no DRIVE: it would clear WATCHDOG, the power-up mark
-    got = board.frames(0.5)
+    got = board.frames(2.0)
     if not got:
-        return "no board frame in 0.5 s (wiring, baud rate, or the board is not streaming)"
-    frames = [f for _, f in got]
-    print(f"  {len(frames)} frames in 0.5 s at {RATE} frames/s asked; first: {describe(frames[0])}")
+        return "no board frame within 2 s of CONFIGURE (wiring, baud rate, or the board is not streaming)"
+    frames = [f for t, f in got if t <= got[0][0] + 1.0]
+    print(f"  {len(frames)} frames in the 1 s after the first, {RATE} frames/s asked; first: {describe(frames[0])}")
     gaps = sum(p.sequence_gap(a.seq, b.seq) for a, b in zip(frames, frames[1:]))
     print(f"  {gaps} frames lost by SEQ, {board.parser.crc_errors} bad CRC")
-    if len(frames) < 0.5 * RATE * 0.5:
-        return f"only {len(frames)} frames: the board streams slower than {RATE} frames/s"
+    if len(frames) < 0.25 * RATE:
+        # a quarter: a wrong clock (e.g. no PLL: 16 times slow) fails, a busy host does not
+        return f"only {len(frames)} frames in 1 s: the board streams far slower than {RATE} frames/s (clock?)"
     if gaps or board.parser.crc_errors:
         return "frames lost or damaged on a quiet line: check the baud rate and the wiring"
     if not args.not_fresh and (frames[0].zeroed or not frames[0].watchdog or frames[0].enabled):

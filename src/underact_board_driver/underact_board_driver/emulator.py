@@ -1,6 +1,6 @@
 """board_emulator: the dsPIC board and the prototype arm behind a serial port.
 
-It plays the board's side of the protocol (firmware.BoardFirmware) on a pseudo-terminal
+It plays the board's side of the protocol (firmware.BoardFirmware, or with --firmware c the C core of firmware/core) on a pseudo-terminal
 it creates (it prints the device path to give the driver) or on a given serial port, and
 runs the prototype arm (PROTOTYPE_ARM driven by PROTOTYPE_MOTOR: motor voltage -> link
 torque by DCMotor.link_torque, integrated with underact_core.model.integrate) in real
@@ -43,7 +43,7 @@ from collections import deque
 from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, integrate
 
 from .encoders import EncoderGeometry
-from .firmware import BoardFirmware
+from .firmware_c import FirmwareLibraryError, firmware_factory
 from .protocol import (BOARD_FRAME_BYTES, BITS_PER_BYTE_8N1, CMD_CONFIGURE, DUTY_FULL_SCALE, frame_time,
                        max_frame_rate)
 
@@ -240,12 +240,14 @@ class BoardEmulator:
                  elbow: EncoderGeometry, faults_to_board: LinkFaults, faults_to_host: LinkFaults,
                  latency: float = 0.0, disconnect_after: float | None = None,
                  reconnect_after: float | None = None, fault_after: float | None = None,
-                 x0=(0.0, 0.0, 0.0, 0.0), trace: Trace | None = None, clock=time.monotonic, out=sys.stdout):
+                 x0=(0.0, 0.0, 0.0, 0.0), trace: Trace | None = None, clock=time.monotonic, out=sys.stdout,
+                 firmware: str = "python"):
         self.endpoint = endpoint
         self.baud = baud
         self.byte_time = BITS_PER_BYTE_8N1 / baud
         self.board_frame_time = frame_time(baud, BOARD_FRAME_BYTES)
-        self.firmware = BoardFirmware(max_stream_rate=math.floor(max_frame_rate(baud, BOARD_FRAME_BYTES)))
+        # "python": firmware.BoardFirmware, the reference; "c": the C core that is flashed (firmware_c)
+        self.firmware = firmware_factory(firmware)(max_stream_rate=math.floor(max_frame_rate(baud, BOARD_FRAME_BYTES)))
         self.clock = clock
         self.plant = ArmPlant(physics_rate, x0)
         self.geometry = (shoulder, elbow)
@@ -714,6 +716,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: wall seconds without an answer after which the board goes on (default 2)")
     p.add_argument("--duration", type=_positive,
                    help="stop after this many seconds (virtual seconds with --clock lockstep; default: until signalled)")
+    p.add_argument("--firmware", choices=("python", "c"), default="python",
+                   help="the board's rules: python (firmware.BoardFirmware, the reference) or c (the firmware "
+                        "core in firmware/core, as flashed, via ctypes; built by make -C firmware)")
     p.add_argument("--seed", type=int, default=None, help="seed of the fault generator")
     p.add_argument("--trace", help="write a CSV event trace here (see Trace in emulator.py)")
     return p
@@ -745,7 +750,8 @@ def emulator_from_args(args) -> BoardEmulator:
                          EncoderGeometry(args.ppr1, args.quadrature), EncoderGeometry(args.ppr2, args.quadrature),
                          f_board, f_host, latency=args.latency_ms / 1000.0,
                          disconnect_after=args.disconnect_after, reconnect_after=args.reconnect_after,
-                         fault_after=args.fault_after, x0=args.initial_state, trace=Trace(args.trace))
+                         fault_after=args.fault_after, x0=args.initial_state, trace=Trace(args.trace),
+                         firmware=args.firmware)
 
 
 def main(argv=None) -> int:
@@ -753,7 +759,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         emulator = emulator_from_args(args)
-    except (UsageError, OSError) as exc:
+    except (UsageError, OSError, FirmwareLibraryError) as exc:
         print(f"board_emulator: error: {exc}", file=sys.stderr)
         return 2
 
