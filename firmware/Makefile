@@ -16,10 +16,10 @@ WARN := -std=c99 -pedantic -Wall -Wextra -Werror -Wshadow -Wconversion -Wsign-co
 CFLAGS ?= -O2
 LIB := $(OUT)/libboardcore.so
 
-.PHONY: all lib analyze clean
+.PHONY: all lib analyze hal-check clean
 SHELL := /bin/bash
 
-all: lib analyze
+all: lib analyze hal-check
 
 lib: $(LIB)
 
@@ -36,6 +36,16 @@ $(OUT)/.analyzed: $(SRCS) $(HDRS) Makefile
 	for s in $(SRCS); do \
 	  $(CC) $(WARN) -O0 -fanalyzer -c $$s -o $(OUT)/analyzer/$$(basename $$s .c).o || exit 1; \
 	done
+	touch $@
+
+# The HAL (dspic30f/main.c) checked as C by gcc against a stub of the SFRs
+# (dspic30f/host_stub/xc.h): types and conversions only, not the real register names,
+# which only XC16 can check.  The stub's configuration-word macros are not C99.
+hal-check: $(OUT)/.hal-checked
+
+$(OUT)/.hal-checked: dspic30f/main.c dspic30f/board_pins.h dspic30f/host_stub/xc.h $(HDRS) Makefile
+	@mkdir -p $(OUT)
+	$(CC) $(filter-out -pedantic,$(WARN)) -std=gnu99 -Wno-missing-prototypes -Idspic30f/host_stub -fsyntax-only dspic30f/main.c
 	touch $@
 
 clean:

@@ -35,6 +35,11 @@ _FWDT(WDT_ON & WDTPSA_8 & WDTPSB_2);             /* ~32 ms nominal: a hung firmw
 _FBORPOR(PBOR_ON & BORV_27 & PWRT_64 & MCLR_EN);
 _FGS(CODE_PROT_OFF);
 
+/* XC16's interrupt attribute (the host syntax check's stub header defines its own). */
+#ifndef HAL_ISR
+#define HAL_ISR(name) void __attribute__((__interrupt__, no_auto_psv)) name(void)
+#endif
+
 #define TX_RING 32u                              /* three board frames */
 
 static board_t board;
@@ -51,17 +56,17 @@ static uint16_t tx_dropped;
 static uint32_t ticks(void)
 {
     uint16_t hi, lo;
-    uint16_t ipl = SRbits.IPL;
+    uint8_t ipl = (uint8_t)SRbits.IPL;
     SRbits.IPL = 7;                              /* a few cycles: read both words together */
     hi = tick_hi;
     lo = TMR3;
     if (IFS0bits.T3IF && lo < 0x8000u)           /* wrapped, its interrupt not yet taken */
         hi++;
-    SRbits.IPL = ipl;
+    SRbits.IPL = ipl & 7u;
     return ((uint32_t)hi << 16) | lo;
 }
 
-void __attribute__((__interrupt__, no_auto_psv)) _T3Interrupt(void)
+HAL_ISR(_T3Interrupt)
 {
     tick_hi++;
     IFS0bits.T3IF = 0;
@@ -126,7 +131,7 @@ static void tx_queue(const uint8_t *frame)
     IEC0bits.U1TXIE = 1;
 }
 
-void __attribute__((__interrupt__, no_auto_psv)) _U1TXInterrupt(void)
+HAL_ISR(_U1TXInterrupt)
 {
     IFS0bits.U1TXIF = 0;
     while (!U1STAbits.UTXBF && tx_tail != tx_head) {     /* at most the 4-byte FIFO */
@@ -137,7 +142,7 @@ void __attribute__((__interrupt__, no_auto_psv)) _U1TXInterrupt(void)
         IEC0bits.U1TXIE = 0;
 }
 
-void __attribute__((__interrupt__, no_auto_psv)) _U1RXInterrupt(void)
+HAL_ISR(_U1RXInterrupt)
 {
     host_frame_t f;
     uint8_t applied = 0;
@@ -157,7 +162,7 @@ void __attribute__((__interrupt__, no_auto_psv)) _U1RXInterrupt(void)
 }
 
 /* ------------------------------------------------------------------ the alarm: samples, watchdog, fault */
-void __attribute__((__interrupt__, no_auto_psv)) _T1Interrupt(void)
+HAL_ISR(_T1Interrupt)
 {
     uint8_t frame[BOARD_FRAME_BYTES];
     uint8_t n;
@@ -173,7 +178,7 @@ void __attribute__((__interrupt__, no_auto_psv)) _T1Interrupt(void)
     arm_alarm(now);
 }
 
-void __attribute__((__interrupt__, no_auto_psv)) _INT0Interrupt(void)
+HAL_ISR(_INT0Interrupt)
 {
     bridges_off();                               /* at once, before the core hears of it */
     fault_seen = 1;
@@ -186,7 +191,7 @@ void __attribute__((__interrupt__, no_auto_psv)) _INT0Interrupt(void)
  * lines changed: an edge was missed, the count cannot tell which way). */
 static const int8_t quad_step[16] = {0, +1, -1, 2, -1, 0, 2, +1, +1, 2, 0, -1, 2, -1, +1, 0};
 
-void __attribute__((__interrupt__, no_auto_psv)) _CNInterrupt(void)
+HAL_ISR(_CNInterrupt)
 {
     uint16_t port = ENC_PORT;
     uint8_t now1 = (uint8_t)((port >> ENC1_SHIFT) & 3u);
