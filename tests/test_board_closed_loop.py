@@ -9,6 +9,10 @@ clock_mode lockstep): the board advances one period per DRIVE frame, so the resu
 same on a quiet and on a loaded machine (test_lockstep_runs_are_identical checks it).
 Real-time rates and latencies of this path are measured in bench/bench_board_loop.py.
 
+The convergence cases run the emulated board on the C firmware core (board_emulator
+--firmware c, the code that is flashed); test_lockstep_runs_are_identical runs the Python
+reference, and tests/test_firmware_emulator.py checks the two give the same trajectory.
+
 The controllers use the gains tuned for the prototype (config/gains_prototype.yaml, wn 14
 and 50 rad/s).  The thesis gains (wn 7 and 15) do not meet the requirement on the Table 5.1
 arm even on the ideal plant (exact state, 1 kHz: x_d1 0.035 rad, x_d2..x_d4 0.07-0.2 rad at
@@ -43,8 +47,9 @@ def driver_counts(loop):
     raise AssertionError("the driver did not report its counts on exit\n" + loop.log())
 
 
-def run_case(tmp_path, xd, emulator_args=(), gains_files=()):
-    loop = ClosedLoop(str(ROOT), str(tmp_path), xd, stream_rate=RATE, baud=115200, emulator_args=emulator_args,
+def run_case(tmp_path, xd, emulator_args=(), gains_files=(), firmware="c"):
+    loop = ClosedLoop(str(ROOT), str(tmp_path), xd, stream_rate=RATE, baud=115200,
+                      emulator_args=("--firmware", firmware, *emulator_args),
                       controller_params_files=gains_files)
     try:
         t0 = loop.wait_closed()
