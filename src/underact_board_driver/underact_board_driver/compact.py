@@ -1,0 +1,232 @@
+"""A proposed compact frame set for the thesis's line: 2048 Hz over 115200 baud 8N1.
+
+PROPOSAL, measured but not wired in: neither the board (firmware.py, firmware/core) nor the
+driver nor the emulator speaks it yet (PROTOCOL.md, "Proposed: the compact frame set", says
+what is left).  It lives apart from protocol.py, the wire format in use, on purpose.
+
+115200 baud carries 11520 bytes/s: 5.6 bytes per sample each way at 2048 Hz.  5 bytes each
+way, no sync byte: frames are found by their CRC-8 and their 4-bit sequence numbers
+(CompactParser); bench/study_compact_frame.py measures detection and resynchronisation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .protocol import (CMD_DRIVE, DUTY_FULL_SCALE, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG, FLAG_ZEROED,
+                       HostFrame, _check_int, bytes_per_second, max_frame_rate)
+
+# Chosen by CONFIGURE with flag COMPACT.
+# Board -> host (after a CONFIGURE with COMPACT):
+#   byte 0     SEQ (bits 4-7, +1 per frame mod 16) | status flags (bits 0-3, FLAG_*)
+#   bytes 1-3  ENC1 low 12 bits | ENC2 low 12 bits << 12, little-endian 24-bit
+#   byte 4     CRC-8 of bytes 0-3 (poly 0x2F, init 0xFF, not reflected, no final xor)
+# Host -> board (DRIVE only; ZERO and CONFIGURE stay 9-byte frames, which a board always accepts):
+#   byte 0     SEQ (bits 4-7, the low 4 bits of the host SEQ) | 0b101 (bits 1-3) | ENABLE (bit 0)
+#   bytes 1-3  duty 1 (12-bit two's complement, -2047..2047) | duty 2 << 12, little-endian 24-bit
+#   byte 4     CRC-8 of bytes 0-3 (poly 0x2F, init 0x5A)
+# The board frame carries no duty: in compact mode the host takes the applied duty as that
+# of its last DRIVE while ENABLED is set and WATCHDOG and FAULT are clear, else 0.
+
+CONFIGURE_COMPACT = 0x1          # CONFIGURE flag: stream compact board frames
+COMPACT_FRAME_BYTES = 5
+CRC8_POLY = 0x2F
+COMPACT_BOARD_CRC_INIT = 0xFF
+COMPACT_HOST_CRC_INIT = 0x5A
+COMPACT_DRIVE_MARKER = 0b1010    # bits 1-3 of byte 0 (bit 0: ENABLE)
+COMPACT_COUNTER_MASK = 0x0FFF
+
+
+def _crc8_table():
+    table = []
+    for byte in range(256):
+        c = byte
+        for _ in range(8):
+            c = ((c << 1) ^ CRC8_POLY) & 0xFF if c & 0x80 else (c << 1) & 0xFF
+        table.append(c)
+    return tuple(table)
+
+
+_CRC8_TABLE = _crc8_table()
+
+
+def crc8(data, crc: int) -> int:
+    """CRC-8, poly 0x2F, not reflected, no final xor, from the given initial value."""
+    table = _CRC8_TABLE
+    for b in data:
+        crc = table[crc ^ b]
+    return crc
+
+
+@dataclass(frozen=True)
+class CompactBoardFrame:
+    seq: int             # 4 bits
+    count1: int          # low 12 bits of encoder counter 1
+    count2: int          # low 12 bits of encoder counter 2
+    flags: int
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.flags & FLAG_ENABLED)
+
+    @property
+    def watchdog(self) -> bool:
+        return bool(self.flags & FLAG_WATCHDOG)
+
+    @property
+    def fault(self) -> bool:
+        return bool(self.flags & FLAG_FAULT)
+
+    @property
+    def zeroed(self) -> bool:
+        return bool(self.flags & FLAG_ZEROED)
+
+
+def _pack24(a: int, b: int) -> bytes:
+    v = (a & 0x0FFF) | ((b & 0x0FFF) << 12)
+    return bytes((v & 0xFF, (v >> 8) & 0xFF, v >> 16))
+
+
+def _unpack24(b1: int, b2: int, b3: int) -> tuple:
+    v = b1 | (b2 << 8) | (b3 << 16)
+    return v & 0x0FFF, v >> 12
+
+
+def _signed12(v: int) -> int:
+    return v - 0x1000 if v & 0x800 else v
+
+
+def encode_compact_board(seq: int, count1: int, count2: int, flags: int) -> bytes:
+    """seq mod 16 and the counters mod 4096 are taken as given (wrapping is the point)."""
+    _check_int("flags", flags, 0, 15)
+    body = bytes(((seq & 0x0F) << 4 | flags,)) + _pack24(count1, count2)
+    return body + bytes((crc8(body, COMPACT_BOARD_CRC_INIT),))
+
+
+def encode_compact_drive(seq: int, duty1: int, duty2: int = 0, enable: bool = True) -> bytes:
+    _check_int("duty1", duty1, -DUTY_FULL_SCALE, DUTY_FULL_SCALE)
+    _check_int("duty2", duty2, -DUTY_FULL_SCALE, DUTY_FULL_SCALE)
+    body = bytes(((seq & 0x0F) << 4 | COMPACT_DRIVE_MARKER | (1 if enable else 0),)) + _pack24(duty1, duty2)
+    return body + bytes((crc8(body, COMPACT_HOST_CRC_INIT),))
+
+
+def decode_compact_board(frame) -> CompactBoardFrame | None:
+    """The frame, or None if its CRC fails."""
+    if crc8(frame[:4], COMPACT_BOARD_CRC_INIT) != frame[4]:
+        return None
+    c1, c2 = _unpack24(frame[1], frame[2], frame[3])
+    return CompactBoardFrame(frame[0] >> 4, c1, c2, frame[0] & 0x0F)
+
+
+def decode_compact_drive(frame) -> HostFrame | None:
+    """A compact DRIVE as the HostFrame of the same meaning (arg0/arg1 as 16-bit fields, seq 4 bits),
+    or None if its CRC or marker fails.  A duty of -2048 decodes as such: host_frame_problem refuses it."""
+    if (frame[0] & 0x0E) != COMPACT_DRIVE_MARKER or crc8(frame[:4], COMPACT_HOST_CRC_INIT) != frame[4]:
+        return None
+    d1, d2 = _unpack24(frame[1], frame[2], frame[3])
+    return HostFrame(frame[0] >> 4, CMD_DRIVE, frame[0] & 0x01, _signed12(d1) & 0xFFFF, _signed12(d2) & 0xFFFF)
+
+
+class CompactParser:
+    """Finds 5-byte compact frames in a byte stream that has no sync byte.
+
+    Locked (after a confirmed frame): the next 5 bytes are a frame if they pass the CRC-8
+    and carry the next SEQ (mod 16); if not, the window is counted (crc_errors) and the
+    parser unlocks.  Hunting: slide a byte at a time until a window checks AND the 5 bytes
+    after it are a frame whose SEQ is one more; both are then returned and the parser locks.
+    So garbage is taken for a frame with probability about 2^-12 per window while locked
+    (CRC-8 and SEQ) and 2^-20 per position while hunting, and after a lost or added byte the
+    parser loses the damaged frame and returns the next one a frame late
+    (bench/study_compact_frame.py measures both).
+    Worst case per byte: a bounded number of CRC-8 checks over a 10-byte buffer."""
+
+    def __init__(self, decode, seq_of, plausible=None):
+        self.decode = decode
+        self.seq_of = seq_of
+        self.plausible = plausible or (lambda previous, frame: True)
+        self.buffer = bytearray()
+        self.locked = False
+        self.last = None
+        self.last_seq = 0
+        self.frames = 0
+        self.crc_errors = 0       # windows that failed while locked (a damaged or lost frame)
+        self.garbage_bytes = 0    # bytes skipped while hunting
+
+    def reset(self):
+        self.buffer.clear()
+        self.locked = False
+
+    def feed(self, data) -> list:
+        return [f for f, _ in self.feed_with_ends(data)]
+
+    def feed_with_ends(self, data) -> list:
+        """(frame, index in `data` of the byte that completed it) for each frame returned."""
+        out = []
+        buf = self.buffer
+        n = COMPACT_FRAME_BYTES
+        for i, byte in enumerate(bytes(data)):
+            buf.append(byte)
+            while True:
+                if len(buf) < n:
+                    break
+                first = self.decode(bytes(buf[:n]))
+                if self.locked:
+                    if first is None or self.seq_of(first) != (self.last_seq + 1) & 0x0F \
+                            or not self.plausible(self.last, first):
+                        self.crc_errors += 1
+                        self.locked = False
+                        del buf[:1]
+                        self.garbage_bytes += 1
+                        continue
+                    out.append((first, i))
+                    self.frames += 1
+                    self.last, self.last_seq = first, self.seq_of(first)
+                    del buf[:n]
+                    continue
+                if first is None:
+                    del buf[:1]
+                    self.garbage_bytes += 1
+                    continue
+                if len(buf) < 2 * n:
+                    break
+                second = self.decode(bytes(buf[n:2 * n]))
+                if second is not None and self.seq_of(second) == (self.seq_of(first) + 1) & 0x0F \
+                        and self.plausible(first, second):
+                    out.append((first, i))
+                    out.append((second, i))
+                    self.frames += 2
+                    del buf[:2 * n]
+                    self.locked = True
+                    self.last, self.last_seq = second, self.seq_of(second)
+                    continue
+                del buf[:1]
+                self.garbage_bytes += 1
+        return out
+
+
+def compact_step(previous: int, current: int) -> int:
+    """Signed change of a 12-bit counter between two frames (-2048..2047)."""
+    return ((current - previous + 0x800) & 0x0FFF) - 0x800
+
+
+def compact_board_parser(max_step: int | None = None) -> CompactParser:
+    """Host side, compact mode: parses the board's 5-byte frames.  With max_step, two
+    consecutive frames whose counters differ by more than max_step counts are not
+    consecutive frames of the arm (a window misaligned by a lost byte has random counters):
+    the later one is refused like a bad CRC."""
+    if max_step is None:
+        return CompactParser(decode_compact_board, lambda f: f.seq)
+
+    def plausible(previous, frame):
+        return (abs(compact_step(previous.count1, frame.count1)) <= max_step
+                and abs(compact_step(previous.count2, frame.count2)) <= max_step)
+    return CompactParser(decode_compact_board, lambda f: f.seq, plausible)
+
+
+def compact_host_parser() -> CompactParser:
+    """Board side: parses compact DRIVE frames (the 9-byte parser runs beside it)."""
+    return CompactParser(decode_compact_drive, lambda f: f.seq)
+
+
+def compact_capacity_table(bauds=(57600, 115200, 230400, 460800, 921600)) -> list:
+    """(baud, bytes/s, compact frames/s max, both directions) rows, as in PROTOCOL.md."""
+    return [(b, bytes_per_second(b), max_frame_rate(b, COMPACT_FRAME_BYTES)) for b in bauds]
