@@ -9,7 +9,7 @@ CC = gcc
 CORE := core
 OUT := build
 # The core, plus the HAL's register-free arithmetic (clock, baud, PWM) so that it is tested too.
-SRCS := $(CORE)/crc16.c $(CORE)/host_rx.c $(CORE)/board.c dspic30f/clock_math.c
+SRCS := $(CORE)/crc16.c $(CORE)/crc8.c $(CORE)/host_rx.c $(CORE)/compact_rx.c $(CORE)/board.c dspic30f/clock_math.c
 HDRS := $(wildcard $(CORE)/*.h) dspic30f/clock_math.h
 WARN := -std=c99 -pedantic -Wall -Wextra -Werror -Wshadow -Wconversion -Wsign-conversion \
         -Wstrict-prototypes -Wmissing-prototypes -Wcast-align -Wundef

@@ -47,6 +47,30 @@ void board_init(board_t *b, uint32_t ticks_per_second, uint16_t max_stream_rate)
     b->frames_rejected = 0;
     b->watchdog_trips = 0;
     b->last_rejection = REJECT_NONE;
+    compact_rx_init(&b->crx);
+    b->compact = 0;
+    b->compact_seen = 0;
+    b->rx_position = 0;
+    b->last_compact_end = 0;
+    b->overlapped = 0;
+}
+
+uint8_t board_receive(board_t *b, uint8_t byte, host_frame_t out[2])
+{
+    host_frame_t f;
+    uint8_t n = compact_rx_push(&b->crx, byte, out);
+    if (n) {
+        b->last_compact_end = b->rx_position;
+        b->compact_seen = 1;
+    }
+    if (host_rx_push(&b->rx, byte, &f)) {
+        if (b->compact_seen && (int32_t)(b->rx_position - 8u - b->last_compact_end) <= 0)
+            b->overlapped++;
+        else if (n < 2u)
+            out[n++] = f;
+    }
+    b->rx_position++;
+    return n;
 }
 
 static int16_t as_int16(uint16_t v)
@@ -69,7 +93,9 @@ uint8_t board_frame_problem(const host_frame_t *f)
             return REJECT_DRIVE_DUTY;
         return REJECT_NONE;
     }
-    if (f->flags != 0u)
+    if (f->command == CMD_CONFIGURE && (f->flags & (uint8_t)~CONFIGURE_COMPACT & 0x0Fu))
+        return REJECT_CONFIGURE_FLAGS;
+    if (f->flags != 0u && f->command != CMD_CONFIGURE)
         return REJECT_FLAGS;
     if (f->command == CMD_ZERO)
         return (f->arg0 == 0u && f->arg1 == 0u) ? REJECT_NONE : REJECT_ZERO_ARGS;
@@ -104,7 +130,10 @@ uint8_t board_apply(board_t *b, const host_frame_t *f, uint32_t now, uint16_t c1
         b->zeroed = 1;
         b->referenced = 1;
     } else {                       /* CMD_CONFIGURE, the only other valid command */
-        uint16_t rate = f->arg0 < b->max_stream_rate ? f->arg0 : b->max_stream_rate;
+        /* compact frames are half as long: twice the 10-byte frames' limit */
+        uint32_t limit = (f->flags & CONFIGURE_COMPACT) ? 2u * (uint32_t)b->max_stream_rate : b->max_stream_rate;
+        uint16_t rate = (uint16_t)(f->arg0 < limit ? f->arg0 : limit);
+        b->compact = (uint8_t)(f->flags & CONFIGURE_COMPACT);
         if (rate != b->stream_rate)
             start_stream(b, rate, now);
         set_watchdog(b, f->arg1);
@@ -148,13 +177,18 @@ void board_fault(board_t *b)
     b->fault = 1;
 }
 
-void board_latch(board_t *b, uint16_t c1, uint16_t c2, uint8_t *out)
+uint8_t board_latch(board_t *b, uint16_t c1, uint16_t c2, uint8_t *out)
 {
     uint16_t r1 = board_register(b, 0, c1);
     uint16_t r2 = board_register(b, 1, c2);
     uint16_t ds = (uint16_t)(((uint16_t)board_applied_duty(b, 0) & 0x0FFFu) |
                              ((uint16_t)board_flags(b) << 12));
     uint16_t crc;
+    if (b->compact) {
+        compact_encode_board(b->seq, r1, r2, board_flags(b), out);
+        b->seq = (uint8_t)(b->seq + 1u);
+        return COMPACT_FRAME_BYTES;
+    }
     out[0] = BOARD_SYNC;
     out[1] = b->seq;
     out[2] = (uint8_t)(r1 & 0xFFu);
@@ -167,6 +201,7 @@ void board_latch(board_t *b, uint16_t c1, uint16_t c2, uint8_t *out)
     out[8] = (uint8_t)(crc >> 8);
     out[9] = (uint8_t)(crc & 0xFFu);
     b->seq = (uint8_t)(b->seq + 1u);
+    return BOARD_FRAME_BYTES;
 }
 
 static uint8_t watchdog_armed(const board_t *b)
@@ -242,14 +277,13 @@ uint8_t board_poll(board_t *b, uint32_t now, uint16_t c1, uint16_t c2, uint8_t *
     if (watchdog_due(b, now) && !(sample_due(b, now) && sample_first(b)))
         trip(b);
     if (sample_due(b, now)) {
-        board_latch(b, c1, c2, out);
+        sent = board_latch(b, c1, c2, out);
         b->sample_base += b->step_floor;
         b->sample_rem += b->step_rem;
         if (b->sample_rem >= b->stream_rate) {
             b->sample_rem -= b->stream_rate;
             b->sample_base++;
         }
-        sent = 1;
     }
     if (watchdog_due(b, now) && !(sample_due(b, now) && sample_first(b)))
         trip(b);

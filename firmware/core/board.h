@@ -19,6 +19,7 @@
 #define UNDERACT_BOARD_H
 #include <stdint.h>
 #include "host_rx.h"
+#include "compact_rx.h"
 
 /* Why an intact host frame was refused (board_t.last_rejection). */
 enum board_rejection {
@@ -28,8 +29,12 @@ enum board_rejection {
     REJECT_FLAGS = 3,            /* ZERO or CONFIGURE with non-zero flags */
     REJECT_ZERO_ARGS = 4,        /* ZERO with non-zero arguments */
     REJECT_WATCHDOG_ZERO = 5,    /* CONFIGURE with watchdog time 0 */
-    REJECT_UNKNOWN_COMMAND = 6
+    REJECT_UNKNOWN_COMMAND = 6,
+    REJECT_CONFIGURE_FLAGS = 7   /* CONFIGURE with flag bits other than COMPACT */
 };
+
+/* CONFIGURE flag: stream compact board frames (the proposed compact set, compact.py). */
+#define CONFIGURE_COMPACT 0x1u
 
 typedef struct {
     host_rx_t rx;                 /* the receiver of host frames */
@@ -61,11 +66,25 @@ typedef struct {
     uint32_t frames_rejected;     /* intact frames with a meaning the board refuses */
     uint32_t watchdog_trips;
     uint8_t last_rejection;       /* enum board_rejection */
+
+    compact_rx_t crx;             /* the receiver of compact DRIVE frames, beside rx */
+    uint8_t compact;              /* CONFIGURE asked for compact board frames */
+    uint8_t compact_seen;         /* a compact frame was taken since power-up */
+    uint32_t rx_position;         /* bytes received so far (wraps) */
+    uint32_t last_compact_end;    /* position of the last byte of the last compact frame taken */
+    uint32_t overlapped;          /* 9-byte frames refused: they began inside a compact frame */
 } board_t;
 
 /* Power-up state.  ticks_per_second: 1..60000000 (the watchdog time in ticks must fit
  * 32 bits, and every interval the core compares must stay under 2^31 ticks). */
 void board_init(board_t *b, uint32_t ticks_per_second, uint16_t max_stream_rate);
+
+/* The whole receive path for one byte: the 9-byte receiver and the compact receiver side
+ * by side; a 9-byte frame that begins at or before the last byte of a compact frame
+ * already taken is refused (on compact data the 9-byte receiver checks a CRC-16 at every
+ * SYNC byte, and a random pass would apply a ZERO or CONFIGURE nobody sent).  Returns how
+ * many frames (0..2) the byte completed, in out[]; apply each with board_apply. */
+uint8_t board_receive(board_t *b, uint8_t byte, host_frame_t out[2]);
 
 /* Why an intact frame must be refused (REJECT_NONE: it is valid). */
 uint8_t board_frame_problem(const host_frame_t *f);
@@ -73,11 +92,13 @@ uint8_t board_frame_problem(const host_frame_t *f);
  * Returns 1 when accepted, 0 when refused (nothing changes but the counters). */
 uint8_t board_apply(board_t *b, const host_frame_t *f, uint32_t now, uint16_t c1, uint16_t c2);
 
-/* Latch a board frame now (counters, applied duty, flags) into out[10]; SEQ advances. */
-void board_latch(board_t *b, uint16_t c1, uint16_t c2, uint8_t *out);
+/* Latch a board frame now (counters, applied duty, flags) into out[10]; SEQ advances.
+ * Returns its length: 10, or 5 for a compact frame. */
+uint8_t board_latch(board_t *b, uint16_t c1, uint16_t c2, uint8_t *out);
 /* The watchdog and the streaming schedule at tick `now`, in time order (a sample due at
  * the same instant as the watchdog deadline is latched first).  Writes at most one frame
- * into out[10] and returns 1 if it did; call again while it returns 1 to catch up. */
+ * into out[10] and returns its length (10 or 5), 0 if none; call again while it returns a
+ * length to catch up. */
 uint8_t board_poll(board_t *b, uint32_t now, uint16_t c1, uint16_t c2, uint8_t *out);
 /* Trip the watchdog if its deadline has passed by `now`, regardless of samples; 1 if it tripped. */
 uint8_t board_check_watchdog(board_t *b, uint32_t now);

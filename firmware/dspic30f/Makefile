@@ -11,7 +11,7 @@ BIN2HEX := $(XC16)/bin/xc16-bin2hex
 IPECMD ?= /opt/microchip/mplabx/v6.20/mplab_platform/mplab_ipe/ipecmd.sh
 TOOL ?= PPK4
 OUT := build
-SRCS := main.c clock_math.c ../core/board.c ../core/host_rx.c ../core/crc16.c
+SRCS := main.c clock_math.c ../core/board.c ../core/host_rx.c ../core/crc16.c ../core/compact_rx.c ../core/crc8.c
 # -Werror is left to the host build (firmware/Makefile): these sources have not met XC16 yet.
 CFLAGS := -mcpu=$(MCU) -std=gnu99 -O1 -Wall -Wextra -DLINE_BAUD=$(BAUD)UL
 LDFLAGS := -mcpu=$(MCU) -Wl,--script=p$(MCU).gld,--heap=0,--stack=128,-Map=$(OUT)/underact_board.map,--report-mem

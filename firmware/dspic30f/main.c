@@ -117,14 +117,14 @@ static void apply_outputs(void)
 }
 
 /* ------------------------------------------------------------------ serial */
-static void tx_queue(const uint8_t *frame)
+static void tx_queue(const uint8_t *frame, uint8_t len)
 {
     uint8_t i, used = (uint8_t)((tx_head - tx_tail) & (TX_RING - 1u));
-    if (used + BOARD_FRAME_BYTES > TX_RING - 1u) {
+    if (used + len > TX_RING - 1u) {
         tx_dropped++;                            /* the host sees the SEQ gap */
         return;
     }
-    for (i = 0; i < BOARD_FRAME_BYTES; i++) {
+    for (i = 0; i < len; i++) {
         tx_ring[tx_head] = frame[i];
         tx_head = (uint8_t)((tx_head + 1u) & (TX_RING - 1u));
     }
@@ -144,14 +144,14 @@ HAL_ISR(_U1TXInterrupt)
 
 HAL_ISR(_U1RXInterrupt)
 {
-    host_frame_t f;
-    uint8_t applied = 0;
+    host_frame_t f[2];
+    uint8_t applied = 0, n, i;
     uint32_t now = ticks();
     IFS0bits.U1RXIF = 0;
     while (U1STAbits.URXDA) {                    /* at most the 4-byte FIFO */
-        uint8_t byte = (uint8_t)U1RXREG;
-        if (host_rx_push(&board.rx, byte, &f))
-            applied |= board_apply(&board, &f, now, enc_count[0], enc_count[1]);
+        n = board_receive(&board, (uint8_t)U1RXREG, f);   /* 9-byte and compact frames */
+        for (i = 0; i < n; i++)
+            applied |= board_apply(&board, &f[i], now, enc_count[0], enc_count[1]);
     }
     if (U1STAbits.OERR)
         U1STAbits.OERR = 0;                      /* bytes lost: the CRC and resync deal with it */
@@ -165,15 +165,15 @@ HAL_ISR(_U1RXInterrupt)
 HAL_ISR(_T1Interrupt)
 {
     uint8_t frame[BOARD_FRAME_BYTES];
-    uint8_t n;
+    uint8_t n, len;
     uint32_t now = ticks();
     IFS0bits.T1IF = 0;
     if (fault_seen || FAULT_ACTIVE()) {          /* latched in the core while the input is active */
         fault_seen = 0;
         board_fault(&board);
     }
-    for (n = 0; n < 2u && board_poll(&board, now, enc_count[0], enc_count[1], frame); n++)
-        tx_queue(frame);
+    for (n = 0; n < 2u && (len = board_poll(&board, now, enc_count[0], enc_count[1], frame)) != 0u; n++)
+        tx_queue(frame, len);                    /* 10 bytes, or 5 in compact mode */
     apply_outputs();
     arm_alarm(now);
 }

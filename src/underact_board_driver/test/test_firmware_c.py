@@ -23,6 +23,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E
 
 from underact_board_driver import protocol as p  # noqa: E402
 from underact_board_driver.firmware import BoardFirmware  # noqa: E402
+from underact_board_driver import compact as cp  # noqa: E402
 from underact_board_driver import firmware_c  # noqa: E402
 
 WRAP = 1 << 32
@@ -36,7 +37,7 @@ def rejection_code(text):
     """host_frame_problem's text -> the core's enum board_rejection."""
     if text is None:
         return 0
-    for needle, code in (("DRIVE with unknown flag", 1), ("DRIVE duty out of range", 2), ("with non-zero flags", 3),
+    for needle, code in (("CONFIGURE with unknown flag", 7), ("DRIVE with unknown flag", 1), ("DRIVE duty out of range", 2), ("with non-zero flags", 3),
                          ("ZERO with non-zero arguments", 4), ("watchdog time 0", 5), ("unknown command", 6)):
         if needle in text:
             return code
@@ -94,7 +95,11 @@ class ReferenceBoard:
             stream_rate=int(fw.stream_rate), watchdog_ms=int(fw.watchdog_s * 1000),
             accepted=fw.frames_accepted, rejected=fw.frames_rejected, trips=fw.watchdog_trips,
             last_rejection=rejection_code(fw.last_rejection), rx_frames=fw.parser.frames,
-            crc_errors=fw.parser.crc_errors, garbage=fw.parser.garbage_bytes, buffered=bytes(fw.parser.buffer))
+            crc_errors=fw.parser.crc_errors, garbage=fw.parser.garbage_bytes, buffered=bytes(fw.parser.buffer),
+            compact=fw.compact, overlapped=fw.parser.overlapped, c_frames=fw.parser.compact.frames,
+            c_crc_errors=fw.parser.compact.crc_errors, c_garbage=fw.parser.compact.garbage_bytes,
+            c_buffered=bytes(fw.parser.compact.buffer), c_locked=fw.parser.compact.locked,
+            c_last_seq=fw.parser.compact.last_seq if fw.parser.compact.locked else None)
 
     def deadline_ticks(self):
         d = self.fw.watchdog_deadline()
@@ -113,21 +118,23 @@ class CoreBoard:
         self.board = firmware_c.BoardC()
         self.b = ctypes.pointer(self.board)
         lib.board_init(self.b, tps, max_rate)
-        self.frame = firmware_c.HostFrameC()
+        self.frames = (firmware_c.HostFrameC * 2)()
         self.out = (ctypes.c_uint8 * 10)()
-        self.rx = ctypes.pointer(self.board.rx)
 
     def poll(self, ticks: int, counts) -> list:
         frames = []
-        while self.lib.board_poll(self.b, ticks % WRAP, counts[0] & 0xFFFF, counts[1] & 0xFFFF, self.out):
-            frames.append(bytes(self.out))
+        while True:
+            n = self.lib.board_poll(self.b, ticks % WRAP, counts[0] & 0xFFFF, counts[1] & 0xFFFF, self.out)
+            if not n:
+                return frames
+            frames.append(bytes(self.out[:n]))
             assert len(frames) < 100000
-        return frames
 
     def receive(self, data: bytes, ticks: int, counts):
         for byte in data:
-            if self.lib.host_rx_push(self.rx, byte, self.frame):
-                self.lib.board_apply(self.b, self.frame, ticks % WRAP, counts[0] & 0xFFFF, counts[1] & 0xFFFF)
+            for k in range(self.lib.board_receive(self.b, byte, self.frames)):
+                self.lib.board_apply(self.b, ctypes.byref(self.frames[k]), ticks % WRAP, counts[0] & 0xFFFF,
+                                     counts[1] & 0xFFFF)
 
     def state(self, counts) -> dict:
         lib, b, s = self.lib, self.b, self.board
@@ -141,7 +148,10 @@ class CoreBoard:
             stream_rate=s.stream_rate, watchdog_ms=s.watchdog_ms, accepted=s.frames_accepted,
             rejected=s.frames_rejected, trips=s.watchdog_trips, last_rejection=s.last_rejection,
             rx_frames=s.rx.frames, crc_errors=s.rx.crc_errors, garbage=s.rx.garbage_bytes,
-            buffered=bytes(s.rx.buf[:s.rx.len]))
+            buffered=bytes(s.rx.buf[:s.rx.len]), compact=bool(s.compact), overlapped=s.overlapped,
+            c_frames=s.crx.frames, c_crc_errors=s.crx.crc_errors, c_garbage=s.crx.garbage_bytes,
+            c_buffered=bytes(s.crx.buf[:s.crx.len]), c_locked=bool(s.crx.locked),
+            c_last_seq=s.crx.last_seq if s.crx.locked else None)
 
     def deadline_ticks(self, ticks: int):
         """Exact deadline (ticks, Fraction) mod 2^32, or None when not armed."""
@@ -171,13 +181,18 @@ seq = st.integers(0, 255)
 drive = st.builds(lambda s, d1, d2, en: p.encode_host(s, p.CMD_DRIVE, int(en), d1 & 0xFFFF, d2 & 0xFFFF),
                   seq, duty, duty, st.booleans())
 zero = st.builds(p.encode_zero, seq)
-configure = st.builds(lambda s, r, w: p.encode_host(s, p.CMD_CONFIGURE, 0, r, w), seq,
+configure = st.builds(lambda s, fl, r, w: p.encode_host(s, p.CMD_CONFIGURE, fl, r, w), seq,
+                      st.sampled_from([0, 0, 0, p.CONFIGURE_COMPACT, p.CONFIGURE_COMPACT, 2, 3, 15]),
                       st.one_of(st.sampled_from([0, 1, 3, 50, 100, 500, 1000, 1152, 2048, 2304]),
                                 st.integers(0, 65535)),
                       st.one_of(st.integers(1, 300), st.sampled_from([0, 1, 65535]), st.integers(0, 65535)))
 odd_frame = st.builds(p.encode_host, seq, st.integers(0, 15), st.integers(0, 15), st.integers(0, 0xFFFF),
                       st.integers(0, 0xFFFF))
-good = st.one_of(drive, drive, zero, configure, odd_frame)
+compact_drives = st.builds(
+    lambda s0, duties, en: b"".join(cp.encode_compact_drive(s0 + k, d1, d2, en) for k, (d1, d2) in enumerate(duties)),
+    st.integers(0, 15), st.lists(st.tuples(st.integers(-2047, 2047), st.integers(-2047, 2047)), min_size=1,
+                                 max_size=6), st.booleans())
+good = st.one_of(drive, drive, zero, configure, odd_frame, compact_drives, compact_drives)
 
 
 @st.composite
@@ -203,7 +218,7 @@ garbage = st.one_of(st.binary(max_size=12),
 chunk = st.lists(st.one_of(good, good, damaged(), garbage), min_size=1, max_size=4).map(b"".join)
 
 # Steps.  ("wait", dt): time advances dt microseconds (in whole ticks) then the board polls; ("at", "deadline"|"sample", off):
-# time advances to the reference's next watchdog deadline / sample time + off ticks (if ahead).
+# time advances to the reference's next watchdog deadline / sample time + off ticks (if ahead, by 0.2 s at most).
 step = st.one_of(
     st.tuples(st.just("bytes"), chunk),
     st.tuples(st.just("bytes_bytewise"), chunk),
@@ -248,7 +263,7 @@ def run_both(lib, tps, max_rate, t0, c1, c2, steps):
             target = ref.deadline_ticks() if s[1] == "deadline" else ref.sample_ticks()
             if target is not None:
                 t = math.floor(target) + s[2]
-                if t > now:
+                if now < t <= now + tps // 5:       # at most 0.2 s ahead: bounded frames, < 2^31 ticks
                     now = t
         elif kind == "move":
             counts = [counts[0] + s[1], counts[1] + s[2]]
@@ -436,3 +451,41 @@ def test_pwm_compare_spans_the_11_bit_period_symmetrically(lib):
     assert all(b - a in (1, 2) for a, b in zip(values, values[1:]))  # monotone, no code skipped twice
     assert all(lib.pwm_compare(-d) == lib.pwm_compare(d) for d in range(0, 2048, 7))
     assert lib.pwm_compare(-32768) == lib.pwm_compare(32767) == 2048   # out of range is clipped
+
+
+# ----------------------------------------------------------------------------- compact frames on the board
+
+def compact_drive_ending_in_sync(seq):
+    """A compact DRIVE whose CRC-8 byte happens to be 0x5A, the 9-byte frames' SYNC."""
+    for d in range(-2047, 2048):
+        f = cp.encode_compact_drive(seq, d, 0, False)
+        if f[-1] == p.HOST_SYNC:
+            return f
+    raise AssertionError("no such duty")
+
+
+def test_a_9_byte_frame_that_begins_inside_a_compact_frame_is_refused(lib):
+    """The bytes after a compact DRIVE ending in 0x5A complete a valid ZERO from that 0x5A: it
+    was never sent as such, and the board must not apply it (overlap rule); a ZERO sent
+    after the compact frames is applied."""
+    first = cp.encode_compact_drive(3, 100, 0, False)
+    second = compact_drive_ending_in_sync(4)
+    zero = p.encode_zero(7)
+    ghost = second + zero[1:]                     # SYNC = the compact frame's last byte
+    assert p.crc16(bytes([p.HOST_SYNC]) + zero[1:]) == 0
+    steps = [("bytes", first + ghost)]
+    ref, core = run_both(lib, 1_000_000, 1152, 0, 5, 5, steps)
+    assert ref.fw.parser.overlapped == 1 and core.board.overlapped == 1
+    assert not ref.fw.referenced and not core.board.referenced
+    ref, core = run_both(lib, 1_000_000, 1152, 0, 5, 5, [("bytes", first + second + zero)])
+    assert ref.fw.referenced and core.board.referenced and core.board.overlapped == 0
+
+
+def test_compact_mode_streams_5_byte_frames_at_up_to_twice_the_rate(lib):
+    steps = [("bytes", p.encode_host(0, p.CMD_CONFIGURE, p.CONFIGURE_COMPACT, 2048, 100)), ("wait", 10_000)]
+    ref, core = run_both(lib, 1_000_000, 1152, 0, 4097, 70000, steps)
+    assert core.board.stream_rate == 2048 == int(ref.fw.stream_rate)      # 2 x 1152 = 2304 allowed
+    frame = ref.sent[-1]
+    assert len(frame) == 5
+    f = cp.decode_compact_board(frame)
+    assert (f.count1, f.count2) == (4097 & 0xFFF, 70000 & 0xFFF) and f.watchdog

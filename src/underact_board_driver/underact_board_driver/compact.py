@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .protocol import (CMD_DRIVE, DUTY_FULL_SCALE, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG, FLAG_ZEROED,
+from .protocol import (CMD_DRIVE, CONFIGURE_COMPACT, DUTY_FULL_SCALE, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG, FLAG_ZEROED,
                        HostFrame, _check_int, bytes_per_second, max_frame_rate)
 
 # Chosen by CONFIGURE with flag COMPACT.
@@ -27,7 +27,7 @@ from .protocol import (CMD_DRIVE, DUTY_FULL_SCALE, FLAG_ENABLED, FLAG_FAULT, FLA
 # The board frame carries no duty: in compact mode the host takes the applied duty as that
 # of its last DRIVE while ENABLED is set and WATCHDOG and FAULT are clear, else 0.
 
-CONFIGURE_COMPACT = 0x1          # CONFIGURE flag: stream compact board frames
+__all__ = ["CONFIGURE_COMPACT"]   # defined in protocol.py (CONFIGURE's flag), used here
 COMPACT_FRAME_BYTES = 5
 CRC8_POLY = 0x2F
 COMPACT_BOARD_CRC_INIT = 0xFF
@@ -230,3 +230,60 @@ def compact_host_parser() -> CompactParser:
 def compact_capacity_table(bauds=(57600, 115200, 230400, 460800, 921600)) -> list:
     """(baud, bytes/s, compact frames/s max, both directions) rows, as in PROTOCOL.md."""
     return [(b, bytes_per_second(b), max_frame_rate(b, COMPACT_FRAME_BYTES)) for b in bauds]
+
+
+class BoardReceiver:
+    """The board's receiver: the 9-byte frames (protocol.FrameParser) and compact DRIVEs
+    (CompactParser) in one byte stream.  A 9-byte frame that begins at or before the last
+    byte of a compact frame already taken is refused (counted in overlapped): on compact
+    data the 9-byte parser checks a CRC-16 at every 0x5A byte, and a random pass there
+    would otherwise apply a ZERO or a CONFIGURE nobody sent.  The counters of the 9-byte
+    parser are exposed as this object's (frames, crc_errors, garbage_bytes, buffer)."""
+
+    def __init__(self):
+        from .protocol import host_parser
+        self.full = host_parser()
+        self.compact = compact_host_parser()
+        self.position = 0            # bytes fed so far
+        self.last_compact_end = -1   # position of the last byte of the last compact frame taken
+        self.overlapped = 0
+
+    @property
+    def frames(self):
+        return self.full.frames
+
+    @property
+    def crc_errors(self):
+        return self.full.crc_errors
+
+    @property
+    def garbage_bytes(self):
+        return self.full.garbage_bytes
+
+    @property
+    def buffer(self):
+        return self.full.buffer
+
+    def reset(self):
+        self.full.reset()
+        self.compact.reset()
+
+    def feed(self, data) -> list:
+        return [f for f, _ in self.feed_with_ends(data)]
+
+    def feed_with_ends(self, data) -> list:
+        data = bytes(data)
+        base = self.position
+        self.position += len(data)
+        events = [(end, 0, f) for f, end in self.compact.feed_with_ends(data)]
+        events += [(end, 1, f) for f, end in self.full.feed_with_ends(data)]
+        out = []
+        for end, kind, f in sorted(events, key=lambda e: (e[0], e[1])):
+            if kind == 0:
+                self.last_compact_end = base + end
+                out.append((f, end))
+            elif base + end - 8 > self.last_compact_end:
+                out.append((f, end))
+            else:
+                self.overlapped += 1
+        return out

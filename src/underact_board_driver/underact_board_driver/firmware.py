@@ -17,16 +17,18 @@ from __future__ import annotations
 
 from fractions import Fraction
 
-from .protocol import (CMD_CONFIGURE, CMD_DRIVE, CMD_ZERO, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG,
-                       FLAG_ZEROED, HostFrame, encode_board, host_frame_problem, host_parser)
+from .compact import BoardReceiver, COMPACT_FRAME_BYTES, encode_compact_board
+from .protocol import (BOARD_FRAME_BYTES, CMD_CONFIGURE, CMD_DRIVE, CMD_ZERO, CONFIGURE_COMPACT, FLAG_ENABLED,
+                       FLAG_FAULT, FLAG_WATCHDOG, FLAG_ZEROED, HostFrame, encode_board, host_frame_problem)
 
 DEFAULT_WATCHDOG_S = Fraction(100, 1000)
 
 
 class BoardFirmware:
     def __init__(self, watchdog_s: float = DEFAULT_WATCHDOG_S, max_stream_rate: float = float("inf")):
-        self.parser = host_parser()
-        self.max_stream_rate = max_stream_rate
+        self.parser = BoardReceiver()       # 9-byte frames and compact DRIVEs
+        self.max_stream_rate = max_stream_rate     # for 10-byte frames; compact frames: twice as many
+        self.compact = False                # CONFIGURE with COMPACT: stream compact frames (compact.py)
         self.watchdog_s = watchdog_s
         self.enable_request = False
         self.duty_request = (0, 0)
@@ -76,7 +78,11 @@ class BoardFirmware:
             self.zeroed = True
             self.referenced = True
         elif f.command == CMD_CONFIGURE:
-            self.stream_rate = min(float(f.arg0), self.max_stream_rate)
+            self.compact = bool(f.flags & CONFIGURE_COMPACT)
+            # compact frames are half as long: twice the 10-byte frames' limit
+            limit = self.max_stream_rate * (BOARD_FRAME_BYTES // COMPACT_FRAME_BYTES) if self.compact \
+                else self.max_stream_rate
+            self.stream_rate = min(float(f.arg0), limit)
             self.watchdog_s = Fraction(f.arg1, 1000)
         return True
 
@@ -129,6 +135,9 @@ class BoardFirmware:
     def board_frame(self, counts) -> bytes:
         """The next frame to stream, latching counters, applied duty and flags now."""
         r1, r2 = self.registers(counts)
-        frame = encode_board(self.seq, r1, r2, self.applied_duties()[0], self.flags())
+        if self.compact:
+            frame = encode_compact_board(self.seq, r1, r2, self.flags())
+        else:
+            frame = encode_board(self.seq, r1, r2, self.applied_duties()[0], self.flags())
         self.seq = (self.seq + 1) & 0xFF
         return frame

@@ -24,7 +24,7 @@ DEFAULT_TICKS_PER_SECOND = 1_000_000
 MAX_UINT16 = 0xFFFF
 
 REJECTION_NAMES = {0: None, 1: "drive flags", 2: "drive duty", 3: "flags", 4: "zero arguments",
-                   5: "watchdog zero", 6: "unknown command"}
+                   5: "watchdog zero", 6: "unknown command", 7: "configure flags"}
 
 
 class FirmwareLibraryError(RuntimeError):
@@ -66,6 +66,12 @@ class HostRxC(ctypes.Structure):
                 ("crc_errors", ctypes.c_uint32), ("garbage_bytes", ctypes.c_uint32)]
 
 
+class CompactRxC(ctypes.Structure):
+    _fields_ = [("buf", ctypes.c_uint8 * 10), ("len", ctypes.c_uint8), ("locked", ctypes.c_uint8),
+                ("last_seq", ctypes.c_uint8), ("frames", ctypes.c_uint32), ("crc_errors", ctypes.c_uint32),
+                ("garbage_bytes", ctypes.c_uint32)]
+
+
 class BoardC(ctypes.Structure):
     """Mirror of board_t in firmware/core/board.h (same order, same types)."""
     _fields_ = [("rx", HostRxC), ("ticks_per_second", ctypes.c_uint32), ("max_stream_rate", ctypes.c_uint16),
@@ -77,7 +83,10 @@ class BoardC(ctypes.Structure):
                 ("stream_rate", ctypes.c_uint16), ("sample_base", ctypes.c_uint32), ("sample_rem", ctypes.c_uint32),
                 ("step_floor", ctypes.c_uint32), ("step_rem", ctypes.c_uint32),
                 ("frames_accepted", ctypes.c_uint32), ("frames_rejected", ctypes.c_uint32),
-                ("watchdog_trips", ctypes.c_uint32), ("last_rejection", ctypes.c_uint8)]
+                ("watchdog_trips", ctypes.c_uint32), ("last_rejection", ctypes.c_uint8),
+                ("crx", CompactRxC), ("compact", ctypes.c_uint8), ("compact_seen", ctypes.c_uint8),
+                ("rx_position", ctypes.c_uint32), ("last_compact_end", ctypes.c_uint32),
+                ("overlapped", ctypes.c_uint32)]
 
 
 _LIB = None
@@ -108,7 +117,8 @@ def load_library(path: Path | None = None, build: bool = True):
         "board_init": (None, [pb, u32, u16]),
         "board_frame_problem": (u8, [pf]),
         "board_apply": (u8, [pb, pf, u32, u16, u16]),
-        "board_latch": (None, [pb, u16, u16, pbytes]),
+        "board_latch": (u8, [pb, u16, u16, pbytes]),
+        "board_receive": (u8, [pb, u8, pf]),
         "board_poll": (u8, [pb, u32, u16, u16, pbytes]),
         "board_check_watchdog": (u8, [pb, u32]),
         "board_watchdog_remaining": (u32, [pb, u32]),
@@ -153,8 +163,8 @@ class CHostParser:
     def __init__(self, lib, board: BoardC):
         self._lib = lib
         self._board = board
-        self._rx = ctypes.pointer(board.rx)
-        self._frame = HostFrameC()
+        self._b = ctypes.pointer(board)
+        self._frames = (HostFrameC * 2)()
 
     @property
     def frames(self) -> int:
@@ -174,13 +184,15 @@ class CHostParser:
         return bytes(rx.buf[:rx.len])
 
     def reset(self):
-        self._lib.host_rx_reset(self._rx)
+        self._lib.host_rx_reset(ctypes.pointer(self._board.rx))
 
     def feed_with_ends(self, data) -> list:
+        """Frames (9-byte and compact) completed by `data`, through board_receive."""
         out = []
-        push, rx, fr = self._lib.host_rx_push, self._rx, self._frame
-        for i, b in enumerate(bytes(data)):
-            if push(rx, b, fr):
+        receive, b, frs = self._lib.board_receive, self._b, self._frames
+        for i, byte in enumerate(bytes(data)):
+            for k in range(receive(b, byte, frs)):
+                fr = frs[k]
                 out.append((HostFrame(fr.seq, fr.command, fr.flags, fr.arg0, fr.arg1), i))
         return out
 
@@ -261,13 +273,17 @@ class CBoardFirmware:
                 self._lib.board_register(self._b, 1, counts[1] & 0xFFFF))
 
     def board_frame(self, counts) -> bytes:
-        self._lib.board_latch(self._b, counts[0] & 0xFFFF, counts[1] & 0xFFFF, self._out)
-        return bytes(self._out)
+        n = self._lib.board_latch(self._b, counts[0] & 0xFFFF, counts[1] & 0xFFFF, self._out)
+        return bytes(self._out[:n])
 
     # -------------------------------------------------------------- state, as BoardFirmware names it
     @property
     def stream_rate(self) -> float:
         return float(self._board.stream_rate)
+
+    @property
+    def compact(self) -> bool:
+        return bool(self._board.compact)
 
     @property
     def watchdog_s(self) -> float:

@@ -27,6 +27,7 @@ CMD_DRIVE = 0x1
 CMD_ZERO = 0x2
 CMD_CONFIGURE = 0x3
 DRIVE_ENABLE = 0x1
+CONFIGURE_COMPACT = 0x1     # CONFIGURE flag: the board streams compact frames (compact.py, a proposal)
 COMMAND_NAMES = {CMD_DRIVE: "DRIVE", CMD_ZERO: "ZERO", CMD_CONFIGURE: "CONFIGURE"}
 
 # Duty: signed, in units of 1/2047 of the supply voltage (12-bit two's complement on the
@@ -208,7 +209,9 @@ def host_frame_problem(f: HostFrame) -> str | None:
         if abs(d1) > DUTY_FULL_SCALE or abs(d2) > DUTY_FULL_SCALE:
             return f"DRIVE duty out of range ({d1}, {d2})"
         return None
-    if f.flags:
+    if f.command == CMD_CONFIGURE and f.flags & ~CONFIGURE_COMPACT:
+        return f"CONFIGURE with unknown flag bits 0x{f.flags:x}"
+    if f.flags and f.command != CMD_CONFIGURE:
         return f"{f.name} with non-zero flags 0x{f.flags:x}"
     if f.command == CMD_ZERO:
         return None if f.arg0 == 0 and f.arg1 == 0 else "ZERO with non-zero arguments"
