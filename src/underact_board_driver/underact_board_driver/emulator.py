@@ -322,7 +322,7 @@ class BoardEmulator:
         self.trace.write(f"S,{t:.6f},{seq},{x[0]:.6f},{x[1]:.6f},{x[2]:.6f},{x[3]:.6f},{r1},{r2},"
                          f"{fw.applied_duties()[0]},{fw.flags()}")
         start = max(t, self.tx_free)
-        done = start + self.board_frame_time
+        done = start + frame_time(self.baud, len(frame))      # 10 bytes, or 5 in compact mode
         self.tx_free = done
         self.tx.append((done + self.latency, self.faults_to_host.apply(frame)))
         self.stream_k += 1
