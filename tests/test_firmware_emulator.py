@@ -4,8 +4,9 @@
   gives the same arm trajectory, sample for sample and to the last digit of the trace, as
   over the Python reference, with the same seeded 1 % byte damage in both directions:
   the C core and BoardFirmware make every decision alike, bad frames included.
-- firmware/tools/board_check.py, the bring-up checks of firmware/README.md, pass against
-  the emulator running the C core (steps listen, zero, duty, watchdog).
+- firmware/tools/board_check.py, the bring-up checks of firmware/README.md, fails on a real
+  pty where no board answers (src/underact_board_driver/test/test_board_check.py runs the
+  checks against the C core and the Python rules on a virtual clock).
 - A missing library is one line and exit code 2.
 (tests/test_board_closed_loop.py runs its convergence cases over the C core too.)
 """
@@ -72,21 +73,6 @@ def start_emulator(tmp_path, *args):
         proc.kill()
         raise AssertionError(f"emulator did not start: {first}{proc.stdout.read()}")
     return proc, link
-
-
-def test_bring_up_checks_pass_against_the_emulated_c_core(tmp_path):
-    proc, link = start_emulator(tmp_path, "--firmware", "c")
-    try:
-        r = subprocess.run([sys.executable, str(ROOT / "firmware" / "tools" / "board_check.py"), "--port", link,
-                            "--seconds", "0.5", "listen", "zero", "duty", "watchdog"],
-                           capture_output=True, text=True, timeout=120)
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-    print(r.stdout)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert r.stdout.count("PASS") == 4
-    assert "WATCHDOG seen" in r.stdout and "duty 60 applied" in r.stdout
 
 
 def test_board_check_fails_a_board_that_does_not_stream(tmp_path):

@@ -58,7 +58,10 @@ void board_init(board_t *b, uint32_t ticks_per_second, uint16_t max_stream_rate)
 uint8_t board_receive(board_t *b, uint8_t byte, host_frame_t out[2])
 {
     host_frame_t f;
-    uint8_t n = compact_rx_push(&b->crx, byte, out);
+    /* compact DRIVEs only in compact mode: run on 9-byte traffic, the compact receiver
+     * would find a false pair about once in 7 x 10^7 bytes (computed: two CRC-8 and marker
+     * passes and the SEQ rule) */
+    uint8_t n = b->compact ? compact_rx_push(&b->crx, byte, out) : 0u;
     if (n) {
         b->last_compact_end = b->rx_position;
         b->compact_seen = 1;
@@ -133,6 +136,10 @@ uint8_t board_apply(board_t *b, const host_frame_t *f, uint32_t now, uint16_t c1
         /* compact frames are half as long: twice the 10-byte frames' limit */
         uint32_t limit = (f->flags & CONFIGURE_COMPACT) ? 2u * (uint32_t)b->max_stream_rate : b->max_stream_rate;
         uint16_t rate = (uint16_t)(f->arg0 < limit ? f->arg0 : limit);
+        if ((f->flags & CONFIGURE_COMPACT) && !b->compact) {
+            b->crx.len = 0;        /* a fresh start for the compact receiver */
+            b->crx.locked = 0;
+        }
         b->compact = (uint8_t)(f->flags & CONFIGURE_COMPACT);
         if (rate != b->stream_rate)
             start_stream(b, rate, now);

@@ -79,8 +79,8 @@ typedef struct {
  * 32 bits, and every interval the core compares must stay under 2^31 ticks). */
 void board_init(board_t *b, uint32_t ticks_per_second, uint16_t max_stream_rate);
 
-/* The whole receive path for one byte: the 9-byte receiver and the compact receiver side
- * by side; a 9-byte frame that begins at or before the last byte of a compact frame
+/* The whole receive path for one byte: the 9-byte receiver and, in compact mode (after a
+ * CONFIGURE with COMPACT), the compact receiver side by side; a 9-byte frame that begins at or before the last byte of a compact frame
  * already taken is refused (on compact data the 9-byte receiver checks a CRC-16 at every
  * SYNC byte, and a random pass would apply a ZERO or CONFIGURE nobody sent).  Returns how
  * many frames (0..2) the byte completed, in out[]; apply each with board_apply. */

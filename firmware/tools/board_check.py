@@ -12,7 +12,8 @@ Steps, in the order of the checklist:
              bridge off: the board reports that duty applied, and the shoulder's counter
              moved in the duty's direction (a positive duty must count up)
   watchdog   DRIVE ENABLE with --duty, then no more DRIVE: the board must force duty 0 and set
-             WATCHDOG no sooner than the watchdog time after the last DRIVE was sent
+             WATCHDOG no sooner than the watchdog time (--watchdog-ms, less 20 ms of slack)
+             after the last DRIVE was sent
 Every step prints one line per finding and `PASS` or `FAIL: <why>`; the exit code is the
 number of failed steps.  On exit (Ctrl-C too) the bridge is switched off and streaming stopped.
 """
@@ -32,12 +33,19 @@ ELBOW_COUNTS_PER_REV = 1024 * 4
 
 
 class Board:
-    def __init__(self, port: str, baud: int):
-        import serial
-        try:
-            self.serial = serial.Serial(port, baud, timeout=0.01, write_timeout=1.0)
-        except (serial.SerialException, OSError, ValueError) as exc:
-            raise SystemExit(f"board_check: error: cannot open {port}: {exc}") from None
+    """The board over a serial port.  `link` and `clock` replace the port and time.monotonic
+    (the tests run the checks against a board on a virtual clock)."""
+
+    def __init__(self, port: str, baud: int, link=None, clock=time.monotonic):
+        self.clock = clock
+        if link is not None:
+            self.serial = link
+        else:
+            import serial
+            try:
+                self.serial = serial.Serial(port, baud, timeout=0.01, write_timeout=1.0)
+            except (serial.SerialException, OSError, ValueError) as exc:
+                raise SystemExit(f"board_check: error: cannot open {port}: {exc}") from None
         self.parser = p.board_parser()
         self.seq = 0
         self.last_drive_sent = None
@@ -52,7 +60,7 @@ class Board:
 
     def drive(self, duty: int, enable: bool = True):
         self.send(p.encode_drive(self.seq, duty, 0, enable))
-        self.last_drive_sent = time.monotonic()
+        self.last_drive_sent = self.clock()
 
     def zero(self):
         self.send(p.encode_zero(self.seq))
@@ -60,14 +68,15 @@ class Board:
     def frames(self, seconds: float, every=None, every_period=0.02):
         """(receive time, BoardFrame) for `seconds`; calls every() each every_period (keep-alive)."""
         out = []
-        end = time.monotonic() + seconds
-        next_call = time.monotonic()
-        while time.monotonic() < end:
-            if every is not None and time.monotonic() >= next_call:
+        clock = self.clock
+        end = clock() + seconds
+        next_call = clock()
+        while clock() < end:
+            if every is not None and clock() >= next_call:
                 every()
                 next_call += every_period
             data = self.serial.read(256)
-            now = time.monotonic()
+            now = clock()
             out.extend((now, f) for f in self.parser.feed(data))
         return out
 
@@ -110,12 +119,15 @@ def step_listen(board: Board, args) -> str | None:
 
 
 def step_zero(board: Board, args) -> str | None:
-    board.configure()
-    board.zero()
-    got = [f for _, f in board.frames(0.3)]
-    zeroed = [f for f in got if f.zeroed]
+    board.configure(watchdog_ms=args.watchdog_ms)
+    zeroed = []
+    for _ in range(10):                  # ZERO every 0.2 s until a frame shows ZEROED, as the driver does
+        board.zero()
+        zeroed = [f for _, f in board.frames(0.2) if f.zeroed]
+        if zeroed:
+            break
     if not zeroed:
-        return "no frame with ZEROED within 0.3 s of ZERO"
+        return "no frame with ZEROED within 2 s of repeated ZEROs"
     f = zeroed[0]
     print(f"  first frame after ZERO: {describe(f)}")
     if abs(signed16(f.count1)) > 2 or abs(signed16(f.count2)) > 2:
@@ -130,8 +142,8 @@ def step_encoders(board: Board, args) -> str | None:
     print(f"  turn the shoulder, then the elbow, by hand for {args.seconds:g} s "
           "(positive: counter-clockwise seen from above, as the model's angles)")
     last = None
-    end = time.monotonic() + args.seconds
-    while time.monotonic() < end:
+    end = board.clock() + args.seconds
+    while board.clock() < end:
         got = board.frames(0.25)
         if got:
             last = got[-1][1]
@@ -166,23 +178,28 @@ def step_duty(board: Board, args) -> str | None:
 
 
 def step_watchdog(board: Board, args) -> str | None:
-    board.configure(RATE, WATCHDOG_MS)
+    wd = args.watchdog_ms
+    board.configure(RATE, wd)
     board.zero()
     board.frames(0.1)
-    board.frames(0.2, every=lambda: board.drive(args.duty))
+    board.frames(0.2, every=lambda: board.drive(args.duty), every_period=min(0.02, wd / 4000.0))
     sent = board.last_drive_sent
-    got = board.frames(0.5 + WATCHDOG_MS / 1000.0)
+    got = board.frames(0.5 + wd / 1000.0)
     board.drive(0, enable=False)
     tripped = [(t, f) for t, f in got if f.watchdog]
     if not tripped:
-        return f"no WATCHDOG within {0.5 + WATCHDOG_MS / 1000:.1f} s of the last DRIVE"
+        return f"no WATCHDOG within {0.5 + wd / 1000:.1f} s of the last DRIVE"
     t, f = tripped[0]
     late_ms = (t - sent) * 1000.0
-    print(f"  WATCHDOG seen {late_ms:.0f} ms after the last DRIVE was sent ({WATCHDOG_MS} ms set): {describe(f)}")
+    print(f"  WATCHDOG seen {late_ms:.0f} ms after the last DRIVE was sent ({wd} ms set): {describe(f)}")
     if f.duty != 0:
         return f"WATCHDOG set but duty {f.duty} still applied"
-    if late_ms < WATCHDOG_MS:
-        return f"the watchdog tripped {late_ms:.0f} ms after the last DRIVE, before its {WATCHDOG_MS} ms"
+    # The board trips no sooner than wd after the DRIVE arrived, which is after it was sent; a
+    # realtime emulator starved of CPU dates bytes up to a few ms early, hence two frame periods
+    # of slack (a wrong clock, the failure this looks for, is off by 4x to 16x).
+    slack_ms = 2000.0 / RATE
+    if late_ms < wd - slack_ms:
+        return f"the watchdog tripped {late_ms:.0f} ms after the last DRIVE, before its {wd} ms"
     return None
 
 
@@ -200,18 +217,8 @@ def duty_value(text: str) -> int:
     return v
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="board_check", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--port", required=True)
-    ap.add_argument("--baud", type=int, default=115200)
-    ap.add_argument("--duty", type=duty_value, default=60)
-    ap.add_argument("--seconds", type=float, default=1.0)
-    ap.add_argument("--not-fresh", action="store_true", help="the board was used since power-up")
-    ap.add_argument("steps", nargs="+", choices=sorted(STEPS))
-    args = ap.parse_args(argv)
-    if not math.isfinite(args.seconds) or args.seconds <= 0:
-        ap.error("--seconds must be a number > 0")
-    board = Board(args.port, args.baud)
+def run_steps(board: Board, args) -> int:
+    """Run args.steps in order; returns the number that failed.  The bridge is left off."""
     failed = 0
     try:
         for name in args.steps:
@@ -226,6 +233,29 @@ def main(argv=None) -> int:
     finally:
         board.close()
     return failed
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="board_check", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--port", required=True)
+    ap.add_argument("--baud", type=int, default=115200)
+    ap.add_argument("--duty", type=duty_value, default=60)
+    ap.add_argument("--seconds", type=float, default=1.0)
+    ap.add_argument("--watchdog-ms", type=int, default=WATCHDOG_MS,
+                    help="the watchdog time the watchdog step sets (default 100)")
+    ap.add_argument("--not-fresh", action="store_true", help="the board was used since power-up")
+    ap.add_argument("steps", nargs="+", choices=sorted(STEPS))
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if not math.isfinite(args.seconds) or args.seconds <= 0:
+        ap.error("--seconds must be a number > 0")
+    if not 1 <= args.watchdog_ms <= 65535:
+        ap.error("--watchdog-ms must be in 1..65535")
+    return run_steps(Board(args.port, args.baud), args)
 
 
 if __name__ == "__main__":

@@ -78,12 +78,15 @@ class ReferenceBoard:
                 return out
 
     def receive(self, data: bytes, ticks: int, counts):
+        """Byte by byte, each frame applied at once, as the board does (a CONFIGURE sets the
+        receiver's mode for the bytes after it)."""
         t = self.seconds(ticks)
-        for frame in self.fw.parser.feed(data):
-            if self.fw.apply(frame, t, counts) and frame.command == p.CMD_CONFIGURE:
-                rate = int(self.fw.stream_rate)
-                if rate != self.rate:
-                    self.rate, self.start, self.k = rate, t, 0
+        for b in data:
+            for frame in self.fw.parser.feed(bytes((b,))):
+                if self.fw.apply(frame, t, counts) and frame.command == p.CMD_CONFIGURE:
+                    rate = int(self.fw.stream_rate)
+                    if rate != self.rate:
+                        self.rate, self.start, self.k = rate, t, 0
 
     def state(self, counts) -> dict:
         fw = self.fw
@@ -473,12 +476,23 @@ def test_a_9_byte_frame_that_begins_inside_a_compact_frame_is_refused(lib):
     zero = p.encode_zero(7)
     ghost = second + zero[1:]                     # SYNC = the compact frame's last byte
     assert p.crc16(bytes([p.HOST_SYNC]) + zero[1:]) == 0
-    steps = [("bytes", first + ghost)]
-    ref, core = run_both(lib, 1_000_000, 1152, 0, 5, 5, steps)
+    compact_mode = p.encode_host(9, p.CMD_CONFIGURE, p.CONFIGURE_COMPACT, 0, 100)
+    ref, core = run_both(lib, 1_000_000, 1152, 0, 5, 5, [("bytes", compact_mode + first + ghost)])
     assert ref.fw.parser.overlapped == 1 and core.board.overlapped == 1
     assert not ref.fw.referenced and not core.board.referenced
-    ref, core = run_both(lib, 1_000_000, 1152, 0, 5, 5, [("bytes", first + second + zero)])
+    ref, core = run_both(lib, 1_000_000, 1152, 0, 5, 5, [("bytes", compact_mode + first + second + zero)])
     assert ref.fw.referenced and core.board.referenced and core.board.overlapped == 0
+
+
+def test_compact_drives_count_only_in_compact_mode(lib):
+    """Off compact mode the compact receiver does not run (on 9-byte traffic it would find a
+    false pair now and then); the same bytes after a CONFIGURE with COMPACT are DRIVEs."""
+    drives = b"".join(cp.encode_compact_drive(k, 0, 0, False) for k in range(4))
+    ref, core = run_both(lib, 1_000_000, 1152, 0, 0, 0, [("bytes", drives)])
+    assert ref.fw.frames_accepted == core.board.frames_accepted == 0 and core.board.watchdog_tripped
+    compact_mode = p.encode_host(9, p.CMD_CONFIGURE, p.CONFIGURE_COMPACT, 0, 100)
+    ref, core = run_both(lib, 1_000_000, 1152, 0, 0, 0, [("bytes", compact_mode + drives)])
+    assert ref.fw.frames_accepted == core.board.frames_accepted == 5 and not core.board.watchdog_tripped
 
 
 def test_compact_mode_streams_5_byte_frames_at_up_to_twice_the_rate(lib):

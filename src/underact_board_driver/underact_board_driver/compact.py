@@ -247,6 +247,15 @@ class BoardReceiver:
         self.position = 0            # bytes fed so far
         self.last_compact_end = -1   # position of the last byte of the last compact frame taken
         self.overlapped = 0
+        self.compact_enabled = False  # compact DRIVEs only in compact mode (set_compact)
+
+    def set_compact(self, on: bool):
+        """Compact mode on (a fresh start for the compact receiver) or off.  Off, the compact
+        receiver does not run: on 9-byte traffic it would find a false pair about once in 7 x 10^7
+        bytes (computed).  The mode is the board's at the time a byte is parsed, as on the board."""
+        if on and not self.compact_enabled:
+            self.compact.reset()
+        self.compact_enabled = on
 
     @property
     def frames(self):
@@ -275,7 +284,7 @@ class BoardReceiver:
         data = bytes(data)
         base = self.position
         self.position += len(data)
-        events = [(end, 0, f) for f, end in self.compact.feed_with_ends(data)]
+        events = [(end, 0, f) for f, end in self.compact.feed_with_ends(data)] if self.compact_enabled else []
         events += [(end, 1, f) for f, end in self.full.feed_with_ends(data)]
         out = []
         for end, kind, f in sorted(events, key=lambda e: (e[0], e[1])):

@@ -49,11 +49,14 @@ class BoardFirmware:
 
     # -------------------------------------------------------------- host frames
     def receive(self, data, now: float, counts) -> list:
-        """Feed received bytes; apply every complete frame at `now`. Returns the frames applied."""
+        """Feed received bytes; apply every complete frame at `now`. Returns the frames applied.
+        Byte by byte, as the board does: a CONFIGURE switches the receiver's mode for the
+        bytes after it."""
         applied = []
-        for frame in self.parser.feed(data):
-            if self.apply(frame, now, counts):
-                applied.append(frame)
+        for byte in bytes(data):
+            for frame in self.parser.feed(bytes((byte,))):
+                if self.apply(frame, now, counts):
+                    applied.append(frame)
         return applied
 
     def apply(self, f: HostFrame, now: float, counts) -> bool:
@@ -79,6 +82,7 @@ class BoardFirmware:
             self.referenced = True
         elif f.command == CMD_CONFIGURE:
             self.compact = bool(f.flags & CONFIGURE_COMPACT)
+            self.parser.set_compact(self.compact)
             # compact frames are half as long: twice the 10-byte frames' limit
             limit = self.max_stream_rate * (BOARD_FRAME_BYTES // COMPACT_FRAME_BYTES) if self.compact \
                 else self.max_stream_rate
