@@ -85,7 +85,7 @@ class EmulatorProcess:
 
     def stop(self, sig=signal.SIGTERM):
         self.proc.send_signal(sig)
-        out, _ = self.proc.communicate(timeout=5)
+        out, _ = self.proc.communicate(timeout=30)
         return self.proc.returncode, out
 
 
@@ -108,31 +108,45 @@ def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
         port = serial.Serial(emu.link, 115200, timeout=0.01)
         assert read_frames(port, 0.2)[0] == []               # silent until configured
         port.write(p.encode_configure(0, 500, 50) + p.encode_zero(1))
-        frames, parser = read_frames(port, 1.0)
-        assert 450 <= len(frames) <= 520 and parser.crc_errors == 0
+        got = []
+        assert wait_for_frames(port, got, 500)
+        frames, parser = [(None, f) for f in got], port._test_parser
+        assert parser.crc_errors == 0
         assert frames[-1][1].zeroed and frames[-1][1].watchdog and not frames[-1][1].enabled
         seqs = [f.seq for _, f in frames]
         assert all(p.sequence_gap(a, b) == 0 for a, b in zip(seqs, seqs[1:]))
-        # full duty for 0.3 s, kept alive every 20 ms: the shoulder turns, the applied duty shows
-        t_end = time.monotonic() + 0.3
+        # full duty, kept alive every 20 ms, until 150 frames (0.3 s of board time) show it
+        # applied: the shoulder turns, the applied duty shows
         seq = 2
         got = []
-        while time.monotonic() < t_end:
-            port.write(p.encode_drive(seq, p.DUTY_FULL_SCALE, 0, True))
+        driven = lambda: [f for f in got if f.enabled and f.duty == p.DUTY_FULL_SCALE and not f.watchdog]
+        end = time.monotonic() + 30.0
+        while len(driven()) < 150 and time.monotonic() < end:
+            port.write(p.encode_drive(seq & 0xFF, p.DUTY_FULL_SCALE, 0, True))
             seq += 1
-            got += read_frames(port, 0.02)[0]
-        assert got[-1][1].enabled and got[-1][1].duty == p.DUTY_FULL_SCALE and not got[-1][1].watchdog
-        after, _ = read_frames(port, 0.3)
-        tripped = [t for t, f in after if f.watchdog]
-        assert tripped and all(f.duty == 0 for t, f in after if f.watchdog)
+            t_next = time.monotonic() + 0.02
+            while time.monotonic() < t_next:
+                got += port._test_parser.feed(port.read(max(1, port.in_waiting)))
+        assert len(driven()) >= 150
+        # then silence: the watchdog trips and forces duty 0
+        after = []
+        end = time.monotonic() + 30.0
+        while not [f for f in after if f.watchdog] and time.monotonic() < end:
+            after += port._test_parser.feed(port.read(max(1, port.in_waiting)))
+        tripped = [f for f in after if f.watchdog]
+        assert tripped and all(f.duty == 0 for f in tripped)
+        wait_for_frames(port, after, len(after) + 5)         # the trip is in the trace by now
         # the board tripped 50 ms after the last DRIVE it applied (its own clock, in the trace;
         # this process's receive times would say how busy the machine is, not the board)
         from underact_board_driver.harness import read_trace
         board = read_trace(emu.trace)
         last_applied = [a.t for a in board.applied if a.command == p.CMD_DRIVE][-1]
         assert board.watchdog and board.watchdog[-1] - last_applied == pytest.approx(0.05, abs=2e-6)
-        counts = p.decode_board(p.encode_board(0, after[-1][1].count1, 0, 0, 0)).count1
+        counts = p.decode_board(p.encode_board(0, after[-1].count1, 0, 0, 0)).count1
         assert counts > 1000            # more than a quarter turn at 4288 counts/rev
+        # streaming at the configured 500 Hz on the board's clock
+        times = [smp.t for smp in board.samples[:500]]
+        assert all(abs(b - a - 0.002) < 2e-6 for a, b in zip(times, times[1:]))
         port.close()
     finally:
         code, out = emu.stop()
@@ -143,16 +157,21 @@ def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
 def test_wire_timing_follows_the_baud_rate(tmp_path):
     """At 9600 baud a 10-byte frame takes 10.4 ms on the line, so 100 frames/s can not all pass."""
     import serial
-    emu = EmulatorProcess(tmp_path, "--baud", "9600")
+    trace = str(tmp_path / "trace.csv")
+    emu = EmulatorProcess(tmp_path, "--baud", "9600", "--trace", trace)
     try:
         port = serial.Serial(emu.link, 9600, timeout=0.01)
         port.write(p.encode_configure(0, 500, 100))
-        read_frames(port, 0.3)
-        frames, _ = read_frames(port, 1.0)
+        got = []
+        assert wait_for_frames(port, got, 50)
         port.close()
     finally:
         emu.stop()
-    assert 85 <= len(frames) <= 97          # clamped to 96 frames/s by the line
+    from underact_board_driver.harness import read_trace
+    times = [smp.t for smp in read_trace(trace).samples[:50]]
+    # clamped to 96 frames/s by the line (the board's clock, in its trace)
+    assert all(b - a == pytest.approx(1 / 96, abs=2e-6) for a, b in zip(times, times[1:]))
+    assert [f.seq for f in got] == list(range(50))
 
 
 def test_sigint_stops_the_emulator_cleanly(tmp_path):
@@ -175,12 +194,13 @@ def test_emulator_on_a_given_serial_port(tmp_path):
         os.write(master, p.encode_configure(0, 200, 100))
         parser = p.board_parser()
         frames = []
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
+        end = time.monotonic() + 10.0
+        while len(frames) < 80 and time.monotonic() < end:
             import select
             if select.select([master], [], [], 0.05)[0]:
                 frames += parser.feed(os.read(master, 4096))
-        assert 80 <= len(frames) <= 110 and parser.crc_errors == 0
+        assert len(frames) >= 80 and parser.crc_errors == 0
+        assert [f.seq for f in frames[:80]] == list(range(80))
     finally:
         proc.wait(timeout=10)
         os.close(master)
