@@ -182,7 +182,7 @@ def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, 
 
 def prototype_report_markdown(results: list, band: float, steady_window: float, duration: float) -> str:
     lines = ["# Thesis prototype cases (chapter V), through the board driver and the emulator", "",
-             f"x_d1..x_d4 from rest at 0, {duration:g} s of real time from the start of the graph, 1 kHz over "
+             f"x_d1..x_d4 from rest at 0, {duration:g} s of board time from the first sample (lockstep: the emulator advances one period per DRIVE frame), 1 kHz over "
              f"115200 baud, Table 5.1 arm behind board_emulator. Band +-{band:g} rad; steady-state error = mean |e| "
              f"over the last {steady_window:g} s. Gains: thesis (Kp1 49, Kv1 14, Kp2 225, Kv2 30) and ours for the "
              "prototype (config/gains_prototype.yaml: Kp1 196, Kv1 28, Kp2 2500, Kv2 100). The thesis shows these "
