@@ -8,7 +8,9 @@ logic in-process.
 
 States
   CONFIGURE  CONFIGURE sent (again every handshake_timeout) until a board frame arrives.
-  ZERO       ZERO sent (again every handshake_timeout) until a frame with ZEROED.
+  ZERO       DRIVE without ENABLE until a frame shows the bridge off and ZEROED clear, then
+             ZERO (again every handshake_timeout) until a frame with ZEROED: that ZEROED
+             can only be the answer to this ZERO, not a flag the board set by itself.
   RUN        frames become samples; commands become DRIVE frames.
 After a gap (the port was lost and came back, or no frame for link_timeout) the session
 goes back to CONFIGURE, sending no DRIVE, so the board's watchdog stops the motor.  When
@@ -16,32 +18,54 @@ frames return: if the board still reports ENABLED it kept power and counting, an
 count continues across the gap; if not, it was reset, and the encoders are zeroed again
 (the angles are re-referenced to the pose at that moment, and an event says so).
 
-Safety rules kept here
-  - a non-finite command raises CommandError and never changes the duty;
-  - no command for command_timeout: duty 0 reaches the board by then (it is sent one host
-    frame time and half a period earlier), and is kept alive as 0;
-  - a DRIVE frame (the held duty, recomputed for the held torque at the present speed)
-    is sent at least every keepalive period while running, so the board watchdog only
-    trips when the host or the link dies;
-  - DRIVE frames are never closer than one host frame time (the link's capacity);
-  - a FAULT reported by the board latches: the bridge is disabled and stays so;
-  - shutdown_bytes(): duty 0 (brake), then bridge disabled, then streaming off.
+Safety rules (README "Safety rules" lists them with their parameters)
+  S1 plausibility: a frame whose counter step implies a joint speed above the joint's
+     limit (speed_limits) is rejected and counted, never published; implausible_limit of
+     them in a row means the encoder reference is lost: motor off and ZERO again.
+  S2 board state, on every frame in RUN: ZEROED that the host did not ask for, or ENABLED
+     lost without FAULT, is a board reset (reference lost: motor off, ZERO again);
+     WATCHDOG that stays set while DRIVE frames go out means the host->board direction is
+     dead; a FAULT latches the bridge off.
+  S3 no stale or blind output: every DRIVE frame's duty is computed when it is sent, from
+     the latest accepted sample and the latest command; after a gap, a resume, a re-zero
+     or a blind spell it is 0 until a command has come since; it is 0 while no accepted
+     frame has come for one period + sample_margin; link_timeout <= board_watchdog.
+  S4 command bounds: non-finite or |command| > max_command is refused and counted (the
+     held command stays, and goes stale after command_timeout); else it is clamped to
+     torque_limit; the back-EMF term uses the speed clamped to the shoulder's limit.
+  S5 sequence and rate: a repeated sequence number is dropped; a backward step is dropped
+     (a second frame that follows it restarts the count: a board reset of its counter),
+     not counted as 255 lost frames; dt = steps / stream_rate only while the observed
+     rate agrees with it: a board streaming at another rate is flagged, its dt comes from
+     the observed rate, and the motor is off until the rate agrees again.
+  And: no command for command_timeout -> duty 0 (sent one host frame time and half a
+  period early), kept alive as 0; a DRIVE frame at least every keepalive period; DRIVE
+  frames never closer than one host frame time; shutdown_bytes(): duty 0 (brake), then
+  bridge disabled, then streaming off.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from underact_core.model import DCMotor, ParameterError
 
 from .drive import CommandError, CommandWatchdog, duty_for_torque, torque_for_duty
-from .encoders import ELBOW_ENCODER, SHOULDER_ENCODER, EncoderGeometry, JointChannel
+from .encoders import ELBOW_ENCODER, SHOULDER_ENCODER, EncoderGeometry, JointChannel, signed_delta
 from .protocol import (BOARD_FRAME_BYTES, HOST_FRAME_BYTES, BoardFrame, LinkCapacityError, board_parser,
-                       encode_configure, encode_drive, encode_zero, frame_time, link_budget, sequence_gap)
+                       encode_configure, encode_drive, encode_zero, frame_time, link_budget)
 
 CONFIGURE = "configure"
 ZERO = "zero"
 RUN = "run"
+
+OK, WARN, ERROR = "ok", "warn", "error"
+_LEVEL_RANK = {OK: 0, WARN: 1, ERROR: 2}
+
+RPM = 2.0 * math.pi / 60.0
+FREE_RUN_RPM = 150.0            # motor + gearbox free-run speed at the gearbox output (thesis 5.3)
+SPEED_MARGIN = 4.0              # see SessionConfig.speed_limits
+STALL_TORQUE = 1.41             # N m at the gearbox output (thesis 5.3); the simulator's torque_limit
 
 
 @dataclass(frozen=True)
@@ -55,13 +79,28 @@ class SessionConfig:
     velocity_cutoff_hz: float = 50.0
     motor: DCMotor = DCMotor()
     handshake_timeout: float = 0.2     # s before CONFIGURE or ZERO is sent again
-    link_timeout: float = 0.25         # s without a good frame while running = a gap
+    link_timeout: float = 0.1          # s without an accepted frame while running = a gap (<= board_watchdog)
+    # S1: the fastest each joint can turn (rad/s).  Shoulder: 150 rpm (15.7 rad/s) x 4 =
+    # 62.8 rad/s.  The 150 rpm the thesis prints and its Table 5.2 constants disagree: those
+    # give 12 V / (ke n) = 44.8 rad/s, the speed the emulated motor reaches at full duty, so
+    # the margin covers that and 40 % more.  Elbow (passive, light): 200 rad/s, over 3x the
+    # fastest it turns in the emulator when the shoulder is reversed at full duty (61 rad/s).
+    speed_limits: tuple = (FREE_RUN_RPM * RPM * SPEED_MARGIN, 200.0)
+    implausible_limit: int = 5         # implausible frames in a row -> reference lost, ZERO again
+    sample_margin: float = 0.02        # s: no accepted frame for one period + this -> duty 0
+    torque_limit: float = STALL_TORQUE  # N m: commands are clamped to +-this
+    max_command: float = 5.0 * STALL_TORQUE  # N m: a command beyond +-this is refused
+    rate_window: float = 0.5           # s of board frames over which the stream rate is measured
+    rate_tolerance: float = 1.5        # observed / configured rate outside [1/this, this] = wrong rate
+    log_throttle: float = 1.0          # s: repeats of one kind of event are summed into one line per this
 
     def __post_init__(self):
-        for name in ("board_watchdog", "command_timeout", "handshake_timeout", "link_timeout"):
+        for name in ("board_watchdog", "command_timeout", "handshake_timeout", "link_timeout", "sample_margin",
+                     "torque_limit", "max_command", "rate_window", "log_throttle"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ParameterError(f"parameter {name} must be a positive number of seconds, got {v!r}")
+                unit = "N m" if name in ("torque_limit", "max_command") else "seconds"
+                raise ParameterError(f"parameter {name} must be a positive number of {unit}, got {v!r}")
         if not 0.001 <= self.board_watchdog <= 65.535:
             raise ParameterError(f"parameter board_watchdog must be 0.001..65.535 s, got {self.board_watchdog!r}")
         r = self.stream_rate
@@ -78,10 +117,42 @@ class SessionConfig:
         if self.link_timeout <= 2.0 / r:
             raise ParameterError(f"parameter link_timeout must exceed two frame periods ({2.0 / r:g} s), "
                                  f"got {self.link_timeout!r}")
+        if self.link_timeout > self.board_watchdog:
+            raise ParameterError(f"parameter link_timeout ({self.link_timeout:g} s) must not exceed board_watchdog "
+                                 f"({self.board_watchdog:g} s): the driver would feed the board's watchdog "
+                                 f"while it cannot see the arm")
+        if self.blind_after >= self.link_timeout:
+            raise ParameterError(f"parameter sample_margin ({self.sample_margin:g} s) plus one period must be "
+                                 f"less than link_timeout ({self.link_timeout:g} s)")
+        limits = self.speed_limits
+        if not isinstance(limits, (tuple, list)) or len(limits) != 2 or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0
+                for v in limits):
+            raise ParameterError(f"parameter speed_limits must be two positive speeds in rad/s (shoulder, elbow), "
+                                 f"got {limits!r}")
+        for v, geometry, joint in zip(limits, (self.shoulder, self.elbow), ("shoulder", "elbow")):
+            counts = v / r / geometry.radians_per_count
+            if counts >= 16384:
+                raise ParameterError(f"parameter speed_limits: {v:g} rad/s for the {joint} is {counts:.0f} counts "
+                                     f"per frame, beyond what a 16-bit counter can tell apart (16384)")
+        n = self.implausible_limit
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ParameterError(f"parameter implausible_limit must be a whole number >= 1, got {n!r}")
+        if self.max_command < self.torque_limit:
+            raise ParameterError(f"parameter max_command ({self.max_command:g} N m) must be at least torque_limit "
+                                 f"({self.torque_limit:g} N m)")
+        t = self.rate_tolerance
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t <= 1.0:
+            raise ParameterError(f"parameter rate_tolerance must be a number above 1, got {t!r}")
 
     @property
     def period(self) -> float:
         return 1.0 / self.stream_rate
+
+    @property
+    def blind_after(self) -> float:
+        """Seconds without an accepted frame after which every DRIVE carries duty 0."""
+        return self.period + self.sample_margin
 
     @property
     def watchdog_ms(self) -> int:
@@ -102,13 +173,25 @@ class SessionConfig:
 
 @dataclass
 class LinkStatistics:
-    frames: int = 0              # good board frames
+    frames: int = 0              # good board frames (CRC intact)
     bad_frames: int = 0          # candidate frames with a bad CRC (dropped)
     garbage_bytes: int = 0       # bytes outside any frame
     dropped_frames: int = 0      # board sequence numbers that never arrived
+    duplicate_frames: int = 0    # S5: a sequence number repeated (dropped)
+    out_of_order_frames: int = 0  # S5: a backward sequence step (dropped)
+    sequence_restarts: int = 0   # S5: the board's sequence started again elsewhere
+    implausible_frames: int = 0  # S1: counter step beyond the speed limit (dropped)
+    reference_losses: int = 0    # S1/S2: encoders re-zeroed while running
+    board_resets: int = 0        # S2: ZEROED unasked or ENABLED lost without FAULT
+    host_link_failures: int = 0  # S2: board watchdog set while DRIVE frames were being sent
+    rate_mismatches: int = 0     # S5: episodes of a stream rate other than the configured one
+    blind_spells: int = 0        # S3: no accepted frame for one period + sample_margin
+    zero_duty_drives: int = 0    # S3: DRIVE frames sent with duty 0 because sample or command was not fresh
     board_watchdog_trips: int = 0
     command_timeouts: int = 0
-    commands_rejected: int = 0   # non-finite torque commands
+    commands_rejected: int = 0   # non-finite or beyond max_command
+    commands_out_of_range: int = 0  # of those, finite but beyond max_command
+    commands_clamped: int = 0    # beyond torque_limit, clamped
     drive_frames_sent: int = 0
     handshake_retries: int = 0
     gaps: int = 0                # port lost or board silent while running
@@ -134,6 +217,37 @@ class SessionEvent:
     text: str
 
 
+class ThrottledEvents:
+    """One log line per kind of event per `period`; the repeats in between are counted and
+    said in the next line of that kind (or by flush())."""
+
+    def __init__(self, period: float):
+        self.period = period
+        self.last = {}           # key -> time of the last line
+        self.repeats = {}        # key -> (level, text, count) not yet said
+
+    def report(self, key: str, level: str, text: str, now: float):
+        last = self.last.get(key)
+        if last is None or now - last >= self.period:
+            _, _, n = self.repeats.pop(key, (level, text, 0))
+            self.last[key] = now
+            if n:
+                text += f" (and {n} more like it in the {now - last:.1f} s before)"
+            return SessionEvent(level, text)
+        _, _, n = self.repeats.get(key, (level, text, 0))
+        self.repeats[key] = (level, text, n + 1)
+        return None
+
+    def flush(self, now: float) -> list:
+        out = []
+        for key, (level, text, n) in list(self.repeats.items()):
+            if now - self.last[key] >= self.period:
+                out.append(SessionEvent(level, f"{text}: {n} times in the last {now - self.last[key]:.1f} s"))
+                del self.repeats[key]
+                self.last[key] = now
+        return out
+
+
 class BoardSession:
     def __init__(self, config: SessionConfig):
         self.config = config
@@ -145,24 +259,45 @@ class BoardSession:
         self.watchdog = CommandWatchdog(config.command_timeout - config.host_frame_time - 0.5 * config.period)
         self.shoulder = JointChannel(config.shoulder, config.velocity_cutoff_hz)
         self.elbow = JointChannel(config.elbow, config.velocity_cutoff_hz)
+        self.throttled = ThrottledEvents(config.log_throttle)
         self.state = None                # None until connect()
         self.referenced = False          # encoders zeroed by this session
         self.fault_latched = False
         self.seq = 0
-        self.torque = 0.0                # the held command (N m)
+        self.torque = 0.0                # the held command (N m, clamped to torque_limit)
+        self.fresh_command = False       # a command came since the last resume / re-zero / blind spell
         self.duty = 0                    # the duty last sent
+        self.enable_sent = False         # ENABLE bit of the last DRIVE sent
         self.last_drive_sent = None
         self.pending_send = False
         self.handshake_sent = None
         self.pending_zero = False
+        self.awaiting_clear = False      # ZERO state: waiting for the bridge off and ZEROED clear
+        self.reference_lost = None       # why the encoders are being zeroed again (None: they are not)
         self.silent_retries = 0          # handshake retries since the board last answered
         self.pending_command_time = None
         self.on_drive_sent = None        # optional callback(seq, command time or None, send time,
         #                                  board seq of the latest sample when the command came)
         self.pending_command_sample = None
-        self.last_frame = None           # BoardFrame
-        self.last_frame_time = None
+        self.last_frame = None           # BoardFrame: the last accepted one (a sample)
+        self.last_frame_time = None      # when it was read
         self.board_watchdog_seen = False
+        self.zero_expected = False       # S2: ZEROED is ours until a frame shows it clear
+        self.enabled_expected = False    # S2: the board showed ENABLED after we sent ENABLE
+        self.implausible_run = 0         # S1: implausible frames in a row
+        self.backward_seq = None         # S5: sequence number of the last backward frame
+        self.watchdog_drive_time = None  # S2: first DRIVE sent while the board's WATCHDOG was seen set
+        self.watchdog_frames = 0         #     frames with WATCHDOG received since then
+        self.host_link_dead = False
+        self.blind = False               # S3: in a blind spell
+        self.rate_mark = None            # S5: (time, sequence steps) at the start of the rate window
+        self.sequence_steps = 0          # S5: sum of forward sequence steps of accepted frames
+        self.observed_rate = None        # S5: measured over the last window (None: not yet)
+        self.rate_wrong = False
+        self.drops_mark = 0
+        self.pending_configure = False   # S5: CONFIGURE again (a board at the wrong rate)
+        self.losing = None               # WARN text while the last rate window lost many frames
+        self.worst_level = OK            # worst health level since report_level() was last called
         self.events: list = []
         self.x = (0.0, 0.0, 0.0, 0.0)
 
@@ -175,17 +310,53 @@ class BoardSession:
     def _event(self, level: str, text: str):
         self.events.append(SessionEvent(level, text))
 
+    def _throttled(self, key: str, level: str, text: str, now: float):
+        e = self.throttled.report(key, level, text, now)
+        if e is not None:
+            self.events.append(e)
+
     def drain_events(self) -> list:
         out, self.events = self.events, []
         return out
 
+    def _blind_now(self, now: float) -> bool:
+        return self.last_frame_time is None or now - self.last_frame_time > self.config.blind_after
+
+    def shoulder_speed_for_drive(self) -> float:
+        """S4: the speed the back-EMF term uses: the estimate, bounded by the shoulder's limit."""
+        limit = self.config.speed_limits[0]
+        return max(-limit, min(limit, self.x[1]))
+
+    def _drive_duty(self, now: float) -> int:
+        """S3: the duty for a DRIVE sent now, from the latest accepted sample and command."""
+        if self.watchdog.tripped:
+            return 0
+        if self._blind_now(now):
+            self.fresh_command = False
+            return 0
+        if not self.fresh_command:
+            return 0
+        return duty_for_torque(self.config.motor, self.torque, self.shoulder_speed_for_drive())
+
+    def _drive_allowed(self) -> bool:
+        return not (self.fault_latched or self.rate_wrong)
+
     def _drive_frame(self, now: float, enable: bool = True) -> bytes:
-        if self.fault_latched:
+        if not self._drive_allowed():
             enable = False
-        duty = self.duty if enable else 0
+        duty = self._drive_duty(now) if enable else 0
+        if enable and duty == 0 and not self.watchdog.tripped:
+            self.stats.zero_duty_drives += 1
+        self.duty = duty
+        self.enable_sent = enable
+        if not enable:
+            self.enabled_expected = False
         self.last_drive_sent = now
         self.pending_send = False
         self.stats.drive_frames_sent += 1
+        if self.board_watchdog_seen and self.watchdog_drive_time is None and self.state == RUN:
+            self.watchdog_drive_time = now
+            self.watchdog_frames = 0
         seq = self._next_seq()
         if self.on_drive_sent is not None:
             self.on_drive_sent(seq, self.pending_command_time, now, self.pending_command_sample)
@@ -199,12 +370,63 @@ class BoardSession:
 
     def _zero_frame(self, now: float) -> bytes:
         self.handshake_sent = now
+        self.pending_zero = False
         return encode_zero(self._next_seq())
 
-    def _held_duty(self) -> int:
-        if self.watchdog.tripped:
-            return 0
-        return duty_for_torque(self.config.motor, self.torque, self.x[1])
+    # ------------------------------------------------------------------ health
+    def conditions(self) -> list:
+        """(level, text) of everything wrong now, worst first."""
+        out = []
+        if self.fault_latched:
+            out.append((ERROR, "H-bridge fault, motor off until restart"))
+        if self.reference_lost and self.state == ZERO:
+            out.append((ERROR, f"{self.reference_lost}; motor off, zeroing the encoders again"))
+        if self.state == RUN:
+            if self.host_link_dead:
+                out.append((ERROR, "the board's watchdog stays set while DRIVE frames are sent: the host->board "
+                                   "direction is dead, motor stopped by the board"))
+            if self.rate_wrong:
+                out.append((ERROR, f"board streams {self.observed_rate:.0f} frames/s, configured "
+                                   f"{self.config.stream_rate:g}: motor off until it agrees"))
+            if self.board_watchdog_seen and not self.host_link_dead and self.watchdog_drive_time is not None:
+                out.append((WARN, "board watchdog tripped: duty forced to 0 by the board"))
+            if self.blind:
+                out.append((WARN, f"no board sample for over {self.config.blind_after * 1000:.0f} ms: duty 0"))
+            if self.losing:
+                out.append((WARN, self.losing))
+        out.sort(key=lambda c: -_LEVEL_RANK[c[0]])
+        return out
+
+    def status(self) -> tuple:
+        """(level, word, detail) for board/status and diagnostics: word is connecting, running,
+        degraded, fault, rezeroing or disconnected."""
+        conditions = self.conditions()
+        if self.fault_latched:
+            level, word, detail = ERROR, "fault", conditions[0][1]
+        elif self.state == ZERO and self.reference_lost:
+            level, word, detail = ERROR, "rezeroing", conditions[0][1]
+        elif self.state == RUN:
+            if conditions:
+                level, detail = conditions[0]
+                word = "fault" if level == ERROR else "degraded"
+            else:
+                level, word, detail = OK, "running", ""
+        elif self.referenced:
+            level, word, detail = WARN, "disconnected", "no frames from the board; motor off, asking it to stream again"
+        else:
+            level, word, detail = WARN, "connecting", "configuring the board"
+        self._note_level(level)
+        return level, word, detail
+
+    def _note_level(self, level: str):
+        if _LEVEL_RANK[level] > _LEVEL_RANK[self.worst_level]:
+            self.worst_level = level
+
+    def report_level(self) -> str:
+        """The worst level since the last call (so a diagnostics period shows what passed in it)."""
+        self.status()
+        level, self.worst_level = self.worst_level, OK
+        return level
 
     # ------------------------------------------------------------------ link events
     def connect(self, now: float) -> bytes:
@@ -222,7 +444,25 @@ class BoardSession:
         if self.state == RUN:
             self.stats.gaps += 1
         self.state = None
+        self.fresh_command = False
         self.parser.reset()
+
+    def _start_zeroing(self, now: float, reason: str | None):
+        """Go to ZERO: bridge off first, then ZERO once the board shows it off and ZEROED clear."""
+        self.state = ZERO
+        self.awaiting_clear = True
+        self.pending_zero = False
+        self.pending_send = True          # the DRIVE without ENABLE, sent by poll()
+        self.fresh_command = False
+        self.reference_lost = reason
+        self.handshake_sent = now
+
+    def _lose_reference(self, reason: str, now: float):
+        self.stats.reference_losses += 1
+        self._throttled("reference", "error", f"encoder reference lost: {reason}; motor off, zeroing the "
+                                              f"encoders again (angles will count from the pose then)", now)
+        self._note_level(ERROR)
+        self._start_zeroing(now, reason)
 
     # ------------------------------------------------------------------ board -> host
     def receive(self, data, now: float) -> list:
@@ -241,8 +481,6 @@ class BoardSession:
         st = self.stats
         st.frames += 1
         self.silent_retries = 0
-        previous, previous_time = self.last_frame, self.last_frame_time
-        self.last_frame, self.last_frame_time = f, now
         if self.state == CONFIGURE:
             if self.referenced and (f.enabled or self.fault_latched):
                 st.resumes += 1
@@ -252,74 +490,244 @@ class BoardSession:
                                     "encoder counts continue across the gap")
                 self.shoulder.resume(f.count1)
                 self.elbow.resume(f.count2)
-                return self._enter_run(f, now)
+                return self._enter_run(f, now, zeroed=False)
             if self.referenced:
                 st.rezeroes += 1
                 self._event("error", "board frames are back but the board lost its state (reset?): "
                                      "zeroing the encoders again, angles now count from the present pose")
-            self.state = ZERO
-            self.pending_zero = True
+            self._start_zeroing(now, None)
+            self.pending_send = self.referenced or f.zeroed or f.enabled
+            self._zero_step(f)
             return None
         if self.state == ZERO:
+            if self.awaiting_clear:
+                self._zero_step(f)
+                return None
             if not f.zeroed:
                 return None
             self.referenced = True
             self.shoulder.start(f.count1)
             self.elbow.start(f.count2)
-            self._event("info", f"encoders zeroed; streaming {self.config.stream_rate:g} Hz at "
-                                f"{self.config.baud} baud")
-            return self._enter_run(f, now)
+            if self.reference_lost:
+                self._event("warn", f"encoders zeroed again after: {self.reference_lost}")
+                self.reference_lost = None
+            else:
+                self._event("info", f"encoders zeroed; streaming {self.config.stream_rate:g} Hz at "
+                                    f"{self.config.baud} baud")
+            return self._enter_run(f, now, zeroed=True)
         if self.state != RUN:
             return None
-        gap = sequence_gap(previous.seq, f.seq) if previous is not None else 0
-        if previous_time is not None and now - previous_time > 100.0 * self.config.period:
-            self.shoulder.resume(f.count1)      # the sequence number may have wrapped
-            self.elbow.resume(f.count2)
-            q1, dq1, q2, dq2 = self.shoulder.angle, 0.0, self.elbow.angle, 0.0
-        else:
-            st.dropped_frames += gap
-            dt = (gap + 1) * self.config.period
-            q1, dq1 = self.shoulder.update(f.count1, dt)
-            q2, dq2 = self.elbow.update(f.count2, dt)
-        self.x = (q1, dq1, q2, dq2)
-        return self._sample(f, now)
+        return self._run_frame(f, now)
 
-    def _enter_run(self, f: BoardFrame, now: float):
-        self.state = RUN
-        self.silent_retries = 0
-        self.board_watchdog_seen = f.watchdog
-        self.x = (self.shoulder.angle, 0.0, self.elbow.angle, 0.0)
-        self.pending_send = True        # tell the board the present command at once
-        return self._sample(f, now)
+    def _zero_step(self, f: BoardFrame):
+        """ZERO state, before the ZERO: once a frame shows the bridge off and ZEROED clear, ZERO."""
+        if not f.zeroed and not f.enabled:
+            self.awaiting_clear = False
+            self.pending_zero = True        # after the DRIVE without ENABLE, if one is pending
 
-    def _sample(self, f: BoardFrame, now: float) -> JointSample:
-        if f.watchdog and not self.board_watchdog_seen:
-            self.stats.board_watchdog_trips += 1
-            self._event("warn", "board watchdog tripped: it got no DRIVE frame in time, duty forced to 0")
-        self.board_watchdog_seen = f.watchdog
+    def _run_frame(self, f: BoardFrame, now: float):
+        st, c = self.stats, self.config
+        previous, previous_time = self.last_frame, self.last_frame_time
+        step = (f.seq - previous.seq) & 0xFF
+        long_gap = now - previous_time > 100.0 * c.period     # the 8-bit sequence may have wrapped
+        restart = False
+        if not long_gap:
+            if step == 0:
+                st.duplicate_frames += 1
+                self._throttled("duplicate", "warn", f"board frame {f.seq} came twice: dropped", now)
+                return None
+            if step >= 128:
+                if self.backward_seq is not None and f.seq == (self.backward_seq + 1) & 0xFF:
+                    restart = True
+                else:
+                    st.out_of_order_frames += 1
+                    self.backward_seq = f.seq
+                    self._throttled("backward", "warn", f"board sequence went back from {previous.seq} to {f.seq}: "
+                                                        f"frame dropped", now)
+                    return None
+        # S2: the board's state, before its counts are believed
         if f.fault and not self.fault_latched:
             self.fault_latched = True
             self.stats.faults += 1
             self.pending_send = True    # the DRIVE without ENABLE that acknowledges it
             self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
-        effort = torque_for_duty(self.config.motor, f.duty, self.x[1]) if f.enabled else 0.0
+        if not f.zeroed:
+            self.zero_expected = False
+        elif not self.zero_expected:
+            return self._board_reset("the board set ZEROED unasked", now)
+        if f.enabled:
+            if self.enable_sent:
+                self.enabled_expected = True
+        elif self.enabled_expected and not f.fault:
+            return self._board_reset("the board dropped ENABLED without a FAULT", now)
+        # S5: dt from the board's sequence and the rate it streams at
+        if long_gap or restart:
+            elapsed = max(now - previous_time, 2.0 * c.period)
+            steps = None
+        else:
+            steps = step
+            elapsed = step * self._period_in_use()
+        # S1: plausibility of the counter steps
+        problem = self._implausible(f, elapsed)
+        if problem:
+            st.implausible_frames += 1
+            self.implausible_run += 1
+            self._throttled("implausible", "warn", f"implausible board frame dropped: {problem}", now)
+            if self.implausible_run >= c.implausible_limit:
+                self._lose_reference(f"{self.implausible_run} implausible frames in a row ({problem})", now)
+            return None
+        self.implausible_run = 0
+        self.backward_seq = None
+        if restart:
+            st.sequence_restarts += 1
+            self._throttled("restart", "warn", f"board sequence restarted at {f.seq}: velocity estimate restarted",
+                            now)
+        self.last_frame, self.last_frame_time = f, now
+        if steps is None:
+            self.shoulder.resume(f.count1)
+            self.elbow.resume(f.count2)
+            q1, dq1, q2, dq2 = self.shoulder.angle, 0.0, self.elbow.angle, 0.0
+        else:
+            st.dropped_frames += steps - 1
+            self.sequence_steps += steps
+            q1, dq1 = self.shoulder.update(f.count1, elapsed)
+            q2, dq2 = self.elbow.update(f.count2, elapsed)
+        self.x = (q1, dq1, q2, dq2)
+        self._check_rate(now)
+        if self.blind:
+            self.blind = False          # the command that comes next is the fresh one
+        return self._sample(f, now)
+
+    def _period_in_use(self) -> float:
+        if self.rate_wrong and self.observed_rate:
+            return 1.0 / self.observed_rate
+        return self.config.period
+
+    def _implausible(self, f: BoardFrame, elapsed: float):
+        c = self.config
+        for channel, raw, limit, joint in ((self.shoulder, f.count1, c.speed_limits[0], "shoulder"),
+                                           (self.elbow, f.count2, c.speed_limits[1], "elbow")):
+            step = signed_delta(channel.unwrapper.last_raw, raw)
+            allowed = limit * elapsed / channel.geometry.radians_per_count + 1.0   # one count of quantisation
+            if abs(step) > allowed:
+                return (f"{joint} counter moved {step:+d} counts in {elapsed * 1000:.1f} ms, "
+                        f"{abs(step) * channel.geometry.radians_per_count / elapsed:.0f} rad/s "
+                        f"(limit {limit:g} rad/s)")
+        return None
+
+    def _board_reset(self, why: str, now: float):
+        self.stats.board_resets += 1
+        self._lose_reference(f"board reset ({why})", now)
+        return None
+
+    def _check_rate(self, now: float):
+        c = self.config
+        if self.rate_mark is None:
+            self.rate_mark = (now, self.sequence_steps)
+            self.drops_mark = self.stats.dropped_frames
+            return
+        t0, n0 = self.rate_mark
+        if now - t0 < c.rate_window:
+            return
+        steps = self.sequence_steps - n0
+        self.observed_rate = steps / (now - t0)
+        dropped = self.stats.dropped_frames - self.drops_mark
+        self.rate_mark = (now, self.sequence_steps)
+        self.drops_mark = self.stats.dropped_frames
+        ratio = self.observed_rate / c.stream_rate
+        wrong = not 1.0 / c.rate_tolerance <= ratio <= c.rate_tolerance
+        if wrong and not self.rate_wrong:
+            self.stats.rate_mismatches += 1
+            self._throttled("rate", "error", f"board streams {self.observed_rate:.0f} frames/s by its sequence, "
+                                             f"configured {c.stream_rate:g}: motor off, velocities from the "
+                                             f"observed rate, configuring the board again", now)
+            self._note_level(ERROR)
+            self.pending_send = True      # the DRIVE without ENABLE
+            self.pending_configure = True
+        elif not wrong and self.rate_wrong:
+            self._event("warn", f"board stream rate agrees again ({self.observed_rate:.0f} frames/s)")
+            self.fresh_command = False
+        self.rate_wrong = wrong
+        if steps and dropped > 0.05 * steps:
+            self.losing = f"{dropped} of {steps} board frames lost in the last {now - t0:.1f} s"
+            self._throttled("losing", "warn", self.losing, now)
+            self._note_level(WARN)
+        else:
+            self.losing = None
+
+    def _enter_run(self, f: BoardFrame, now: float, zeroed: bool):
+        self.state = RUN
+        self.silent_retries = 0
+        self.board_watchdog_seen = f.watchdog
+        self.watchdog_drive_time = None
+        self.watchdog_frames = 0
+        self.host_link_dead = False
+        self.zero_expected = zeroed and f.zeroed
+        self.enabled_expected = f.enabled and self.enable_sent
+        self.implausible_run = 0
+        self.backward_seq = None
+        self.fresh_command = False      # S3: duty 0 until a command comes after this
+        self.blind = False
+        self.rate_mark = None
+        self.rate_wrong = False
+        self.losing = None
+        self.last_frame, self.last_frame_time = f, now
+        self.x = (self.shoulder.angle, 0.0, self.elbow.angle, 0.0)
+        self.pending_send = True        # tell the board at once (duty 0 until a fresh command)
+        return self._sample(f, now)
+
+    def _sample(self, f: BoardFrame, now: float) -> JointSample:
+        if f.watchdog:
+            if not self.board_watchdog_seen:
+                self.stats.board_watchdog_trips += 1
+                self._throttled("board_watchdog", "warn", "board watchdog tripped: it got no DRIVE frame in time, "
+                                                          "duty forced to 0", now)
+                self._note_level(WARN)
+            if self.watchdog_drive_time is not None:
+                self.watchdog_frames += 1
+                c = self.config
+                if not self.host_link_dead and self.watchdog_frames >= c.board_watchdog * c.stream_rate \
+                        and now - self.watchdog_drive_time >= c.board_watchdog:
+                    self.host_link_dead = True
+                    self.stats.host_link_failures += 1
+                    self._throttled("host_link", "error",
+                                    f"board watchdog still set {now - self.watchdog_drive_time:.3f} s after DRIVE "
+                                    f"frames were sent: the host->board direction is dead", now)
+                    self._note_level(ERROR)
+        else:
+            if self.host_link_dead:
+                self._event("warn", "board watchdog cleared: DRIVE frames reach the board again")
+            self.host_link_dead = False
+            self.watchdog_drive_time = None
+            self.watchdog_frames = 0
+        self.board_watchdog_seen = f.watchdog
+        effort = torque_for_duty(self.config.motor, f.duty, self.shoulder_speed_for_drive()) if f.enabled else 0.0
         return JointSample(now, self.x, effort, f)
 
     # ------------------------------------------------------------------ host -> board
     def command(self, torque, now: float) -> bytes:
         """A torque command (N m) received at `now`; returns the bytes to write (maybe none)."""
+        c = self.config
         try:
             t = float(torque)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             t = math.nan
         if not math.isfinite(t):
             self.stats.commands_rejected += 1
             raise CommandError(f"torque command {torque!r} is not a finite number; ignored")
+        if abs(t) > c.max_command:
+            self.stats.commands_rejected += 1
+            self.stats.commands_out_of_range += 1
+            raise CommandError(f"torque command {t:g} N m is beyond max_command ({c.max_command:g} N m); ignored")
+        if abs(t) > c.torque_limit:
+            self.stats.commands_clamped += 1
+            t = math.copysign(c.torque_limit, t)
         self.torque = t
         self.watchdog.feed(now)
         if self.state != RUN:
+            self.fresh_command = False
             return b""
-        self.duty = self._held_duty()
+        self.fresh_command = not self._blind_now(now)
         self.pending_send = True
         self.pending_command_time = now
         self.pending_command_sample = self.last_frame.seq if self.last_frame is not None else None
@@ -335,10 +743,16 @@ class BoardSession:
         c = self.config
         if self.state is None:
             return b""
+        self.events += self.throttled.flush(now)
         if self.state in (CONFIGURE, ZERO):
+            out = b""
+            if self.state == ZERO and self.pending_send:
+                out += self._drive_frame(now, enable=False)
+                self.handshake_sent = now
             if self.pending_zero:
-                self.pending_zero = False
-                return self._zero_frame(now)
+                return out + self._zero_frame(now)
+            if out:
+                return out
             if now - self.handshake_sent >= c.handshake_timeout:
                 self.stats.handshake_retries += 1
                 self.silent_retries += 1
@@ -346,7 +760,12 @@ class BoardSession:
                     self._event("error", f"no answer from the board after {self.silent_retries} tries "
                                          f"({self.silent_retries * c.handshake_timeout:.1f} s): is it powered, "
                                          f"and set to {c.baud} baud?")
-                return self._configure_frame(now) if self.state == CONFIGURE else self._zero_frame(now)
+                if self.state == CONFIGURE:
+                    return self._configure_frame(now)
+                if self.awaiting_clear:
+                    self.handshake_sent = now
+                    return self._drive_frame(now, enable=False)
+                return self._zero_frame(now)
             return b""
         # RUN
         if self.last_frame_time is not None and now - self.last_frame_time > c.link_timeout:
@@ -354,29 +773,42 @@ class BoardSession:
             self._event("error", f"no board frame for {now - self.last_frame_time:.3f} s: motor off "
                                  f"(no DRIVE frames), asking the board to stream again")
             self.state = CONFIGURE
+            self.fresh_command = False
             return self._configure_frame(now)
+        out = b""
+        if self.pending_configure:
+            self.pending_configure = False
+            out += self._configure_frame(now)
         if self.watchdog.check(now):
             self.stats.command_timeouts += 1
             self._event("warn", f"no torque command for {c.command_timeout:g} s: duty 0")
-            self.duty = 0
+            self.pending_send = True
+        if not self.blind and self._blind_now(now):
+            self.blind = True             # S3: duty 0 reaches the board now, not at the next keep-alive
+            self.fresh_command = False
+            self.stats.blind_spells += 1
+            self._throttled("blind", "warn", f"no board sample for {(now - self.last_frame_time) * 1000:.0f} ms: "
+                                             f"duty 0 until samples and commands come again", now)
+            self._note_level(WARN)
             self.pending_send = True
         if self.pending_send:
-            return self._send_if_due(now)
+            return out + self._send_if_due(now)
         if self.last_drive_sent is None or now - self.last_drive_sent >= c.keepalive:
-            self.duty = self._held_duty()
-            return self._drive_frame(now)
-        return b""
+            return out + self._drive_frame(now)
+        return out
 
     def next_deadline(self, now: float) -> float:
         """When poll() next has something to do (at the latest 10 ms from now)."""
         c = self.config
         t = now + 0.01
         if self.state in (CONFIGURE, ZERO):
-            if self.pending_zero:
+            if self.pending_zero or (self.state == ZERO and self.pending_send):
                 return now
             return min(t, self.handshake_sent + c.handshake_timeout)
         if self.state != RUN:
             return t
+        if self.pending_configure:
+            return now
         d = self.watchdog.deadline()
         if d is not None:
             t = min(t, d)
@@ -385,6 +817,8 @@ class BoardSession:
         if self.last_drive_sent is not None:
             t = min(t, self.last_drive_sent + c.keepalive)
         if self.last_frame_time is not None:
+            if not self.blind:
+                t = min(t, self.last_frame_time + c.blind_after + 1e-4)
             t = min(t, self.last_frame_time + c.link_timeout + 1e-4)
         return max(t, now)
 
@@ -392,6 +826,7 @@ class BoardSession:
         """Duty 0 with the bridge braking, then the bridge off (twice), then streaming off."""
         self.duty = 0
         self.torque = 0.0
+        self.fresh_command = False
         now = self.last_drive_sent or 0.0
         out = encode_drive(self._next_seq(), 0, 0, True) if not self.fault_latched else b""
         out += encode_drive(self._next_seq(), 0, 0, False)
