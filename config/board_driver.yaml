@@ -7,10 +7,22 @@ board_driver:
     stream_rate: 1000.0         # board frames per second; refused if the baud cannot carry it
     write_timeout: 0.05         # s; a write that blocks longer is dropped (board watchdog covers it)
     reconnect_interval: 0.5     # s between attempts to reopen a lost port
-    link_timeout: 0.25          # s without a good frame while running = a gap: motor off, re-handshake
+    link_timeout: 0.1           # s without an accepted frame while running = a gap: motor off, re-handshake;
+                                #   must not exceed board_watchdog
     handshake_timeout: 0.2      # s before CONFIGURE / ZERO is sent again
     board_watchdog: 0.1         # s without a DRIVE frame -> the board forces duty 0 (sent in CONFIGURE)
     command_timeout: 0.05       # s without torque_command -> the driver sends duty 0
+    sample_margin: 0.03         # s: no accepted frame for one period + this -> every DRIVE carries duty 0
+    torque_limit: 1.41          # N m: commands are clamped to +-this (stall torque at the gearbox output)
+    max_command: 7.05           # N m (5 x torque_limit): a command beyond +-this is refused and counted
+    plausibility:               # a frame whose counter step implies more than these speeds is dropped
+      free_run_rpm: 150.0       # motor free-run speed at the gearbox output (thesis 5.3)
+      speed_margin: 4.0         # shoulder limit = free_run_rpm x this = 62.8 rad/s (Table 5.2's constants give 44.8)
+      elbow_speed: 200.0        # rad/s, the passive elbow's own limit
+      implausible_limit: 5      # implausible frames in a row -> reference lost: motor off, ZERO again
+    rate_window: 1.0            # s over which the board's stream rate is measured from its sequence numbers
+    rate_tolerance: 1.5         # observed / configured rate above this: motor off; below 1/this: flagged
+    log_throttle: 1.0           # s: repeated events of one kind are summed into one log line per this
     velocity_cutoff_hz: 50.0    # first-order low-pass on the difference quotient; 0 = raw difference
     encoder:
       ppr: [1072.0, 1024.0]     # shoulder at the gearbox output (16 ppr x 67), elbow optical

@@ -5,3 +5,11 @@ board_driver:
   ros__parameters:
     baud: 230400
     stream_rate: 2048.0
+    # the safety limits are in rad/s, N m and seconds, not per frame: the same at 2048 Hz
+    link_timeout: 0.1           # <= board_watchdog
+    sample_margin: 0.03         # duty 0 after 1/2048 s + 30 ms without an accepted frame
+    plausibility:
+      free_run_rpm: 150.0
+      speed_margin: 4.0         # 62.8 rad/s: 29 counts per frame at 2048 Hz
+      elbow_speed: 200.0        # 64 counts per frame at 2048 Hz
+      implausible_limit: 5

@@ -174,7 +174,9 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
     wait_for_states(probe, rig)
     assert probe.latest()[4] == ("shoulder", "elbow")
     checks = []
-    for torque, seconds in ((10.0, 2.6), (-10.0, 5.0)):
+    # 5 N m: within max_command, clamped to the torque limit (1.41 N m), i.e. full duty while
+    # speeding up; braking is held to the torque limit too (the 5 A the motor is rated for)
+    for torque, seconds in ((5.0, 2.6), (-5.0, 5.0)):
         t_start = time.monotonic()
         probe.stream(lambda t: torque, seconds)
         settle(probe)

@@ -35,7 +35,7 @@ from .drive import CommandError
 from .encoders import EncoderGeometry
 from .port import PortLost, SerialPort
 from .protocol import link_budget
-from .session import RUN, BoardSession, SessionConfig
+from .session import ERROR, FREE_RUN_RPM, RPM, RUN, SPEED_MARGIN, WARN, BoardSession, SessionConfig
 
 DIAGNOSTICS_TOPIC = "diagnostics"
 STATUS_TOPIC = "board/status"
@@ -74,6 +74,9 @@ def config_from_parameters(node) -> SessionConfig:
     shoulder = EncoderGeometry(ppr[0], quadrature, int(direction[0]))
     elbow = EncoderGeometry(ppr[1], quadrature, int(direction[1]))
     rate = declare_float(node, "stream_rate", 1000.0)
+    defaults = SessionConfig()
+    free_run_rpm = declare_positive(node, "plausibility.free_run_rpm", FREE_RUN_RPM)
+    speed_margin = declare_positive(node, "plausibility.speed_margin", SPEED_MARGIN)
     return SessionConfig(
         stream_rate=rate,
         baud=declare_int(node, "baud", 115200, low=1),
@@ -83,7 +86,16 @@ def config_from_parameters(node) -> SessionConfig:
         velocity_cutoff_hz=declare_float(node, "velocity_cutoff_hz", 50.0),
         motor=declare_motor(node),
         handshake_timeout=declare_float(node, "handshake_timeout", 0.2),
-        link_timeout=declare_float(node, "link_timeout", 0.25))
+        link_timeout=declare_float(node, "link_timeout", defaults.link_timeout),
+        speed_limits=(free_run_rpm * RPM * speed_margin,
+                      declare_positive(node, "plausibility.elbow_speed", defaults.speed_limits[1])),
+        implausible_limit=declare_int(node, "plausibility.implausible_limit", defaults.implausible_limit, low=1),
+        sample_margin=declare_positive(node, "sample_margin", defaults.sample_margin),
+        torque_limit=declare_positive(node, "torque_limit", defaults.torque_limit),
+        max_command=declare_positive(node, "max_command", defaults.max_command),
+        rate_window=declare_positive(node, "rate_window", defaults.rate_window),
+        rate_tolerance=declare_positive(node, "rate_tolerance", defaults.rate_tolerance),
+        log_throttle=declare_positive(node, "log_throttle", defaults.log_throttle))
 
 
 class BoardDriverNode(Node):
@@ -235,21 +247,16 @@ class BoardDriverNode(Node):
             if out:
                 self.port.write(out)
             events = self.session.drain_events()
-            state = self.session.state
-            fault = self.session.fault_latched
-            referenced = self.session.referenced
+            _, word, detail = self.session.status()
         for s in samples:
             self.publish_sample(s)
         if events:
             self.log_events(events)
-        if state == RUN:
-            self.set_status("fault" if fault else "running",
-                            "H-bridge fault, motor off until restart" if fault else "")
-        elif referenced:
-            self.set_status("disconnected", f"no frames from the board on {self.port.path}; motor off, "
-                                            f"asking it to stream again")
-        else:
-            self.set_status("connecting", f"configuring the board on {self.port.path}")
+        if word == "connecting":
+            detail = f"configuring the board on {self.port.path}"
+        elif word == "disconnected":
+            detail = f"no frames from the board on {self.port.path}; motor off, asking it to stream again"
+        self.set_status(word, detail)
 
     def publish_sample(self, s):
         stamp = self.get_clock().now().nanoseconds - self.sample_offset_ns
@@ -264,20 +271,22 @@ class BoardDriverNode(Node):
         with self.lock:
             st = self.session.stats.as_dict()
             state = self.session.state
-            fault = self.session.fault_latched
+            level = self.session.report_level()     # the worst since the last diagnostics
+            observed = self.session.observed_rate
         t0, n0 = self.rate_mark
         self.frame_rate = (st["frames"] - n0) / (now - t0) if now > t0 else 0.0
         self.rate_mark = (now, st["frames"])
         st["frame_rate_hz"] = round(self.frame_rate, 1)
+        st["observed_stream_rate_hz"] = "" if observed is None else round(observed, 1)
         st["write_timeouts"] = self.port.write_timeouts
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         status = DiagnosticStatus()
         status.name = "board_driver: serial link"
         status.hardware_id = self.port.path
-        if fault or not self.port.is_open:
+        if level == ERROR or not self.port.is_open:
             status.level = DiagnosticStatus.ERROR
-        elif state != RUN or self.frame_rate < 0.9 * self.config.stream_rate:
+        elif level == WARN or state != RUN or self.frame_rate < 0.9 * self.config.stream_rate:
             status.level = DiagnosticStatus.WARN
         else:
             status.level = DiagnosticStatus.OK
@@ -291,7 +300,9 @@ class BoardDriverNode(Node):
                 f"link {self.status}: {self.frame_rate:.1f} frames/s, {st['bad_frames']} bad frames, "
                 f"{st['dropped_frames']} dropped, {st['board_watchdog_trips']} board watchdog trips, "
                 f"{st['command_timeouts']} command timeouts, {st['commands_rejected']} rejected commands, "
-                f"{st['gaps']} gaps")
+                f"{st['gaps']} gaps, {st['implausible_frames']} implausible frames, {st['duplicate_frames']} "
+                f"duplicate and {st['out_of_order_frames']} out-of-order frames, {st['reference_losses']} "
+                f"re-zeroes while running, {st['host_link_failures']} host->board failures")
 
     # ------------------------------------------------------------------ shutdown
     def close(self):
@@ -312,7 +323,8 @@ class BoardDriverNode(Node):
             st = self.session.stats
         text = (f"stopped: sent duty 0 and disabled the bridge; {st.frames} frames, {st.bad_frames} bad, "
                 f"{st.dropped_frames} dropped, {st.board_watchdog_trips} board watchdog trips, "
-                f"{st.command_timeouts} command timeouts")
+                f"{st.command_timeouts} command timeouts, {st.implausible_frames} implausible frames, "
+                f"{st.reference_losses} re-zeroes while running")
         if self.context.ok():
             self.get_logger().info(text)
         else:    # after a signal the context is gone and so is /rosout: say it on stderr

@@ -27,17 +27,18 @@ Safety rules (README "Safety rules" lists them with their parameters)
      WATCHDOG that stays set while DRIVE frames go out means the host->board direction is
      dead; a FAULT latches the bridge off.
   S3 no stale or blind output: every DRIVE frame's duty is computed when it is sent, from
-     the latest accepted sample and the latest command; after a gap, a resume, a re-zero
-     or a blind spell it is 0 until a command has come since; it is 0 while no accepted
-     frame has come for one period + sample_margin; link_timeout <= board_watchdog.
+     the latest accepted sample and the latest command; after a gap, a resume or a re-zero
+     it is 0 until a command has come since; it is 0 while no accepted frame has come for
+     one period + sample_margin (a blind spell); link_timeout <= board_watchdog.
   S4 command bounds: non-finite or |command| > max_command is refused and counted (the
      held command stays, and goes stale after command_timeout); else it is clamped to
      torque_limit; the back-EMF term uses the speed clamped to the shoulder's limit.
   S5 sequence and rate: a repeated sequence number is dropped; a backward step is dropped
      (a second frame that follows it restarts the count: a board reset of its counter),
-     not counted as 255 lost frames; dt = steps / stream_rate only while the observed
-     rate agrees with it: a board streaming at another rate is flagged, its dt comes from
-     the observed rate, and the motor is off until the rate agrees again.
+     not counted as 255 lost frames; dt = steps / stream_rate only while the rate observed
+     over rate_window agrees with it within rate_tolerance: otherwise dt comes from the
+     observed rate and the board is flagged; one streaming faster than configured also has
+     the motor off (and is sent CONFIGURE again) until the rate agrees.
   And: no command for command_timeout -> duty 0 (sent one host frame time and half a
   period early), kept alive as 0; a DRIVE frame at least every keepalive period; DRIVE
   frames never closer than one host frame time; shutdown_bytes(): duty 0 (brake), then
@@ -65,6 +66,10 @@ _LEVEL_RANK = {OK: 0, WARN: 1, ERROR: 2}
 RPM = 2.0 * math.pi / 60.0
 FREE_RUN_RPM = 150.0            # motor + gearbox free-run speed at the gearbox output (thesis 5.3)
 SPEED_MARGIN = 4.0              # see SessionConfig.speed_limits
+# S2: the board's WATCHDOG still set this many watchdog times (and as many frames) after a DRIVE
+# was sent means the host->board direction is dead.  Not 1: a starved process (the board's or
+# the host's) delays frames, and the board's watchdog already holds the motor at duty 0.
+HOST_LINK_WATCHDOGS = 5
 STALL_TORQUE = 1.41             # N m at the gearbox output (thesis 5.3); the simulator's torque_limit
 
 
@@ -87,11 +92,11 @@ class SessionConfig:
     # fastest it turns in the emulator when the shoulder is reversed at full duty (61 rad/s).
     speed_limits: tuple = (FREE_RUN_RPM * RPM * SPEED_MARGIN, 200.0)
     implausible_limit: int = 5         # implausible frames in a row -> reference lost, ZERO again
-    sample_margin: float = 0.02        # s: no accepted frame for one period + this -> duty 0
+    sample_margin: float = 0.03        # s: no accepted frame for one period + this -> duty 0
     torque_limit: float = STALL_TORQUE  # N m: commands are clamped to +-this
     max_command: float = 5.0 * STALL_TORQUE  # N m: a command beyond +-this is refused
-    rate_window: float = 0.5           # s of board frames over which the stream rate is measured
-    rate_tolerance: float = 1.5        # observed / configured rate outside [1/this, this] = wrong rate
+    rate_window: float = 1.0           # s of board frames over which the stream rate is measured
+    rate_tolerance: float = 1.5        # observed / configured rate above this: too fast; below 1/this: too slow
     log_throttle: float = 1.0          # s: repeats of one kind of event are summed into one line per this
 
     def __post_init__(self):
@@ -293,7 +298,8 @@ class BoardSession:
         self.rate_mark = None            # S5: (time, sequence steps) at the start of the rate window
         self.sequence_steps = 0          # S5: sum of forward sequence steps of accepted frames
         self.observed_rate = None        # S5: measured over the last window (None: not yet)
-        self.rate_wrong = False
+        self.rate_wrong = False          # faster than configured by rate_tolerance: motor off
+        self.rate_slow = False           # slower: flagged only
         self.drops_mark = 0
         self.pending_configure = False   # S5: CONFIGURE again (a board at the wrong rate)
         self.losing = None               # WARN text while the last rate window lost many frames
@@ -332,7 +338,6 @@ class BoardSession:
         if self.watchdog.tripped:
             return 0
         if self._blind_now(now):
-            self.fresh_command = False
             return 0
         if not self.fresh_command:
             return 0
@@ -390,6 +395,9 @@ class BoardSession:
                                    f"{self.config.stream_rate:g}: motor off until it agrees"))
             if self.board_watchdog_seen and not self.host_link_dead and self.watchdog_drive_time is not None:
                 out.append((WARN, "board watchdog tripped: duty forced to 0 by the board"))
+            if self.rate_slow:
+                out.append((WARN, f"board streams {self.observed_rate:.0f} frames/s, configured "
+                                  f"{self.config.stream_rate:g}"))
             if self.blind:
                 out.append((WARN, f"no board sample for over {self.config.blind_after * 1000:.0f} ms: duty 0"))
             if self.losing:
@@ -594,12 +602,11 @@ class BoardSession:
             q2, dq2 = self.elbow.update(f.count2, elapsed)
         self.x = (q1, dq1, q2, dq2)
         self._check_rate(now)
-        if self.blind:
-            self.blind = False          # the command that comes next is the fresh one
+        self.blind = False
         return self._sample(f, now)
 
     def _period_in_use(self) -> float:
-        if self.rate_wrong and self.observed_rate:
+        if (self.rate_wrong or self.rate_slow) and self.observed_rate:
             return 1.0 / self.observed_rate
         return self.config.period
 
@@ -635,8 +642,9 @@ class BoardSession:
         self.rate_mark = (now, self.sequence_steps)
         self.drops_mark = self.stats.dropped_frames
         ratio = self.observed_rate / c.stream_rate
-        wrong = not 1.0 / c.rate_tolerance <= ratio <= c.rate_tolerance
-        if wrong and not self.rate_wrong:
+        fast = ratio > c.rate_tolerance
+        self.rate_slow = ratio < 1.0 / c.rate_tolerance
+        if fast and not self.rate_wrong:
             self.stats.rate_mismatches += 1
             self._throttled("rate", "error", f"board streams {self.observed_rate:.0f} frames/s by its sequence, "
                                              f"configured {c.stream_rate:g}: motor off, velocities from the "
@@ -644,10 +652,15 @@ class BoardSession:
             self._note_level(ERROR)
             self.pending_send = True      # the DRIVE without ENABLE
             self.pending_configure = True
-        elif not wrong and self.rate_wrong:
+        elif not fast and self.rate_wrong:
             self._event("warn", f"board stream rate agrees again ({self.observed_rate:.0f} frames/s)")
             self.fresh_command = False
-        self.rate_wrong = wrong
+        if self.rate_slow:
+            self._throttled("rate_slow", "warn", f"board streams {self.observed_rate:.0f} frames/s by its "
+                                                 f"sequence, configured {c.stream_rate:g}: velocities from the "
+                                                 f"observed rate", now)
+            self._note_level(WARN)
+        self.rate_wrong = fast
         if steps and dropped > 0.05 * steps:
             self.losing = f"{dropped} of {steps} board frames lost in the last {now - t0:.1f} s"
             self._throttled("losing", "warn", self.losing, now)
@@ -670,6 +683,7 @@ class BoardSession:
         self.blind = False
         self.rate_mark = None
         self.rate_wrong = False
+        self.rate_slow = False
         self.losing = None
         self.last_frame, self.last_frame_time = f, now
         self.x = (self.shoulder.angle, 0.0, self.elbow.angle, 0.0)
@@ -686,8 +700,9 @@ class BoardSession:
             if self.watchdog_drive_time is not None:
                 self.watchdog_frames += 1
                 c = self.config
-                if not self.host_link_dead and self.watchdog_frames >= c.board_watchdog * c.stream_rate \
-                        and now - self.watchdog_drive_time >= c.board_watchdog:
+                wait = HOST_LINK_WATCHDOGS * c.board_watchdog
+                if not self.host_link_dead and self.watchdog_frames >= wait * c.stream_rate \
+                        and now - self.watchdog_drive_time >= wait:
                     self.host_link_dead = True
                     self.stats.host_link_failures += 1
                     self._throttled("host_link", "error",
@@ -727,7 +742,7 @@ class BoardSession:
         if self.state != RUN:
             self.fresh_command = False
             return b""
-        self.fresh_command = not self._blind_now(now)
+        self.fresh_command = True
         self.pending_send = True
         self.pending_command_time = now
         self.pending_command_sample = self.last_frame.seq if self.last_frame is not None else None
@@ -785,7 +800,6 @@ class BoardSession:
             self.pending_send = True
         if not self.blind and self._blind_now(now):
             self.blind = True             # S3: duty 0 reaches the board now, not at the next keep-alive
-            self.fresh_command = False
             self.stats.blind_spells += 1
             self._throttled("blind", "warn", f"no board sample for {(now - self.last_frame_time) * 1000:.0f} ms: "
                                              f"duty 0 until samples and commands come again", now)
