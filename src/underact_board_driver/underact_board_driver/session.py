@@ -28,7 +28,8 @@ Safety rules (README "Safety rules" lists them with their parameters)
      dead; a FAULT latches the bridge off.
   S3 no stale or blind output: every DRIVE frame's duty is computed when it is sent, from
      the latest accepted sample and the latest command; after a gap, a resume or a re-zero
-     it is 0 until a command has come since; it is 0 while no accepted frame has come for
+     it is 0 until the next frame has confirmed the first one (which is not published) and
+     a command has come after that; it is 0 while no accepted frame has come for
      one period + sample_margin (a blind spell); link_timeout <= board_watchdog.
   S4 command bounds: non-finite or |command| > max_command is refused and counted (the
      held command stays, and goes stale after command_timeout); else it is clamped to
@@ -71,6 +72,20 @@ SPEED_MARGIN = 4.0              # see SessionConfig.speed_limits
 # the host's) delays frames, and the board's watchdog already holds the motor at duty 0.
 HOST_LINK_WATCHDOGS = 5
 STALL_TORQUE = 1.41             # N m at the gearbox output (thesis 5.3); the simulator's torque_limit
+
+
+# Passing trouble that keeps the status "degraded" (and diagnostics WARN) for log_throttle
+# after its last occurrence, so that a flag toggling every frame does not flap the status.
+_HELD = {
+    "board_watchdog": "board watchdog tripped: duty forced to 0 by the board",
+    "blind": "no board samples for a while: duty 0 meanwhile",
+    "implausible": "implausible board frames dropped",
+    "duplicate": "duplicate board frames dropped",
+    "backward": "board frames out of order dropped",
+    "restart": "the board's sequence restarted",
+    "losing": "losing board frames",
+    "rate_slow": "the board streams slower than configured",
+}
 
 
 @dataclass(frozen=True)
@@ -237,7 +252,7 @@ class ThrottledEvents:
             _, _, n = self.repeats.pop(key, (level, text, 0))
             self.last[key] = now
             if n:
-                text += f" (and {n} more like it in the {now - last:.1f} s before)"
+                text += f" ({n} more in the {now - last:.1f} s before this one)"
             return SessionEvent(level, text)
         _, _, n = self.repeats.get(key, (level, text, 0))
         self.repeats[key] = (level, text, n + 1)
@@ -247,7 +262,7 @@ class ThrottledEvents:
         out = []
         for key, (level, text, n) in list(self.repeats.items()):
             if now - self.last[key] >= self.period:
-                out.append(SessionEvent(level, f"{text}: {n} times in the last {now - self.last[key]:.1f} s"))
+                out.append(SessionEvent(level, f"{text} ({n} more in the last {now - self.last[key]:.1f} s)"))
                 del self.repeats[key]
                 self.last[key] = now
         return out
@@ -285,7 +300,8 @@ class BoardSession:
         #                                  board seq of the latest sample when the command came)
         self.pending_command_sample = None
         self.last_frame = None           # BoardFrame: the last accepted one (a sample)
-        self.last_frame_time = None      # when it was read
+        self.last_frame_time = None      # when it was read (None after connect)
+        self.reference_time = None       # when it was read (kept across gaps)
         self.board_watchdog_seen = False
         self.zero_expected = False       # S2: ZEROED is ours until a frame shows it clear
         self.enabled_expected = False    # S2: the board showed ENABLED after we sent ENABLE
@@ -294,6 +310,7 @@ class BoardSession:
         self.watchdog_drive_time = None  # S2: first DRIVE sent while the board's WATCHDOG was seen set
         self.watchdog_frames = 0         #     frames with WATCHDOG received since then
         self.host_link_dead = False
+        self.confirming = False          # S1: the frame RUN started on is not yet confirmed by the next
         self.blind = False               # S3: in a blind spell
         self.rate_mark = None            # S5: (time, sequence steps) at the start of the rate window
         self.sequence_steps = 0          # S5: sum of forward sequence steps of accepted frames
@@ -305,6 +322,8 @@ class BoardSession:
         self.losing = None               # WARN text while the last rate window lost many frames
         self.worst_level = OK            # worst health level since report_level() was last called
         self.events: list = []
+        self.recent = {}                 # key -> (level, text, time) of passing trouble, held log_throttle
+        self.latest_time = None          # the latest `now` given to receive, poll or command
         self.x = (0.0, 0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ helpers
@@ -317,6 +336,8 @@ class BoardSession:
         self.events.append(SessionEvent(level, text))
 
     def _throttled(self, key: str, level: str, text: str, now: float):
+        if key in _HELD:
+            self.recent[key] = (level, _HELD[key], now)
         e = self.throttled.report(key, level, text, now)
         if e is not None:
             self.events.append(e)
@@ -339,7 +360,7 @@ class BoardSession:
             return 0
         if self._blind_now(now):
             return 0
-        if not self.fresh_command:
+        if self.confirming or not self.fresh_command:
             return 0
         return duty_for_torque(self.config.motor, self.torque, self.shoulder_speed_for_drive())
 
@@ -394,7 +415,7 @@ class BoardSession:
                 out.append((ERROR, f"board streams {self.observed_rate:.0f} frames/s, configured "
                                    f"{self.config.stream_rate:g}: motor off until it agrees"))
             if self.board_watchdog_seen and not self.host_link_dead and self.watchdog_drive_time is not None:
-                out.append((WARN, "board watchdog tripped: duty forced to 0 by the board"))
+                out.append((WARN, _HELD["board_watchdog"]))
             if self.rate_slow:
                 out.append((WARN, f"board streams {self.observed_rate:.0f} frames/s, configured "
                                   f"{self.config.stream_rate:g}"))
@@ -402,6 +423,10 @@ class BoardSession:
                 out.append((WARN, f"no board sample for over {self.config.blind_after * 1000:.0f} ms: duty 0"))
             if self.losing:
                 out.append((WARN, self.losing))
+        if self.state == RUN and self.latest_time is not None:
+            for key, (level, text, t) in self.recent.items():
+                if self.latest_time - t < self.config.log_throttle:
+                    out.append((level, text))
         out.sort(key=lambda c: -_LEVEL_RANK[c[0]])
         return out
 
@@ -475,6 +500,7 @@ class BoardSession:
     # ------------------------------------------------------------------ board -> host
     def receive(self, data, now: float) -> list:
         """Bytes read from the port at `now`; returns the JointSamples to publish."""
+        self.latest_time = now
         frames = self.parser.feed(data)
         self.stats.bad_frames = self.parser.crc_errors
         self.stats.garbage_bytes = self.parser.garbage_bytes
@@ -490,7 +516,12 @@ class BoardSession:
         st.frames += 1
         self.silent_retries = 0
         if self.state == CONFIGURE:
-            if self.referenced and (f.enabled or self.fault_latched):
+            problem = None
+            if self.referenced and (f.enabled or self.fault_latched) and self.last_frame is not None:
+                problem = self._implausible(f, now - self.reference_time + self.config.period)
+                if problem:
+                    self._event("error", f"board frames are back but the count cannot have continued ({problem})")
+            if self.referenced and (f.enabled or self.fault_latched) and not problem:
                 st.resumes += 1
                 if f.watchdog:
                     st.board_watchdog_trips += 1      # it stopped the motor during the gap, as it should
@@ -513,6 +544,11 @@ class BoardSession:
                 return None
             if not f.zeroed:
                 return None
+            problem = self._implausible_zero(f, now - self.handshake_sent + self.config.period)
+            if problem:                       # S1: ZEROED, but not counting from 0: not our ZERO's answer
+                st.implausible_frames += 1
+                self._throttled("implausible", "warn", f"implausible ZEROED frame dropped: {problem}", now)
+                return None                   # ZERO goes again after handshake_timeout
             self.referenced = True
             self.shoulder.start(f.count1)
             self.elbow.start(f.count2)
@@ -591,6 +627,7 @@ class BoardSession:
             self._throttled("restart", "warn", f"board sequence restarted at {f.seq}: velocity estimate restarted",
                             now)
         self.last_frame, self.last_frame_time = f, now
+        self.reference_time = now
         if steps is None:
             self.shoulder.resume(f.count1)
             self.elbow.resume(f.count2)
@@ -603,6 +640,9 @@ class BoardSession:
         self.x = (q1, dq1, q2, dq2)
         self._check_rate(now)
         self.blind = False
+        if self.confirming:
+            self.confirming = False
+            self.fresh_command = False  # S3: the command must come after the first sample published
         return self._sample(f, now)
 
     def _period_in_use(self) -> float:
@@ -620,6 +660,16 @@ class BoardSession:
                 return (f"{joint} counter moved {step:+d} counts in {elapsed * 1000:.1f} ms, "
                         f"{abs(step) * channel.geometry.radians_per_count / elapsed:.0f} rad/s "
                         f"(limit {limit:g} rad/s)")
+        return None
+
+    def _implausible_zero(self, f: BoardFrame, elapsed: float):
+        """A counter just zeroed reads within what the joint can turn since the ZERO was sent."""
+        c = self.config
+        for raw, limit, geometry, joint in ((f.count1, c.speed_limits[0], c.shoulder, "shoulder"),
+                                            (f.count2, c.speed_limits[1], c.elbow, "elbow")):
+            counts = signed_delta(0, raw)
+            if abs(counts) > limit * elapsed / geometry.radians_per_count + 1.0:
+                return f"{joint} counter reads {counts:+d} counts {elapsed * 1000:.1f} ms after ZERO"
         return None
 
     def _board_reset(self, why: str, now: float):
@@ -642,7 +692,10 @@ class BoardSession:
         self.rate_mark = (now, self.sequence_steps)
         self.drops_mark = self.stats.dropped_frames
         ratio = self.observed_rate / c.stream_rate
-        fast = ratio > c.rate_tolerance
+        # hysteresis: once too fast, it must come within a quarter of the tolerance to agree
+        # again (a starved host reads fewer frames per second than come, and must not take
+        # that for a board that was fixed)
+        fast = ratio > (1.0 + 0.25 * (c.rate_tolerance - 1.0) if self.rate_wrong else c.rate_tolerance)
         self.rate_slow = ratio < 1.0 / c.rate_tolerance
         if fast and not self.rate_wrong:
             self.stats.rate_mismatches += 1
@@ -681,14 +734,16 @@ class BoardSession:
         self.backward_seq = None
         self.fresh_command = False      # S3: duty 0 until a command comes after this
         self.blind = False
-        self.rate_mark = None
-        self.rate_wrong = False
+        self.rate_mark = None           # rate_wrong stays: it ends only when a whole window agrees
         self.rate_slow = False
         self.losing = None
         self.last_frame, self.last_frame_time = f, now
+        self.reference_time = now
         self.x = (self.shoulder.angle, 0.0, self.elbow.angle, 0.0)
         self.pending_send = True        # tell the board at once (duty 0 until a fresh command)
-        return self._sample(f, now)
+        self.confirming = True          # S1: published from the next frame, once it agrees with this one
+        self._sample(f, now)
+        return None
 
     def _sample(self, f: BoardFrame, now: float) -> JointSample:
         if f.watchdog:
@@ -723,6 +778,7 @@ class BoardSession:
     def command(self, torque, now: float) -> bytes:
         """A torque command (N m) received at `now`; returns the bytes to write (maybe none)."""
         c = self.config
+        self.latest_time = now
         try:
             t = float(torque)
         except (TypeError, ValueError, OverflowError):
@@ -742,7 +798,7 @@ class BoardSession:
         if self.state != RUN:
             self.fresh_command = False
             return b""
-        self.fresh_command = True
+        self.fresh_command = not self.confirming
         self.pending_send = True
         self.pending_command_time = now
         self.pending_command_sample = self.last_frame.seq if self.last_frame is not None else None
@@ -758,6 +814,7 @@ class BoardSession:
         c = self.config
         if self.state is None:
             return b""
+        self.latest_time = now
         self.events += self.throttled.flush(now)
         if self.state in (CONFIGURE, ZERO):
             out = b""
