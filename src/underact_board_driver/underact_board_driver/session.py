@@ -44,6 +44,15 @@ Safety rules (README "Safety rules" lists them with their parameters)
   period early), kept alive as 0; a DRIVE frame at least every keepalive period; DRIVE
   frames never closer than one host frame time; shutdown_bytes(): duty 0 (brake), then
   bridge disabled, then streaming off.
+
+Lockstep (config.lockstep, for board_emulator --clock lockstep): the board advances one
+period per host frame, so while running the session sends exactly one DRIVE per torque
+command and nothing on its own: no keep-alive, no command timeout, no link timeout (a
+silent board is waiting for the host, not lost), no DRIVE on entering RUN or on a fault
+(the next command's DRIVE carries ENABLE off).  The handshake is the same as in real time.
+Of the rules above, the ones on host time are off in lockstep (blind spells, the observed
+stream rate, the long-gap test of the sequence), and the frame RUN starts on is published
+at once (the board waits for the command that sample brings); the rest hold.
 """
 from __future__ import annotations
 
@@ -113,6 +122,7 @@ class SessionConfig:
     rate_window: float = 1.0           # s of board frames over which the stream rate is measured
     rate_tolerance: float = 1.5        # observed / configured rate above this: too fast; below 1/this: too slow
     log_throttle: float = 1.0          # s: repeats of one kind of event are summed into one line per this
+    lockstep: bool = False             # the board runs on a virtual clock (board_emulator --clock lockstep)
 
     def __post_init__(self):
         for name in ("board_watchdog", "command_timeout", "handshake_timeout", "link_timeout", "sample_margin",
@@ -347,6 +357,8 @@ class BoardSession:
         return out
 
     def _blind_now(self, now: float) -> bool:
+        if self.config.lockstep:
+            return False               # the board waits for the host: host time says nothing
         return self.last_frame_time is None or now - self.last_frame_time > self.config.blind_after
 
     def shoulder_speed_for_drive(self) -> float:
@@ -573,7 +585,7 @@ class BoardSession:
         st, c = self.stats, self.config
         previous, previous_time = self.last_frame, self.last_frame_time
         step = (f.seq - previous.seq) & 0xFF
-        long_gap = now - previous_time > 100.0 * c.period     # the 8-bit sequence may have wrapped
+        long_gap = not c.lockstep and now - previous_time > 100.0 * c.period   # the 8-bit sequence may have wrapped
         restart = False
         if not long_gap:
             if step == 0:
@@ -593,7 +605,7 @@ class BoardSession:
         if f.fault and not self.fault_latched:
             self.fault_latched = True
             self.stats.faults += 1
-            self.pending_send = True    # the DRIVE without ENABLE that acknowledges it
+            self.pending_send = not self.config.lockstep   # the DRIVE without ENABLE that acknowledges it
             self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
         if not f.zeroed:
             self.zero_expected = False
@@ -638,7 +650,8 @@ class BoardSession:
             q1, dq1 = self.shoulder.update(f.count1, elapsed)
             q2, dq2 = self.elbow.update(f.count2, elapsed)
         self.x = (q1, dq1, q2, dq2)
-        self._check_rate(now)
+        if not c.lockstep:
+            self._check_rate(now)
         self.blind = False
         if self.confirming:
             self.confirming = False
@@ -740,7 +753,9 @@ class BoardSession:
         self.last_frame, self.last_frame_time = f, now
         self.reference_time = now
         self.x = (self.shoulder.angle, 0.0, self.elbow.angle, 0.0)
-        self.pending_send = True        # tell the board at once (duty 0 until a fresh command)
+        self.pending_send = not self.config.lockstep   # tell the board at once (duty 0 until a fresh command)
+        if self.config.lockstep:
+            return self._sample(f, now)
         self.confirming = True          # S1: published from the next frame, once it agrees with this one
         self._sample(f, now)
         return None
@@ -840,6 +855,8 @@ class BoardSession:
                 return self._zero_frame(now)
             return b""
         # RUN
+        if c.lockstep:              # one DRIVE per command, nothing time-driven (see the module notes)
+            return self._send_if_due(now) if self.pending_send else b""
         if self.last_frame_time is not None and now - self.last_frame_time > c.link_timeout:
             self.stats.gaps += 1
             self._event("error", f"no board frame for {now - self.last_frame_time:.3f} s: motor off "
@@ -878,6 +895,8 @@ class BoardSession:
             return min(t, self.handshake_sent + c.handshake_timeout)
         if self.state != RUN:
             return t
+        if c.lockstep:
+            return max(now, min(t, (self.last_drive_sent or now) + c.host_frame_time)) if self.pending_send else t
         if self.pending_configure:
             return now
         d = self.watchdog.deadline()
