@@ -375,8 +375,10 @@ class BoardDriverNode(Node):
             st = self.session.stats
         text = (f"stopped: sent duty 0 and disabled the bridge; {st.frames} frames, {st.bad_frames} bad, "
                 f"{st.dropped_frames} dropped, {st.board_watchdog_trips} board watchdog trips, "
-                f"{st.command_timeouts} command timeouts, {st.implausible_frames} implausible frames, "
-                f"{st.reference_losses} re-zeroes while running")
+                f"{st.command_timeouts} command timeouts; safety: {st.implausible_frames} implausible frames, "
+                f"{st.reference_losses} re-zeroes while running, {st.commands_out_of_range} commands beyond "
+                f"max_command, {st.commands_clamped} clamped (peak {st.peak_command:.3f} N m), {st.blind_spells} "
+                f"blind spells, {st.rate_mismatches} rate mismatches, {st.host_link_failures} host->board failures")
         if self.context.ok():
             self.get_logger().info(text)
         else:    # after a signal the context is gone and so is /rosout: say it on stderr

@@ -222,6 +222,7 @@ class LinkStatistics:
     commands_rejected: int = 0   # non-finite or beyond max_command
     commands_out_of_range: int = 0  # of those, finite but beyond max_command
     commands_clamped: int = 0    # beyond torque_limit, clamped
+    peak_command: float = 0.0    # largest |command| accepted (N m, before the clamp)
     drive_frames_sent: int = 0
     handshake_retries: int = 0
     gaps: int = 0                # port lost or board silent while running
@@ -805,6 +806,7 @@ class BoardSession:
             self.stats.commands_rejected += 1
             self.stats.commands_out_of_range += 1
             raise CommandError(f"torque command {t:g} N m is beyond max_command ({c.max_command:g} N m); ignored")
+        self.stats.peak_command = max(self.stats.peak_command, abs(t))
         if abs(t) > c.torque_limit:
             self.stats.commands_clamped += 1
             t = math.copysign(c.torque_limit, t)
