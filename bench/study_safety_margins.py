@@ -8,7 +8,7 @@ clamped, and the driver's safety counters, which must all be 0 in a normal run (
 frames, re-zeroes while running, commands refused, blind spells, rate mismatches).
 
     nice -n 10 python bench/study_safety_margins.py [--seconds 20] [--clock lockstep|realtime]
-        [--cases x_d1,x_d2,x_d3,x_d4]
+        [--cases x_d1,x_d2,x_d3,x_d4] [--max-command N_M] [--torque-limit N_M]
 
 The last line is JSON: {"cases": {case: {...}}, "limits": {...}}.
 """
@@ -31,12 +31,12 @@ KEYS = ("frames", "implausible_frames", "rezeroes_running", "commands_refused", 
         "blind_spells", "rate_mismatches", "host_link_failures")
 
 
-def run(case: str, seconds: float, clock: str) -> dict:
+def run(case: str, seconds: float, clock: str, driver_params=None) -> dict:
     from underact_board_driver.harness import ClosedLoop
     with tempfile.TemporaryDirectory() as tmp:
         loop = ClosedLoop(str(ROOT), tmp, CASES[case], controller_params_files=[str(ROOT / "config" /
                                                                                     "gains_prototype.yaml")],
-                          clock=clock)
+                          clock=clock, driver_params=driver_params)
         try:
             loop.wait_closed()
             loop.run(seconds)
@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--max-command", type=float, default=None, help="the driver's max_command (N m)")
+    ap.add_argument("--torque-limit", type=float, default=None, help="the driver's torque_limit (N m)")
     args = ap.parse_args(argv)
     cases = [c for c in args.cases.split(",") if c]
     unknown = [c for c in cases if c not in CASES]
@@ -69,10 +71,13 @@ def main(argv=None) -> int:
     from underact_board_driver.session import SessionConfig
     c = SessionConfig()
     limits = {"speed_shoulder": round(c.speed_limits[0], 2), "speed_elbow": c.speed_limits[1],
-              "max_command": c.max_command, "torque_limit": c.torque_limit}
+              "max_command": c.max_command if args.max_command is None else args.max_command,
+              "torque_limit": c.torque_limit if args.torque_limit is None else args.torque_limit}
     results = {}
     for case in cases:
-        r = run(case, args.seconds, args.clock)
+        params = {k: v for k, v in (("max_command", args.max_command), ("torque_limit", args.torque_limit))
+                  if v is not None}
+        r = run(case, args.seconds, args.clock, params)
         results[case] = r
         print(f"{case} ({args.clock}): peak speeds {r['peak_speed_shoulder']} / {limits['speed_shoulder']} rad/s "
               f"(shoulder), {r['peak_speed_elbow']} / {limits['speed_elbow']} rad/s (elbow); peak command "

@@ -13,8 +13,9 @@ board_driver:
     board_watchdog: 0.1         # s without a DRIVE frame -> the board forces duty 0 (sent in CONFIGURE)
     command_timeout: 0.05       # s without torque_command -> the driver sends duty 0
     sample_margin: 0.03         # s: no accepted frame for one period + this -> every DRIVE carries duty 0
-    torque_limit: 1.41          # N m: commands are clamped to +-this (stall torque at the gearbox output)
-    max_command: 7.05           # N m (5 x torque_limit): a command beyond +-this is refused and counted
+    torque_limit: 2.68          # N m: commands are clamped to +-this: the most a duty can ask of the motor
+                                #   (2 n kt V / Ra: full reverse voltage against the free-run back-EMF)
+    max_command: 13.4           # N m (5 x torque_limit): a command beyond +-this is refused and counted
     plausibility:               # a frame whose counter step implies more than these speeds is dropped
       free_run_rpm: 150.0       # motor free-run speed at the gearbox output (thesis 5.3)
       speed_margin: 4.0         # shoulder limit = free_run_rpm x this = 62.8 rad/s (Table 5.2's constants give 44.8)

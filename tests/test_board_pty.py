@@ -193,9 +193,8 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
     checks = []
     # up past 17 turns (the 16-bit shoulder counter wraps at 15.3), then down below -4 turns:
     # the motor is driven until the driver's angle gets there (a loaded machine only makes it
-    # take longer), then braked.  5 N m: within max_command, clamped to the torque limit
-    # (1.41 N m): full duty while speeding up, braking held to the torque limit (5 A)
-    for torque, far_enough in ((5.0, lambda turns: turns > 17.0), (-5.0, lambda turns: turns < -4.0)):
+    # take longer), then braked
+    for torque, far_enough in ((10.0, lambda turns: turns > 17.0), (-10.0, lambda turns: turns < -4.0)):
         t_start = time.monotonic()
         reached = lambda: far_enough(probe.latest()[1][0] / (2 * math.pi))
         assert probe.stream_until(lambda t: torque, reached, timeout=30.0), probe.latest()

@@ -289,33 +289,32 @@ def test_no_drive_while_blind_inside_noise(rig):
 
 # ---------------------------------------------------------------------------------- 5
 def test_commands_beyond_max_command_are_refused_and_within_it_clamped(rig):
-    step = -5            # the arm turns backwards at 5 counts per frame: 7.3 rad/s
+    step = -34           # the arm turns backwards at 34 counts per frame: -49.8 rad/s (plausible: < 62.8)
+    speed = step * RAD_PER_COUNT * 1000.0
     r = rig(counts_at=lambda k: (step * k, 0))
     board, probe = r.board, r.probe
     r.wait_running(torque=0.0)
-    t0 = time.monotonic()
     board.play("huge")
     probe.torque = 1e308
     r.wait_diag(lambda d: int(d.get("commands_out_of_range", 0)) >= 50)
     huge = board.records("huge")
-    assert huge and not [rec.duty for rec in huge if rec.drives_motor and rec.duty != duty(0.0, step * RAD_PER_COUNT
-                                                                                              * 1000)]
-    assert not [rec for rec in huge if rec.frame.enable and abs(rec.duty) == p.DUTY_FULL_SCALE]
-    board.play("five")
-    probe.torque = 5.0
-    assert wait_until(lambda: len(board.records("five")) >= 50, 10.0)
-    speed = step * RAD_PER_COUNT * 1000.0
-    clamped = duty(1.41, speed)
-    five = [rec.duty for rec in board.records("five")[10:] if rec.drives_motor]
-    assert five and all(abs(d - clamped) <= 3 for d in five), (clamped, five[:10])
-    assert clamped < p.DUTY_FULL_SCALE - 100 and duty(5.0, speed) == p.DUTY_FULL_SCALE   # the clamp shows
+    # refused: the held 0 N m (its duty at this speed) until the command timeout, then 0
+    assert huge and not [rec.duty for rec in huge if rec.drives_motor and rec.duty != duty(0.0, speed)]
+    assert not [rec for rec in huge if rec.frame.enable and rec.duty == p.DUTY_FULL_SCALE]
+    board.play("ten")
+    probe.torque = 10.0                # within max_command (13.4 N m), beyond torque_limit (2.68 N m)
+    assert wait_until(lambda: len(board.records("ten")) >= 50, 10.0)
+    clamped = duty(2.68, speed)
+    ten = [rec.duty for rec in board.records("ten")[10:] if rec.drives_motor]
+    assert ten and all(abs(d - clamped) <= 3 for d in ten), (clamped, ten[:10])
+    assert clamped < p.DUTY_FULL_SCALE - 100 and duty(10.0, speed) == p.DUTY_FULL_SCALE   # the clamp shows
     # effort = the torque of the duty the board applied: never beyond the limit (unclamped, duty
-    # 2047 at this speed is 1.56 N m), and at it while the board applies the driver's duty (on a
+    # 2047 at this speed is 3.03 N m), and at it while the board applies the driver's duty (on a
     # starved machine the board's watchdog may zero some)
     efforts = [s[3][0] for s in probe.states_since(time.monotonic() - 0.2)]
-    assert efforts and max(efforts) < 1.41 + 0.01, max(efforts)
-    assert sum(1 for e in efforts if abs(e - 1.41) < 0.01) > len(efforts) / 2, efforts[:10]
-    assert int(probe.last_diag()["commands_clamped"]) >= 1 and t0
+    assert efforts and max(efforts) < 2.68 + 0.01, max(efforts)
+    assert sum(1 for e in efforts if abs(e - 2.68) < 0.01) > len(efforts) / 2, efforts[:10]
+    assert int(probe.last_diag()["commands_clamped"]) >= 1
 
 
 # ---------------------------------------------------------------------------------- 6

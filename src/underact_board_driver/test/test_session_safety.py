@@ -92,6 +92,7 @@ def test_default_limits_come_from_the_free_run_speed():
     assert CFG.speed_limits[0] == pytest.approx(150 * 2 * math.pi / 60 * 4.0)        # 62.8 rad/s
     assert CFG.speed_limits[0] > 12.0 / (CFG.motor.ke * CFG.motor.gear_ratio)        # over Table 5.2's 44.8
     assert CFG.link_timeout <= CFG.board_watchdog and CFG.max_command == pytest.approx(5 * CFG.torque_limit)
+    assert CFG.torque_limit == pytest.approx(2 * CFG.motor.link_torque(CFG.motor.supply_voltage, 0.0), abs=0.01)
 
 
 # --------------------------------------------------------------------------- S1 plausibility
@@ -215,14 +216,15 @@ def test_command_beyond_max_command_is_refused_and_within_it_clamped():
         b.command(1e308)
     assert b.s.stats.commands_rejected == 1 and b.s.stats.commands_out_of_range == 1
     assert b.drives()[-1].signed_args()[0] == 0
-    for _ in range(30):                                     # turning backwards at 20 counts/ms
-        b.raw[0] -= 20
+    for _ in range(60):                                     # turning backwards at 34 counts/ms: 49.8 rad/s
+        b.raw[0] -= 34
         b.frame()
-        b.command(5.0)
+        b.command(10.0)
     speed = b.samples[-1].x[1]
-    assert speed < -25.0
-    assert b.drives()[-1].signed_args()[0] == duty_for_torque(CFG.motor, CFG.torque_limit, speed) < 2047
-    assert b.s.stats.commands_clamped >= 30 and b.s.stats.peak_command == 5.0
+    assert speed < -45.0
+    assert b.drives()[-1].signed_args()[0] == duty_for_torque(CFG.motor, CFG.torque_limit, speed) < 2000
+    assert duty_for_torque(CFG.motor, 10.0, speed) == 2047                # unclamped
+    assert b.s.stats.commands_clamped >= 60 and b.s.stats.peak_command == 10.0
 
 
 def test_back_emf_speed_is_bounded_by_the_plausibility_limit():
@@ -343,3 +345,15 @@ def test_no_frames_and_commands_make_it_drive_other_than_the_model_says(actions,
             b.t += 0.01
             b.take(s.connect(b.t))
         check()
+
+
+def test_in_lockstep_a_refused_command_still_gets_its_drive_so_the_board_advances():
+    b = Bench(SessionConfig(lockstep=True)).start(torque=0.3)
+    n = len(b.drives())
+    for bad in (1e308, math.nan):
+        with pytest.raises(CommandError):
+            b.command(bad)
+        b.t += 0.002
+        b.take(b.s.poll(b.t))
+        assert len(b.drives()) == n + 1 and b.drives()[-1].signed_args()[0] == expected_duty(0.3)
+        n += 1

@@ -80,7 +80,12 @@ SPEED_MARGIN = 4.0              # see SessionConfig.speed_limits
 # was sent means the host->board direction is dead.  Not 1: a starved process (the board's or
 # the host's) delays frames, and the board's watchdog already holds the motor at duty 0.
 HOST_LINK_WATCHDOGS = 5
-STALL_TORQUE = 1.41             # N m at the gearbox output (thesis 5.3); the simulator's torque_limit
+# S4: the most link torque a duty can ask of the motor: full reverse voltage against the
+# free-run back-EMF, 2 n kt V / Ra = 2.68 N m with Table 5.2 (twice the stall torque, which is
+# the most at rest: 1.34 N m by the constants, 1.41 printed).  A clamp here binds only where
+# the duty's own saturation would not; the 5 A rating is the board's over-current FAULT's job.
+_M = DCMotor()
+PEAK_TORQUE = round(2.0 * _M.gear_ratio * _M.kt * _M.supply_voltage / _M.Ra, 2)
 
 
 # Passing trouble that keeps the status "degraded" (and diagnostics WARN) for log_throttle
@@ -117,8 +122,8 @@ class SessionConfig:
     speed_limits: tuple = (FREE_RUN_RPM * RPM * SPEED_MARGIN, 200.0)
     implausible_limit: int = 5         # implausible frames in a row -> reference lost, ZERO again
     sample_margin: float = 0.03        # s: no accepted frame for one period + this -> duty 0
-    torque_limit: float = STALL_TORQUE  # N m: commands are clamped to +-this
-    max_command: float = 5.0 * STALL_TORQUE  # N m: a command beyond +-this is refused
+    torque_limit: float = PEAK_TORQUE  # N m: commands are clamped to +-this
+    max_command: float = 5.0 * PEAK_TORQUE  # N m (13.4): a command beyond +-this is refused
     rate_window: float = 1.0           # s of board frames over which the stream rate is measured
     rate_tolerance: float = 1.5        # observed / configured rate above this: too fast; below 1/this: too slow
     log_throttle: float = 1.0          # s: repeats of one kind of event are summed into one line per this
@@ -800,9 +805,11 @@ class BoardSession:
         except (TypeError, ValueError, OverflowError):
             t = math.nan
         if not math.isfinite(t):
+            self._refused_in_lockstep()
             self.stats.commands_rejected += 1
             raise CommandError(f"torque command {torque!r} is not a finite number; ignored")
         if abs(t) > c.max_command:
+            self._refused_in_lockstep()
             self.stats.commands_rejected += 1
             self.stats.commands_out_of_range += 1
             raise CommandError(f"torque command {t:g} N m is beyond max_command ({c.max_command:g} N m); ignored")
@@ -820,6 +827,12 @@ class BoardSession:
         self.pending_command_time = now
         self.pending_command_sample = self.last_frame.seq if self.last_frame is not None else None
         return self._send_if_due(now)
+
+    def _refused_in_lockstep(self):
+        """Lockstep: the board waits for a host frame per period, so a refused command still
+        gets its DRIVE (the held command's duty), sent by the next poll()."""
+        if self.config.lockstep and self.state == RUN:
+            self.pending_send = True
 
     def _send_if_due(self, now: float) -> bytes:
         if self.last_drive_sent is None or now - self.last_drive_sent >= self.config.host_frame_time - 1e-9:
