@@ -346,13 +346,14 @@ def test_a_toggling_watchdog_is_logged_once_a_second_with_a_count(rig):
             f["flags"] |= p.FLAG_WATCHDOG
             f["duty"] = 0
         return [p.encode_board(**f)]
+    t0 = time.monotonic()
     play_for(board, "toggle", toggling, 1000)
     r.wait_diag(lambda d: int(d.get("board_watchdog_trips", 0)) >= 400)
     time.sleep(1.2)
-    toggled = board.frames_sent("toggle")
-    seconds = toggled[-1].t - toggled[0].t + 1.2
+    seconds = time.monotonic() - t0
     lines = [line for line in r.log_lines() if "board watchdog tripped" in line]
-    assert 1 <= len(lines) <= seconds / 1.0 + 2, (seconds, lines)      # log_throttle 1 s, not one per trip
+    # log_throttle 1 s: a line a second at most (the old driver wrote one per trip, 500 a second)
+    assert 1 <= len(lines) <= seconds / 1.0 + 2, (seconds, lines)
     assert any(re.search(r"\(\d\d+ more in the", line) for line in lines), lines     # with a count
     assert any(s.startswith("degraded: board watchdog") for s in probe.status), probe.status
 
