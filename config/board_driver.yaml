@@ -12,7 +12,7 @@ board_driver:
     handshake_timeout: 0.2      # s before CONFIGURE / ZERO is sent again
     board_watchdog: 0.1         # s without a DRIVE frame -> the board forces duty 0 (sent in CONFIGURE)
     command_timeout: 0.05       # s without torque_command -> the driver sends duty 0
-    sample_margin: 0.03         # s: no accepted frame for one period + this -> every DRIVE carries duty 0
+    sample_margin: 0.05         # s: no accepted frame for one period + this -> every DRIVE carries duty 0
     torque_limit: 2.68          # N m: commands are clamped to +-this: the most a duty can ask of the motor
                                 #   (2 n kt V / Ra: full reverse voltage against the free-run back-EMF)
     max_command: 13.4           # N m (5 x torque_limit): a command beyond +-this is refused and counted

@@ -7,7 +7,7 @@ board_driver:
     stream_rate: 2048.0
     # the safety limits are in rad/s, N m and seconds, not per frame: the same at 2048 Hz
     link_timeout: 0.1           # <= board_watchdog
-    sample_margin: 0.03         # duty 0 after 1/2048 s + 30 ms without an accepted frame
+    sample_margin: 0.05         # duty 0 after 1/2048 s + 50 ms without an accepted frame
     plausibility:
       free_run_rpm: 150.0
       speed_margin: 4.0         # 62.8 rad/s: 29 counts per frame at 2048 Hz

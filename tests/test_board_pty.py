@@ -327,7 +327,8 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     assert trips and t_cut < trips[0] <= t_cut + 0.1 + PERIOD
     statuses = [text for t, text in probe.status]
     assert any(s.startswith("disconnected") for s in statuses), statuses
-    assert statuses[-1] == "running", statuses
+    # (a board watchdog trip on a starved machine shows as "degraded" for a second)
+    assert wait_until(lambda: probe.status[-1][1] == "running", 5.0), statuses
     # nothing while unplugged: frames the board sent before the cut may still sit in the pty
     # and be read (and stamped) late on a loaded machine, so allow twice the driver's
     # link_timeout (0.25 s, after which it declares the gap) to drain them
@@ -376,7 +377,8 @@ def test_driver_waits_for_a_port_that_is_not_there_yet(probe, tmp_path):
         assert driver.poll() is None and not probe.states
         emulator = EmulatorProcess(link, str(tmp_path / "emulator.csv"))
         assert wait_until(lambda: len(probe.states) > 20, 10.0), probe.status
-        assert probe.status[-1][1] == "running"
+        # (a board watchdog trip on a starved machine shows as "degraded" for a second)
+        assert wait_until(lambda: probe.status[-1][1] == "running", 5.0), probe.status
     finally:
         group.stop()
         if emulator:

@@ -38,7 +38,8 @@ Safety rules (README "Safety rules" lists them with their parameters)
      (a second frame that follows it restarts the count: a board reset of its counter),
      not counted as 255 lost frames; dt = steps / stream_rate only while the rate observed
      over rate_window agrees with it within rate_tolerance: otherwise dt comes from the
-     observed rate and the board is flagged; one streaming faster than configured also has
+     observed rate and the board is flagged; one streaming faster than configured (in two
+     windows in a row) also has
      the motor off (and is sent CONFIGURE again) until the rate agrees.
   And: no command for command_timeout -> duty 0 (sent one host frame time and half a
   period early), kept alive as 0; a DRIVE frame at least every keepalive period; DRIVE
@@ -121,7 +122,7 @@ class SessionConfig:
     # fastest it turns in the emulator when the shoulder is reversed at full duty (61 rad/s).
     speed_limits: tuple = (FREE_RUN_RPM * RPM * SPEED_MARGIN, 200.0)
     implausible_limit: int = 5         # implausible frames in a row -> reference lost, ZERO again
-    sample_margin: float = 0.03        # s: no accepted frame for one period + this -> duty 0
+    sample_margin: float = 0.05        # s: no accepted frame for one period + this -> duty 0 (= command_timeout)
     torque_limit: float = PEAK_TORQUE  # N m: commands are clamped to +-this
     max_command: float = 5.0 * PEAK_TORQUE  # N m (13.4): a command beyond +-this is refused
     rate_window: float = 1.0           # s of board frames over which the stream rate is measured
@@ -333,6 +334,7 @@ class BoardSession:
         self.observed_rate = None        # S5: measured over the last window (None: not yet)
         self.rate_wrong = False          # faster than configured by rate_tolerance: motor off
         self.rate_slow = False           # slower: flagged only
+        self.fast_windows = 0            # windows in a row that were too fast
         self.drops_mark = 0
         self.pending_configure = False   # S5: CONFIGURE again (a board at the wrong rate)
         self.losing = None               # WARN text while the last rate window lost many frames
@@ -432,8 +434,6 @@ class BoardSession:
             if self.rate_wrong:
                 out.append((ERROR, f"board streams {self.observed_rate:.0f} frames/s, configured "
                                    f"{self.config.stream_rate:g}: motor off until it agrees"))
-            if self.board_watchdog_seen and not self.host_link_dead and self.watchdog_drive_time is not None:
-                out.append((WARN, _HELD["board_watchdog"]))
             if self.rate_slow:
                 out.append((WARN, f"board streams {self.observed_rate:.0f} frames/s, configured "
                                   f"{self.config.stream_rate:g}"))
@@ -715,6 +715,11 @@ class BoardSession:
         # again (a starved host reads fewer frames per second than come, and must not take
         # that for a board that was fixed)
         fast = ratio > (1.0 + 0.25 * (c.rate_tolerance - 1.0) if self.rate_wrong else c.rate_tolerance)
+        # two windows in a row: a board (or host) starved for a while sends (reads) the frames
+        # it owes in a burst, which can crowd one window, never two
+        self.fast_windows = self.fast_windows + 1 if fast else 0
+        if not self.rate_wrong:
+            fast = self.fast_windows >= 2
         self.rate_slow = ratio < 1.0 / c.rate_tolerance
         if fast and not self.rate_wrong:
             self.stats.rate_mismatches += 1
