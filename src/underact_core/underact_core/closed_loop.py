@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 from .interfaces import sample_time_ns
 from .control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
-from .model import ArmParameters, integrate, saturate, ParameterError
+from .model import ArmParameters, DCMotor, integrate, saturate, ParameterError
 from .switching import Supervisor, SwitchingConfig
 
 STALL_TORQUE = 1.41  # N m at the gearbox output, Table 5.2 section 5.3
@@ -69,18 +69,23 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
              gains1: OuterLoopGains = OuterLoopGains(49.0, 14.0),
              gains2: OuterLoopGains = OuterLoopGains(225.0, 30.0),
              switching: SwitchingConfig = SwitchingConfig(),
-             torque_limit: float = STALL_TORQUE, only_controller: int | None = None) -> Trajectory:
+             torque_limit: float = STALL_TORQUE, only_controller: int | None = None,
+             motor: DCMotor | None = None, stiction_aware: bool = True) -> Trajectory:
     """Run the switched closed loop in one process and return the sampled trajectory.
 
     only_controller 1 or 2 forces that controller at every sample; None (or 0) lets the
-    supervisor choose.
+    supervisor choose.  motor: the DC motor of Table 5.2 between the (saturated) command and
+    the joint (model.integrate); None applies the command as torque.  The named condition
+    sets give these: simulate(..., **conditions.REALISTIC.simulate_kwargs()).
+    stiction_aware: the controllers' friction compensation for a joint at rest
+    (control_laws); False is sgn(0) = 0.
     """
     if only_controller not in (None, 0, COLLOCATED, NONCOLLOCATED) or isinstance(only_controller, (bool, str)):
         raise ParameterError(
             f"only_controller must be 1 (collocated), 2 (non-collocated) or None, got {only_controller!r}")
     model = controller_model if controller_model is not None else plant
-    c1 = PartlyStableController(COLLOCATED, model, gains1)
-    c2 = PartlyStableController(NONCOLLOCATED, model, gains2)
+    c1 = PartlyStableController(COLLOCATED, model, gains1, stiction_aware)
+    c2 = PartlyStableController(NONCOLLOCATED, model, gains2, stiction_aware)
     sup = Supervisor(switching)
     n = steps_for(duration, rates.control_rate)
     dt_c, dt_p, sub = rates.control_dt, rates.physics_dt, rates.substeps
@@ -94,13 +99,17 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
         active = only_controller or sup.select(t, x, xd)
         u = u1 if active == COLLOCATED else u2
         tau = saturate(u, torque_limit)
+        if motor is not None:   # the torque the motor gives at the sample (back-EMF, supply)
+            tau_sample = motor.link_torque(motor.voltage_for_torque(tau, x[1]), x[1])
+        else:
+            tau_sample = tau
         out.t.append(t)
         out.x.append(x)
         out.command.append(u)
-        out.applied.append(tau)
+        out.applied.append(tau_sample)
         out.active.append(active)
         out.energies.append(sup.energies)
-        x = integrate(plant, x, tau, dt_p, sub)
+        x = integrate(plant, x, tau, dt_p, sub, motor)
     out.t.append(sample_time_ns(n, rates.control_rate) * 1e-9)
     out.x.append(x)
     out.switches = sup.switches

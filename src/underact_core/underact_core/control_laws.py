@@ -26,27 +26,40 @@ THESIS_GAINS = {COLLOCATED: (49.0, 14.0), NONCOLLOCATED: (225.0, 30.0)}
 DEFAULT_INTEGRAL_LIMIT = 0.05
 
 
-def collocated_pfl_torque(p: ArmParameters, x, v1: float) -> float:
-    """Shoulder torque that makes ddq1 = v1 (eq. 3.23)."""
+def _sign(v: float) -> float:
+    return float((v > 0.0) - (v < 0.0))
+
+
+def collocated_pfl_torque(p: ArmParameters, x, v1: float, stiction_aware: bool = True) -> float:
+    """Shoulder torque that makes ddq1 = v1 (eq. 3.23).
+
+    stiction_aware: a shoulder at rest is compensated for the friction it meets when it
+    starts to move as commanded, fs1 sgn(v1) (sgn(0) = 0 otherwise, see noncollocated)."""
     m11, m12, m22 = mass_matrix(p, x[2])
-    h1, h2 = bias_torques(p, x)
+    h1, h2 = bias_torques(p, x, (_sign(v1) if stiction_aware else 0.0, 0.0))
     det = m11 * m22 - m12 * m12
     return (det / m22) * v1 + h1 - (m12 / m22) * h2
 
 
-def noncollocated_pfl_torque(p: ArmParameters, x, v2: float) -> float:
-    """Shoulder torque that makes ddq2 = v2 (eq. 3.29); needs m12 != 0 (strong coupling)."""
+def noncollocated_pfl_torque(p: ArmParameters, x, v2: float, stiction_aware: bool = True) -> float:
+    """Shoulder torque that makes ddq2 = v2 (eq. 3.29); needs m12 != 0 (strong coupling).
+
+    stiction_aware: with exact Coulomb friction, an elbow at rest is compensated for
+    fs2 sgn(v2), the friction it meets once it slips the commanded way.  With sgn(0) = 0
+    instead (stiction_aware False) the elbow cannot be broken loose while
+    |v2| < fs2 m11 / D: with Kp2 225 on Table 4.1 that is a dead zone of about 0.038 rad of
+    elbow error at rest, and the thesis cases stall there (docs/friction.md)."""
     m11, m12, m22 = mass_matrix(p, x[2])
-    h1, h2 = bias_torques(p, x)
+    h1, h2 = bias_torques(p, x, (0.0, _sign(v2) if stiction_aware else 0.0))
     det = m11 * m22 - m12 * m12
     return -(det / m12) * v2 + h1 - (m11 / m12) * h2
 
 
-def pfl_torque(which: int, p: ArmParameters, x, v: float) -> float:
+def pfl_torque(which: int, p: ArmParameters, x, v: float, stiction_aware: bool = True) -> float:
     if which == COLLOCATED:
-        return collocated_pfl_torque(p, x, v)
+        return collocated_pfl_torque(p, x, v, stiction_aware)
     if which == NONCOLLOCATED:
-        return noncollocated_pfl_torque(p, x, v)
+        return noncollocated_pfl_torque(p, x, v, stiction_aware)
     raise ParameterError(f"controller must be 1 (collocated) or 2 (non-collocated), got {which!r}")
 
 
@@ -80,12 +93,13 @@ class PartlyStableController:
     the left-rectangle rule and is clamped to +-integral_limit (anti-windup).
     """
 
-    def __init__(self, which: int, model: ArmParameters, gains: OuterLoopGains):
+    def __init__(self, which: int, model: ArmParameters, gains: OuterLoopGains, stiction_aware: bool = True):
         if which not in (COLLOCATED, NONCOLLOCATED):
             raise ParameterError(f"controller must be 1 (collocated) or 2 (non-collocated), got {which!r}")
         self.which = which
         self.model = model
         self.gains = gains
+        self.stiction_aware = bool(stiction_aware)
         self.integral = 0.0
 
     def reset(self):
@@ -103,4 +117,4 @@ class PartlyStableController:
 
     def torque(self, x, x_desired, dt: float, ddq_desired: float = 0.0) -> float:
         v = self.auxiliary_input(x, x_desired, dt, ddq_desired)
-        return pfl_torque(self.which, self.model, x, v)
+        return pfl_torque(self.which, self.model, x, v, self.stiction_aware)

@@ -43,7 +43,7 @@ class ArmParameters:
     fv2: float = 0.006
     fs1: float = 0.0
     fs2: float = 0.004
-    coulomb_velocity_scale: float = 0.02  # rad/s; eps of the regularised sign
+    coulomb_velocity_scale: float = 0.0  # rad/s; > 0: regularised tanh(dq / eps); 0: exact stick-slip
 
     def __post_init__(self):
         for f in fields(self):
@@ -109,18 +109,25 @@ def smooth_sign(v: float, scale: float) -> float:
     return (v > 0.0) - (v < 0.0)
 
 
-def joint_friction(p: ArmParameters, dq1: float, dq2: float) -> tuple:
-    """Viscous plus Coulomb friction torques Fv dq + Fs sgn(dq), per joint."""
+def joint_friction(p: ArmParameters, dq1: float, dq2: float, rest_signs: tuple = (0.0, 0.0)) -> tuple:
+    """Viscous plus Coulomb friction torques Fv dq + Fs sgn(dq), per joint.
+
+    With the exact law (coulomb_velocity_scale 0) sgn(0) is set-valued; rest_signs gives the
+    value to take for a joint at rest (default 0).  A controller that wants the joint to start
+    moving passes the sign of the acceleration it commands: that is the friction the joint
+    meets once it slips that way (see control_laws).
+    """
     eps = p.coulomb_velocity_scale
-    return (p.fv1 * dq1 + p.fs1 * smooth_sign(dq1, eps),
-            p.fv2 * dq2 + p.fs2 * smooth_sign(dq2, eps))
+    s1 = smooth_sign(dq1, eps) if (dq1 != 0.0 or eps > 0.0) else rest_signs[0]
+    s2 = smooth_sign(dq2, eps) if (dq2 != 0.0 or eps > 0.0) else rest_signs[1]
+    return (p.fv1 * dq1 + p.fs1 * s1, p.fv2 * dq2 + p.fs2 * s2)
 
 
-def bias_torques(p: ArmParameters, x: State) -> tuple:
+def bias_torques(p: ArmParameters, x: State, rest_signs: tuple = (0.0, 0.0)) -> tuple:
     """h = H(q, dq) + friction: everything in the equations of motion but M ddq and tau."""
     _, dq1, q2, dq2 = x
     h1, h2 = coriolis_centripetal(p, q2, dq1, dq2)
-    f1, f2 = joint_friction(p, dq1, dq2)
+    f1, f2 = joint_friction(p, dq1, dq2, rest_signs)
     return (h1 + f1, h2 + f2)
 
 
@@ -151,11 +158,201 @@ def rk4_step(p: ArmParameters, x: State, tau1: float, dt: float) -> State:
                  for xi, a, b, c, d in zip(x, k1, k2, k3, k4))
 
 
-def integrate(p: ArmParameters, x: State, tau1: float, dt: float, substeps: int) -> State:
-    """Advance `substeps` RK4 steps of length dt with tau1 held (zero-order hold)."""
+def integrate(p: ArmParameters, x: State, tau1: float, dt: float, substeps: int,
+              motor: "DCMotor | None" = None) -> State:
+    """Advance `substeps` steps of length dt with the command held (zero-order hold).
+
+    Without a motor, tau1 is the shoulder torque, held.  With a motor (eqs. 5.5-5.6), tau1 is
+    the torque asked for: the armature voltage that would give it at the present shoulder
+    speed is computed once (clipped to the supply) and held, and the link torque
+    n kt (V - ke n dq1) / Ra then falls with speed inside the period (back-EMF).
+
+    Coulomb friction: with `coulomb_velocity_scale` > 0 the regularised tanh law and plain RK4
+    steps; with 0 (the default) the exact stick-slip law of `stick_slip_step`.
+    """
+    if motor is None:
+        drive = (tau1, 0.0)
+    else:
+        n_kt_ra = motor.gear_ratio * motor.kt / motor.Ra
+        drive = (n_kt_ra * motor.voltage_for_torque(tau1, x[1]), n_kt_ra * motor.ke * motor.gear_ratio)
+    if p.coulomb_velocity_scale > 0.0:
+        if drive[1] == 0.0:
+            for _ in range(substeps):
+                x = rk4_step(p, x, tau1, dt)
+            return x
+        for _ in range(substeps):
+            x = _rk4_smooth_drive(p, x, drive, dt)
+        return x
     for _ in range(substeps):
-        x = rk4_step(p, x, tau1, dt)
+        x = stick_slip_step(p, x, drive, dt)
     return x
+
+
+def _rk4_smooth_drive(p: ArmParameters, x: State, drive: tuple, dt: float) -> State:
+    """RK4 with tanh friction and an affine drive torque a - b dq1 (the motor)."""
+    a, b = drive
+
+    def f(y):
+        return state_derivative(p, y, a - b * y[1])
+    k1 = f(x)
+    h = 0.5 * dt
+    k2 = f(tuple(xi + h * ki for xi, ki in zip(x, k1)))
+    k3 = f(tuple(xi + h * ki for xi, ki in zip(x, k2)))
+    k4 = f(tuple(xi + dt * ki for xi, ki in zip(x, k3)))
+    s = dt / 6.0
+    return tuple(xi + s * (w + 2.0 * y + 2.0 * z + v) for xi, w, y, z, v in zip(x, k1, k2, k3, k4))
+
+
+# ----------------------------------------------------------------------------------------
+# Exact Coulomb friction: stick-slip with event location
+# ----------------------------------------------------------------------------------------
+#
+# The law (eq. 2.18 with sgn taken as the set-valued sign): a joint i with fs_i > 0 that
+# moves feels fs_i sgn(dq_i); a joint at rest stays at rest as long as the friction torque
+# needed to hold it, |f_i|, is at most fs_i, and slips in the direction of f_i otherwise.
+#
+# Between events the dynamics are smooth, so each smooth piece is integrated with RK4 with
+# the joint's mode frozen: a sliding joint keeps the sign it started with, a stuck joint has
+# dq_i = 0 and ddq_i = 0 exactly.  Two events end a piece: a sliding joint's velocity reaches
+# zero (s_i dq_i = 0), or a stuck joint's needed friction reaches fs_i.  An event inside a step
+# is located by regula falsi (Illinois) on the step length, re-integrating from the step's
+# start, to EVENT_TIME_TOL; there the mode is chosen again and the rest of the step follows.
+# The result is RK4-accurate on each piece, so it converges with the step instead of
+# chattering like a fixed-step sign(), and no velocity scale has to be chosen.
+# The mode is a function of the state alone (a joint with fs > 0 is stuck exactly when its
+# velocity is exactly 0.0 and the needed friction is within fs), so integrate() stays a pure
+# function of (state, command) and the plant node and simulate() agree step by step.
+
+EVENT_TIME_TOL = 1e-12   # s; event location tolerance inside one step
+MAX_EVENTS_PER_STEP = 16
+
+
+def _mode_accelerations(p: ArmParameters, x: State, drive: tuple, coulomb: tuple, stuck: tuple) -> tuple:
+    """(ddq1, ddq2, f1, f2): accelerations, and the friction torques that stuck joints need.
+
+    coulomb = the Coulomb torques of sliding joints (fs_i s_i); stuck = (bool, bool).
+    """
+    _, dq1, q2, dq2 = x
+    m11, m12, m22 = mass_matrix(p, q2)
+    h1, h2 = coriolis_centripetal(p, q2, dq1, dq2)
+    r1 = drive[0] - drive[1] * dq1 - h1 - p.fv1 * dq1
+    r2 = -h2 - p.fv2 * dq2
+    s1, s2 = stuck
+    if not s1 and not s2:
+        r1 -= coulomb[0]
+        r2 -= coulomb[1]
+        det = m11 * m22 - m12 * m12
+        return ((m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det, 0.0, 0.0)
+    if s2 and not s1:
+        a1 = (r1 - coulomb[0]) / m11
+        return (a1, 0.0, 0.0, r2 - m12 * a1)
+    if s1 and not s2:
+        a2 = (r2 - coulomb[1]) / m22
+        return (0.0, a2, r1 - m12 * a2, 0.0)
+    return (0.0, 0.0, r1, r2)
+
+
+def _rk4_mode(p: ArmParameters, x: State, drive: tuple, coulomb: tuple, stuck: tuple, dt: float) -> State:
+    def f(y):
+        a1, a2, _, _ = _mode_accelerations(p, y, drive, coulomb, stuck)
+        return (0.0 if stuck[0] else y[1], a1, 0.0 if stuck[1] else y[3], a2)
+    k1 = f(x)
+    h = 0.5 * dt
+    k2 = f(tuple(xi + h * ki for xi, ki in zip(x, k1)))
+    k3 = f(tuple(xi + h * ki for xi, ki in zip(x, k2)))
+    k4 = f(tuple(xi + dt * ki for xi, ki in zip(x, k3)))
+    s = dt / 6.0
+    y = [xi + s * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+    if stuck[0]:
+        y[1] = 0.0
+    if stuck[1]:
+        y[3] = 0.0
+    return tuple(y)
+
+
+def stick_slip_mode(p: ArmParameters, x: State, drive: tuple = (0.0, 0.0)) -> tuple:
+    """The consistent mode at state x: (stuck, coulomb) per joint.
+
+    A joint with fs > 0 and velocity exactly 0 is held if the friction it needs is within fs;
+    of the joints that cannot be held, the one needing most (relative to its fs) is released
+    first, sliding in the direction of its needed friction, and the rest are tested again.
+    """
+    fs = (p.fs1, p.fs2)
+    vel = (x[1], x[3])
+    stuck = [fs[i] > 0.0 and vel[i] == 0.0 for i in (0, 1)]
+    coulomb = [fs[i] * ((vel[i] > 0.0) - (vel[i] < 0.0)) for i in (0, 1)]
+    while any(stuck):
+        _, _, f1, f2 = _mode_accelerations(p, x, drive, tuple(coulomb), tuple(stuck))
+        need = (f1, f2)
+        excess = [abs(need[i]) / fs[i] if stuck[i] else 0.0 for i in (0, 1)]
+        i = 0 if excess[0] >= excess[1] else 1
+        if excess[i] <= 1.0:
+            break
+        stuck[i] = False
+        coulomb[i] = math.copysign(fs[i], need[i])
+    return tuple(stuck), tuple(coulomb)
+
+
+def _event_margin(p: ArmParameters, y: State, drive: tuple, coulomb: tuple, stuck: tuple) -> float:
+    """Smallest event function over the joints: negative once an event has passed."""
+    g = math.inf
+    fs = (p.fs1, p.fs2)
+    need = None
+    for i, v in ((0, y[1]), (1, y[3])):
+        if fs[i] <= 0.0:
+            continue
+        if stuck[i]:
+            if need is None:
+                need = _mode_accelerations(p, y, drive, coulomb, stuck)[2:]
+            g = min(g, (fs[i] - abs(need[i])) / fs[i])
+        else:
+            g = min(g, v * (1.0 if coulomb[i] > 0.0 else -1.0))
+    return g
+
+
+def stick_slip_step(p: ArmParameters, x: State, drive: tuple, dt: float) -> State:
+    """One step of length dt under the stick-slip law; drive = (a, b): tau1 = a - b dq1."""
+    remaining = dt
+    for _ in range(MAX_EVENTS_PER_STEP):
+        stuck, coulomb = stick_slip_mode(p, x, drive)
+        y = _rk4_mode(p, x, drive, coulomb, stuck, remaining)
+        if _event_margin(p, y, drive, coulomb, stuck) >= 0.0:
+            return y
+        # Locate the first event in (0, remaining] by regula falsi (Illinois variant).
+        lo, g_lo = 0.0, _event_margin(p, x, drive, coulomb, stuck)
+        hi, g_hi, y_hi = remaining, _event_margin(p, y, drive, coulomb, stuck), y
+        if g_lo < 0.0:      # the mode chosen at x is already violated (numerical edge): bisect from 0
+            g_lo = 0.0
+        side = 0
+        while hi - lo > EVENT_TIME_TOL:
+            t = hi - g_hi * (hi - lo) / (g_hi - g_lo) if g_hi != g_lo else 0.5 * (lo + hi)
+            if not lo < t < hi:
+                t = 0.5 * (lo + hi)
+            yt = _rk4_mode(p, x, drive, coulomb, stuck, t)
+            gt = _event_margin(p, yt, drive, coulomb, stuck)
+            if gt < 0.0:
+                hi, g_hi, y_hi = t, gt, yt
+                if side == -1:
+                    g_lo *= 0.5
+                side = -1
+            else:
+                lo, g_lo = t, gt
+                if side == 1:
+                    g_hi *= 0.5
+                side = 1
+        # Continue from the event's far side (where the event has just happened): a sliding
+        # joint whose velocity crossed zero is set to rest exactly; a stuck joint whose needed
+        # friction passed fs is released by stick_slip_mode.
+        y = list(y_hi)
+        for i, k in ((0, 1), (1, 3)):
+            if (p.fs1, p.fs2)[i] > 0.0 and not stuck[i] and y[k] * coulomb[i] <= 0.0:
+                y[k] = 0.0
+        x = tuple(y)
+        remaining -= hi
+        if remaining <= 0.0:
+            return x
+    stuck, coulomb = stick_slip_mode(p, x, drive)
+    return _rk4_mode(p, x, drive, coulomb, stuck, remaining)
 
 
 def kinetic_energy(p: ArmParameters, x: State) -> float:

@@ -8,7 +8,14 @@ fewer switches) two optional brakes on switching:
   only if E2 >= (1 + ratio) E1 + band; in between the active controller stays.
 - dwell: after a switch, stay at least `min_dwell` seconds before the next.
 
-With ratio = band = min_dwell = 0 (the defaults) the rule is exactly eq. 3.37 at every sample.
+- terminal phase: once both joints' position errors are within `terminal_radius` (rad), hold
+  controller 1 and stop switching; resume the rule when either error leaves
+  `terminal_exit_ratio` times that radius.  Controller 1 then takes the driven shoulder to
+  its target while the elbow, whose error is already small, is held by its own dry friction
+  (the coupling torque controller 1 puts on it near the target is below fs2).
+
+With ratio = band = min_dwell = terminal_radius = 0 (the defaults) the rule is exactly
+eq. 3.37 at every sample.
 """
 from __future__ import annotations
 
@@ -19,13 +26,13 @@ from .control_laws import COLLOCATED, NONCOLLOCATED
 from .model import ParameterError
 
 
-def error_energies(x, x_desired) -> tuple:
-    """(E1, E2) of eq. 3.36."""
+def error_energies(x, x_desired, velocity_weights: tuple = (1.0, 1.0)) -> tuple:
+    """(E1, E2) of eq. 3.36; velocity_weights w_i give E_i = e_i^2 + w_i de_i^2 (1, 1: eq. 3.36)."""
     e1 = x_desired[0] - x[0]
     de1 = x_desired[1] - x[1]
     e2 = x_desired[2] - x[2]
     de2 = x_desired[3] - x[3]
-    return (e1 * e1 + de1 * de1, e2 * e2 + de2 * de2)
+    return (e1 * e1 + velocity_weights[0] * de1 * de1, e2 * e2 + velocity_weights[1] * de2 * de2)
 
 
 def thesis_rule(e1: float, e2: float) -> int:
@@ -38,9 +45,19 @@ class SwitchingConfig:
     hysteresis_ratio: float = 0.0
     hysteresis_band: float = 0.0
     min_dwell: float = 0.0
+    terminal_radius: float = 0.0       # rad; 0: no terminal phase
+    terminal_exit_ratio: float = 2.0   # leave the terminal phase outside ratio * radius
+    terminal_shoulder_radius: float = 0.0  # rad; the shoulder's entry radius (0: terminal_radius)
+    velocity_weight1: float = 1.0      # E1 = e1^2 + w1 de1^2 (1: eq. 3.36)
+    velocity_weight2: float = 1.0      # E2 = e2^2 + w2 de2^2
 
     def __post_init__(self):
-        for name in ("hysteresis_ratio", "hysteresis_band", "min_dwell"):
+        if not (isinstance(self.terminal_exit_ratio, (int, float)) and not isinstance(self.terminal_exit_ratio, bool)
+                and math.isfinite(self.terminal_exit_ratio) and self.terminal_exit_ratio >= 1.0):
+            raise ParameterError(f"supervisor parameter terminal_exit_ratio must be a finite number >= 1, "
+                                 f"got {self.terminal_exit_ratio!r}")
+        for name in ("hysteresis_ratio", "hysteresis_band", "min_dwell", "terminal_radius",
+                     "terminal_shoulder_radius", "velocity_weight1", "velocity_weight2"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0.0:
                 raise ParameterError(f"supervisor parameter {name} must be a finite number >= 0, got {value!r}")
@@ -55,15 +72,31 @@ class Supervisor:
         self.last_switch_time = None
         self.switches = 0
         self.energies = (math.nan, math.nan)
+        self.terminal = False       # inside the terminal phase
 
     def select(self, t: float, x, x_desired) -> int:
-        e1, e2 = error_energies(x, x_desired)
-        self.energies = (e1, e2)
         c = self.config
+        e1, e2 = error_energies(x, x_desired, (c.velocity_weight1, c.velocity_weight2))
+        self.energies = (e1, e2)
         if self.active is None:
             self.active = thesis_rule(e1, e2)
             self.last_switch_time = t
             return self.active
+        if c.terminal_radius > 0.0:
+            r2 = c.terminal_radius
+            r1 = c.terminal_shoulder_radius or r2
+            a1, a2 = abs(x_desired[0] - x[0]), abs(x_desired[2] - x[2])
+            if self.terminal:
+                k = c.terminal_exit_ratio
+                self.terminal = a1 <= k * r1 and a2 <= k * r2
+            else:
+                self.terminal = a1 < r1 and a2 < r2
+            if self.terminal:
+                if self.active != COLLOCATED:
+                    self.active = COLLOCATED
+                    self.last_switch_time = t
+                    self.switches += 1
+                return self.active
         if c.min_dwell > 0.0 and t - self.last_switch_time < c.min_dwell:
             return self.active
         k = 1.0 + c.hysteresis_ratio
