@@ -1,32 +1,89 @@
-"""Switching rules compared in-process on the thesis cases (not a timing benchmark).
+"""The thesis switching rule (eq. 3.37) against the improved rule, in-process (not a timing benchmark).
 
-    python bench/study_switching.py
+    nice -n 10 python bench/study_switching.py
 
-For x1(0), x2(0), x3(0) -> origin over 30 s at 100 Hz control / 1 kHz physics, prints per
-switching configuration the largest final |error| over both joints, the largest |error|
-over the last 5 s, and the number of switches.  The first row is the thesis rule.
+Cases: x1..x3 (Table 4.1, 30 s, 100 Hz control) and x_d1..x_d4 (Table 5.1, from rest at 0, 20 s,
+1 kHz and 2048 Hz control, the prototype gains of config/gains_prototype.yaml: the thesis gains
+do not settle the Table 5.1 arm, README), under both condition sets (underact_core.conditions),
+with the stick-slip plant at its default 1 kHz physics (2048 Hz: one step per period), and once
+more with model error (the controllers use the other table than the plant).
+Per run: final |e| of q1 / q2 (rad), switches, settling time (+-0.05 rad, both joints, s).
+Last line: JSON {case: {"thesis": {"final": [q1, q2], "switches": n, "settling": s},
+"improved": {...}}} for the seven cases under `realistic` (x_d cases at 1 kHz).
 """
-from underact_core.closed_loop import Rates, simulate
-from underact_core.model import SIMULATION_ARM
-from underact_core.switching import SwitchingConfig
+import json
 
-CASES = {"x1": (2, 0, 0, 0), "x2": (0, 0, 2, 0), "x3": (2, 0, 2, 0)}
-CONFIGS = [
-    ("thesis rule (eq. 3.37)", SwitchingConfig()),
-    ("hysteresis ratio 0.1", SwitchingConfig(hysteresis_ratio=0.1)),
-    ("hysteresis ratio 0.2", SwitchingConfig(hysteresis_ratio=0.2)),
-    ("hysteresis ratio 0.5", SwitchingConfig(hysteresis_ratio=0.5)),
-    ("band 1e-4", SwitchingConfig(hysteresis_band=1e-4)),
-    ("min dwell 0.02 s", SwitchingConfig(min_dwell=0.02)),
-    ("min dwell 0.05 s", SwitchingConfig(min_dwell=0.05)),
-]
+from underact_core.closed_loop import simulate
+from underact_core.conditions import CONDITION_SETS, REALISTIC
+from underact_core.control_laws import OuterLoopGains
+from underact_core.metrics import DEFAULT_BAND
+from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM
+from underact_core.switching import SWITCHING_RULES
 
-print(f"{'rule':<24}" + "".join(f"{c + ' final':>11}{c + ' last5s':>11}{c + ' sw':>8}" for c in CASES))
-for label, cfg in CONFIGS:
-    row = f"{label:<24}"
-    for x0 in CASES.values():
-        tr = simulate(SIMULATION_ARM, x0, (0, 0, 0, 0), 30.0, Rates(100.0, 1000.0), switching=cfg)
-        final = max(abs(tr.x[-1][0]), abs(tr.x[-1][2]))
-        tail = max(max(abs(s[0]), abs(s[2])) for s in tr.x[-500:])
-        row += f"{final:>11.4f}{tail:>11.4f}{tr.switches:>8d}"
-    print(row)
+ORIGIN = (0.0, 0.0, 0.0, 0.0)
+REST = ORIGIN
+THESIS_GAINS = {}
+PROTOTYPE_GAINS = {"gains1": OuterLoopGains(196.0, 28.0), "gains2": OuterLoopGains(2500.0, 100.0)}
+# name: (plant, model-error controller table, x0, x_desired, duration, control rates, gains)
+CASES = {
+    "x1": (SIMULATION_ARM, PROTOTYPE_ARM, (2.0, 0.0, 0.0, 0.0), ORIGIN, 30.0, (100.0,), THESIS_GAINS),
+    "x2": (SIMULATION_ARM, PROTOTYPE_ARM, (0.0, 0.0, 2.0, 0.0), ORIGIN, 30.0, (100.0,), THESIS_GAINS),
+    "x3": (SIMULATION_ARM, PROTOTYPE_ARM, (2.0, 0.0, 2.0, 0.0), ORIGIN, 30.0, (100.0,), THESIS_GAINS),
+    "xd1": (PROTOTYPE_ARM, SIMULATION_ARM, REST, (2.0, 0.0, 0.0, 0.0), 20.0, (1000.0, 2048.0), PROTOTYPE_GAINS),
+    "xd2": (PROTOTYPE_ARM, SIMULATION_ARM, REST, (0.0, 0.0, 1.5, 0.0), 20.0, (1000.0, 2048.0), PROTOTYPE_GAINS),
+    "xd3": (PROTOTYPE_ARM, SIMULATION_ARM, REST, (1.0, 0.0, -1.0, 0.0), 20.0, (1000.0, 2048.0), PROTOTYPE_GAINS),
+    "xd4": (PROTOTYPE_ARM, SIMULATION_ARM, REST, (1.0, 0.0, 1.0, 0.0), 20.0, (1000.0, 2048.0), PROTOTYPE_GAINS),
+}
+
+
+def settling_time(tr, xd, band=DEFAULT_BAND):
+    """Earliest time after which both joints stay within the band (None: never)."""
+    last_out = None
+    for t, x in zip(tr.t, tr.x):
+        if abs(x[0] - xd[0]) > band or abs(x[2] - xd[2]) > band:
+            last_out = t
+    if last_out is None:
+        return 0.0
+    return None if last_out >= tr.t[-1] else last_out
+
+
+def run(case, conditions, rule, control_rate, model_error=False):
+    plant, other, x0, xd, duration, _, gains = CASES[case]
+    tr = simulate(plant, x0, xd, duration, controller_model=other if model_error else None,
+                  switching=SWITCHING_RULES[rule], **gains, **conditions.simulate_kwargs(control_rate))
+    final = [abs(tr.x[-1][0] - xd[0]), abs(tr.x[-1][2] - xd[2])]
+    return {"final": [round(v, 5) for v in final], "switches": tr.switches,
+            "settling": None if settling_time(tr, xd) is None else round(settling_time(tr, xd), 3)}
+
+
+def verdict(th, im):
+    ok_err = max(im["final"]) <= 0.005
+    ok_sw = im["switches"] * 5 <= th["switches"]
+    ok_settle = im["settling"] is not None and (th["settling"] is None or im["settling"] <= th["settling"])
+    return " ".join(f"{k}:{'ok' if v else 'MISS'}" for k, v in (("err", ok_err), ("5x", ok_sw), ("settle", ok_settle)))
+
+
+def fmt(r):
+    s = "never" if r["settling"] is None else f"{r['settling']:.2f}"
+    return f"{r['final'][0]:.4f} / {r['final'][1]:.4f}  {r['switches']:5d}  {s:>6}"
+
+
+def main():
+    summary = {}
+    print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'thesis: final q1 / q2, switches, settling':<42}"
+          f"{'improved: final q1 / q2, switches, settling':<42}verdict")
+    for model_error in (False, True):
+        for cname, cond in CONDITION_SETS.items():
+            for case, spec in CASES.items():
+                for rate in spec[5]:
+                    th = run(case, cond, "thesis", rate, model_error)
+                    im = run(case, cond, "improved", rate, model_error)
+                    print(f"{cname:<10}{'error' if model_error else 'exact':<8}{case:<6}{rate:>8g}  {fmt(th):<42}{fmt(im):<42}"
+                          f"{verdict(th, im)}", flush=True)
+                    if cond is REALISTIC and not model_error and rate == spec[5][0]:
+                        summary[case] = {"thesis": th, "improved": im}
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()

@@ -15,4 +15,4 @@
       fv2: 0.006
       fs1: 0.0        # N m, Coulomb friction
       fs2: 0.004
-      coulomb_velocity_scale: 0.02   # rad/s, Coulomb sign regularised as tanh(dq / this)
+      coulomb_velocity_scale: 0.0    # rad/s; 0: exact stick-slip Coulomb law (default); > 0: tanh(dq / this)

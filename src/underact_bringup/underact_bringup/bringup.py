@@ -42,6 +42,10 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--controller-arm", default="",
                         help="params file with the controllers' model (default: the plant's; give another to study model error)")
     parser.add_argument("--outer-loop", choices=("pd", "pid"), default="pd")
+    parser.add_argument("--conditions", choices=("thesis", "realistic"), default="",
+                        help="a named condition set (torque limit, motor); overrides --torque-limit")
+    parser.add_argument("--switching-rule", choices=("thesis", "improved"), default="thesis",
+                        help="improved: normalised energies, hysteresis 2, terminal phase (docs/friction.md)")
     parser.add_argument("--hysteresis-ratio", type=float, default=0.0)
     parser.add_argument("--hysteresis-band", type=float, default=0.0)
     parser.add_argument("--min-dwell", type=float, default=0.0, help="s between switches (default 0)")
@@ -87,7 +91,7 @@ def run_config_from(args) -> RunConfig:
                      hysteresis_ratio=args.hysteresis_ratio, hysteresis_band=args.hysteresis_band,
                      min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
-                     emulate_board=args.emulate)
+                     emulate_board=args.emulate, conditions=args.conditions, switching_rule=args.switching_rule)
 
 
 class _Terminated(Exception):

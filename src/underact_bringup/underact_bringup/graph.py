@@ -85,6 +85,9 @@ class RunConfig:
     board_port: str = ""              # "" = simulator; else the board's device (or the emulator's link)
     board_baud: int = 115200
     emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
+    conditions: str = ""              # "thesis" / "realistic" (underact_core.conditions): sets the limit and motor
+    motor_in_loop: bool = False       # the Table 5.2 motor between command and joint
+    switching_rule: str = "thesis"    # or "improved" (underact_core.switching.SWITCHING_RULES)
 
     def __post_init__(self):
         if self.outer_loop not in ("pd", "pid"):
@@ -92,6 +95,14 @@ class RunConfig:
         if self.clock_mode not in ("lockstep", "realtime"):
             raise ParameterError(f"clock mode must be 'lockstep' or 'realtime', got {self.clock_mode!r}")
         Rates(self.control_rate, self.physics_rate)   # raises ParameterError naming the rate
+        if self.conditions:
+            from underact_core.conditions import condition_set
+            c = condition_set(self.conditions)
+            self.torque_limit = c.torque_limit
+            self.motor_in_loop = c.motor_in_loop
+        from underact_core.switching import SWITCHING_RULES
+        if self.switching_rule not in SWITCHING_RULES:
+            raise ParameterError(f"switching rule must be one of {sorted(SWITCHING_RULES)}, got {self.switching_rule!r}")
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
                 raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")
@@ -159,6 +170,7 @@ def plant_specs(run: RunConfig) -> list:
                              "physics_rate": float(run.physics_rate), "duration": float(run.duration),
                              "initial_state": [float(v) for v in run.initial_state],
                              "torque_limit": float(run.torque_limit), "lockstep_subscribers": subscribers,
+                             "motor_in_loop": bool(run.motor_in_loop),
                              "timing_report": run.timing_report})]
 
 
@@ -177,8 +189,10 @@ def sim_graph(run: RunConfig) -> list:
                               params_files=[graph_file, controller_arm, *gains],
                               params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired}))
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
-                          params={"desired_state": desired, "hysteresis_ratio": float(run.hysteresis_ratio),
-                                  "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell)}))
+                          params={"desired_state": desired, "switching_rule": run.switching_rule,
+                                  **({} if run.switching_rule != "thesis" else {
+                                      "hysteresis_ratio": float(run.hysteresis_ratio),
+                                      "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell)})}))
     specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
                           params={"desired_state": desired}))
     if run.record:

@@ -17,6 +17,7 @@ exactly the thesis rule).
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -24,8 +25,9 @@ from std_msgs.msg import Float64
 
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       STATE_TOPIC, stamp_to_ns)
-from underact_core.node_support import accepted_state, declare_float, reliable_qos, spin_node
-from underact_core.switching import Supervisor, SwitchingConfig
+from underact_core.model import ParameterError
+from underact_core.node_support import accepted_state, declare, declare_float, reliable_qos, spin_node
+from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig
 
 from .reference_input import ReferenceFollower
 
@@ -75,10 +77,14 @@ class CommandPairing:
 class SupervisorNode(Node):
     def __init__(self):
         super().__init__("supervisor")
-        self.logic = Supervisor(SwitchingConfig(
-            hysteresis_ratio=declare_float(self, "hysteresis_ratio", 0.0),
-            hysteresis_band=declare_float(self, "hysteresis_band", 0.0),
-            min_dwell=declare_float(self, "min_dwell", 0.0)))
+        # switching_rule "thesis" (eq. 3.37) or "improved" gives the defaults of every field
+        # below; a field given explicitly overrides it.
+        rule = declare(self, "switching_rule", "thesis")
+        if rule not in SWITCHING_RULES:
+            raise ParameterError(f"parameter switching_rule must be one of {sorted(SWITCHING_RULES)}, got {rule!r}")
+        base = SWITCHING_RULES[rule]
+        self.logic = Supervisor(SwitchingConfig(**{
+            f.name: declare_float(self, f.name, getattr(base, f.name)) for f in fields(SwitchingConfig)}))
         self.reference = ReferenceFollower(self)
         self.pairing = CommandPairing()
         self.last_valid = 0.0
@@ -96,7 +102,8 @@ class SupervisorNode(Node):
         self.ready_timer = self.create_timer(0.02, self.open_command_output)
         c = self.logic.config
         self.get_logger().info(f"switching: hysteresis ratio {c.hysteresis_ratio:g} band {c.hysteresis_band:g}, "
-                               f"min dwell {c.min_dwell:g} s")
+                               f"min dwell {c.min_dwell:g} s, terminal radius {c.terminal_radius:g} rad, "
+                               f"velocity weights {c.velocity_weight1:g} {c.velocity_weight2:g}")
 
     def open_command_output(self):
         if all(sub.get_publisher_count() >= 1 for sub in self.output_subs):

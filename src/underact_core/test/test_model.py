@@ -16,7 +16,7 @@ import sympy as sp
 from underact_core.model import (
     PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM, ArmParameters, DCMotor, ParameterError,
     bias_torques, coriolis_centripetal, joint_accelerations, joint_friction, kinetic_energy,
-    mass_matrix, rk4_step, smooth_sign)
+    mass_matrix, rk4_step, smooth_sign, integrate)
 
 PARAMETER_SETS = {"simulation": SIMULATION_ARM, "prototype": PROTOTYPE_ARM}
 
@@ -60,7 +60,11 @@ def lagrangian_model():
     M = eqs.jacobian(ddq).applyfunc(sp.simplify)
     H = (eqs - M * ddq).applyfunc(sp.simplify)
     assert sp.simplify(H.diff(ddq1)) == sp.zeros(2, 1) and sp.simplify(H.diff(ddq2)) == sp.zeros(2, 1)
-    friction = sp.Matrix([fv1 * dq1 + fs1 * sp.tanh(dq1 / eps), fv2 * dq2 + fs2 * sp.tanh(dq2 / eps)])
+    # eps > 0: the regularised tanh law; eps = 0: the exact sign (the stick-slip law's value
+    # for a moving joint, which is what these states are)
+    def coulomb(v):
+        return sp.Piecewise((sp.tanh(v / eps), eps > 0), (sp.Piecewise((1, v > 0), (-1, v < 0), (0, True)), True))
+    friction = sp.Matrix([fv1 * dq1 + fs1 * coulomb(dq1), fv2 * dq2 + fs2 * coulomb(dq2)])
     forward = M.LUsolve(sp.Matrix([tau, 0]) - H - friction)
     kin_plain = sp.simplify(kinetic.subs(plain))
 
@@ -207,11 +211,12 @@ def test_friction_dissipates_energy():
     k0 = kinetic_energy(p, x)
     previous = k0
     for _ in range(2000):
-        x = rk4_step(p, x, 0.0, 1e-3)
+        x = integrate(p, x, 0.0, 1e-3, 1)       # the default, stick-slip Coulomb law
         k = kinetic_energy(p, x)
         assert k <= previous * (1 + 1e-12)
         previous = k
     assert previous < 0.99 * k0
+    assert x[3] == 0.0                          # the elbow has come to rest against its friction
 
 
 def test_rk4_is_fourth_order():

@@ -63,6 +63,15 @@ class SwitchingConfig:
                 raise ParameterError(f"supervisor parameter {name} must be a finite number >= 0, got {value!r}")
 
 
+# The improved rule (bench/study_switching.py): energies normalised by the thesis gains
+# (E_i = e_i^2 + de_i^2 / Kp_i, a position-equivalent error), hysteresis ratio 2, and a terminal
+# phase that holds controller 1 once the elbow is within 4 mrad and the shoulder within 0.1 rad.
+# The thesis rule stays the default: SwitchingConfig() is eq. 3.37.
+IMPROVED_SWITCHING = SwitchingConfig(hysteresis_ratio=2.0, terminal_radius=0.004, terminal_shoulder_radius=0.1,
+                                     velocity_weight1=1.0 / 49.0, velocity_weight2=1.0 / 225.0)
+SWITCHING_RULES = {"thesis": SwitchingConfig(), "improved": IMPROVED_SWITCHING}
+
+
 class Supervisor:
     """Stateful switching index: call `select(t, x, x_desired)` once per state sample."""
 

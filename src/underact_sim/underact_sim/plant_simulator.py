@@ -33,7 +33,7 @@ from std_msgs.msg import Float64
 from underact_core.closed_loop import Rates, STALL_TORQUE, steps_for
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, finite_torque, sample_time_ns
 from underact_core.model import ParameterError, integrate, saturate
-from underact_core.node_support import (declare, declare_arm, declare_float, declare_vector,
+from underact_core.node_support import (declare, declare_arm, declare_float, declare_motor, declare_vector,
                                         joint_state, reliable_qos, spin_node)
 
 CLOCK_MODES = ("lockstep", "realtime")
@@ -51,6 +51,12 @@ class PlantSimulator(Node):
         duration = declare_float(self, "duration", 30.0)
         self.steps = steps_for(duration, self.rates.control_rate) if duration > 0 else None
         self.torque_limit = declare_float(self, "torque_limit", STALL_TORQUE)
+        # The `realistic` condition set (config/conditions_realistic.yaml): the Table 5.2 motor
+        # between the command and the joint (model.integrate, eqs. 5.5-5.6).
+        motor_in_loop = declare(self, "motor_in_loop", False)
+        if not isinstance(motor_in_loop, bool):
+            raise ParameterError(f"parameter motor_in_loop must be true or false, got {motor_in_loop!r}")
+        self.motor = declare_motor(self) if motor_in_loop else None
         self.min_subscribers = int(declare_float(self, "lockstep_subscribers", 3))
         self.lockstep_timeout = declare_float(self, "lockstep_timeout", 2.0)
         self.start_delay = declare_float(self, "start_delay", 0.5)
@@ -67,7 +73,9 @@ class PlantSimulator(Node):
         self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
         self.get_logger().info(
             f"{self.mode} plant: control {self.rates.control_rate:g} Hz, physics {self.rates.physics_rate:g} Hz, "
-            f"x0 {list(self.x)}, duration {duration:g} s, torque limit {self.torque_limit:g} N m")
+            f"x0 {list(self.x)}, duration {duration:g} s, torque limit {self.torque_limit:g} N m, "
+            f"motor {'Table 5.2' if self.motor else 'none'}, Coulomb "
+            f"{'tanh' if self.arm.coulomb_velocity_scale > 0 else 'stick-slip'}")
         if self.mode == "lockstep":
             self.clock_pub = self.create_publisher(Clock, "/clock", reliable_qos(10))
             self.awaiting = False
@@ -147,8 +155,12 @@ class PlantSimulator(Node):
             self.publish_sample()
 
     def advance(self, command: float):
-        self.applied = saturate(command, self.torque_limit)
-        self.x = integrate(self.arm, self.x, self.applied, self.rates.physics_dt, self.rates.substeps)
+        tau = saturate(command, self.torque_limit)
+        if self.motor is not None:   # effort: the motor's torque at the sample, as simulate() records
+            self.applied = self.motor.link_torque(self.motor.voltage_for_torque(tau, self.x[1]), self.x[1])
+        else:
+            self.applied = tau
+        self.x = integrate(self.arm, self.x, tau, self.rates.physics_dt, self.rates.substeps, self.motor)
         self.k += 1
         if not all(math.isfinite(v) for v in self.x):
             self.get_logger().error(f"state diverged at sample {self.k}: {list(self.x)}")
@@ -208,7 +220,7 @@ class PlantSimulator(Node):
                     break
             with self.lock:
                 u = saturate(self.command, self.torque_limit)
-            self.x = integrate(self.arm, self.x, u, dt, 1)
+            self.x = integrate(self.arm, self.x, u, dt, 1, self.motor)
             self.applied_sum += u
             j += 1
             if j % sub == 0:
