@@ -101,7 +101,18 @@ def run_specs(specs, topics=None, timeout=120.0):
         ended = group.wait_required(timeout)
         assert ended is not None, "graph run did not finish in time:\n" + "\n".join(
             f"[{k}] " + "\n".join(v[-20:]) for k, v in group.lines.items())
-        time.sleep(0.3)
+        # The plant ends once its samples are acknowledged by the readers' DDS layer; on a
+        # loaded machine the collector's callbacks can still be working through them.  Wait
+        # until no message has arrived for 1 s (at most 60 s).
+        last, quiet_since, deadline = -1, time.monotonic(), time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            with collector.lock:
+                count = sum(len(v) for v in collector.messages.values())
+            if count != last:
+                last, quiet_since = count, time.monotonic()
+            elif time.monotonic() - quiet_since >= 1.0:
+                break
+            time.sleep(0.05)
     finally:
         group.stop()
         collector.close()

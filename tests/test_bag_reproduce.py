@@ -12,12 +12,15 @@ from underact_bringup.processes import executable_path
 
 def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
     out = subprocess.run([executable_path("underact_bag", "reproduce_thesis"), "--cases", "x1",
-                          "--outer-loops", "pd", "--duration", "2", "--out-dir", str(tmp_path)],
+                          "--outer-loops", "pd", "--duration", "2", "--out-dir", str(tmp_path),
+                          "--conditions", "thesis", "realistic"],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     report = next(p for p in os.listdir(tmp_path) if p.endswith("_thesis_report.md"))
     summary = json.load(open(tmp_path / report.replace(".md", ".json")))
-    (case,) = summary["cases"]
+    by_set = {c["conditions"]: c for c in summary["cases"]}
+    assert sorted(by_set) == ["realistic", "thesis"]
+    case = by_set["thesis"]
     assert case["case"] == "x1" and case["outer_loop"] == "pd"
     assert os.path.isfile(case["bag"]) and case["bag"].startswith(str(tmp_path))
     fig = json.load(open(case["figures"]["paths"]["json"]))
@@ -34,6 +37,15 @@ def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
     assert f"| {thesis[0]:g} % | {overshoot:.0f} % (" in row
     assert f"| {thesis[2]:g} rad | {steady:.4f} rad (" in row
     assert os.path.basename(fig["paths"]["angles"]) in text
+    # the realistic run went through the motor and the limit, the thesis run did not
+    real = json.load(open(by_set["realistic"]["figures"]["paths"]["json"]))
+    assert real["run_metadata"]["run"]["conditions"] == "realistic"
+    assert fig["run_metadata"]["run"]["conditions"] == "thesis"
+    assert real["run_metadata"]["run"]["motor_in_loop"] is True and real["max_abs_torque"] <= 1.41
+    # the terminal gets Table 4.2 beside both sets
+    table_row = next(line for line in out.stdout.splitlines() if line.startswith("PD   x1"))
+    assert f"{case_figures(fig)[2]:.4f} (" in table_row
+    assert f"{case_figures(real)[2]:.4f} (" in table_row
 
 
 def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_path):

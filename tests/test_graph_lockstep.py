@@ -79,3 +79,26 @@ def test_lockstep_graph_at_the_thesis_hardware_rate_2048_hz():
     assert states[1][0] == 488281  # round(1e9 / 2048) ns
     worst = max(abs(a - b) for (_, x, _), xe in zip(states, expected.x) for a, b in zip(x, xe))
     assert worst <= 1e-9
+
+
+def test_lockstep_graph_under_realistic_conditions_with_the_improved_rule_matches_in_process_loop():
+    """bringup --conditions realistic --switching-rule improved: the plant node puts the Table 5.2
+    motor and the 1.41 N m limit in the loop and the supervisor runs the improved rule, exactly
+    as simulate() does with the same condition set."""
+    from underact_core.conditions import REALISTIC
+    from underact_core.switching import IMPROVED_SWITCHING
+    run = RunConfig(scenario="x3", initial_state=THESIS_CASES["x3"], duration=5.0, conditions="realistic",
+                    switching_rule="improved", extra_subscribers=1)
+    assert run.torque_limit == 1.41 and run.motor_in_loop
+    codes, collector, group = run_specs(sim_graph(run), TOPICS)
+    assert codes["plant_simulator"] == 0, group.lines["plant_simulator"][-5:]
+    expected = simulate(SIMULATION_ARM, THESIS_CASES["x3"], (0, 0, 0, 0), 5.0, switching=IMPROVED_SWITCHING,
+                        **REALISTIC.simulate_kwargs())
+    states = collector.states()
+    assert len(states) == len(expected.x)
+    worst = max(abs(a - b) for (_, x, _), xe in zip(states, expected.x) for a, b in zip(x, xe))
+    assert worst <= 1e-9, f"graph departs from the in-process loop by {worst:g}"
+    assert max(abs(s[2] - u) for s, u in zip(states[1:], expected.applied)) <= 1e-9
+    # the conditions did act: without the motor the trajectory is another one
+    plain = simulate(SIMULATION_ARM, THESIS_CASES["x3"], (0, 0, 0, 0), 5.0, switching=IMPROVED_SWITCHING)
+    assert max(abs(a - b) for a, b in zip(plain.x[-1], expected.x[-1])) > 1e-3

@@ -16,7 +16,11 @@ prototype (config/gains_prototype.yaml).  The thesis gives these only as plots, 
 report lists our figures.  Only the topics the analysis needs are recorded: all of them
 at 1 kHz would take most of a core from the loop on a 2-core machine.
 
-usage: reproduce_thesis [--cases x1 x2 x3] [--outer-loops pd pid] [--duration 30]
+Both condition sets (underact_core.conditions) are run through the graph: `thesis` (no torque
+limit, the command applied as is) and `realistic` (1.41 N m limit, the Table 5.2 motor with its
+back-EMF), and the report puts Table 4.2 beside both.
+
+usage: reproduce_thesis [--cases x1 x2 x3] [--outer-loops pd pid] [--duration 30] [--conditions thesis realistic]
                         [--band 0.05] [--steady-window 1] [--out-dir bags/] [--no-figures]
        reproduce_thesis --prototype [--cases xd1 .. xd4] [--gains thesis prototype] [--duration 20]
 """
@@ -48,10 +52,15 @@ class CaseFailed(RuntimeError):
     pass
 
 
-def sim_case_specs(case: str, outer_loop: str, duration: float, bag_path: str, control_rate: float = 100.0):
+CONDITION_SET_NAMES = ("thesis", "realistic")
+
+
+def sim_case_specs(case: str, outer_loop: str, duration: float, bag_path: str, control_rate: float = 100.0,
+                   conditions: str = "thesis"):
     from underact_bringup.graph import THESIS_CASES, RunConfig, sim_graph
-    run = RunConfig(scenario=f"thesis_{case}_{outer_loop}", initial_state=THESIS_CASES[case],
-                    duration=duration, outer_loop=outer_loop, control_rate=control_rate, record=bag_path)
+    run = RunConfig(scenario=f"thesis_{case}_{outer_loop}_{conditions}", initial_state=THESIS_CASES[case],
+                    duration=duration, outer_loop=outer_loop, control_rate=control_rate, record=bag_path,
+                    conditions=conditions)
     return sim_graph(run)
 
 
@@ -60,7 +69,8 @@ PROTOTYPE_GAINS = {"thesis": "", "prototype": "gains_prototype.yaml"}
 PROTOTYPE_TOPICS = ("joint_states", "reference", "supervisor/active_controller", "torque_command")
 
 
-def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, control_rate: float = 1000.0):
+def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, control_rate: float = 1000.0,
+                         conditions: str = ""):
     """The board graph with the emulator behind a pty link next to the bag."""
     from underact_bringup.graph import PROTOTYPE_CASES as DESIRED, RunConfig, sim_graph
     run = RunConfig(scenario=f"prototype_{case}_{gains}", initial_state=(0.0, 0.0, 0.0, 0.0),
@@ -75,7 +85,7 @@ GRAPH_BUILDERS = {"sim": sim_case_specs, PROTOTYPE_KIND: prototype_case_specs}
 
 
 def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: str = "sim",
-             timeout: float = 600.0, control_rate: float = 100.0) -> str:
+             timeout: float = 600.0, control_rate: float = 100.0, conditions: str = "thesis") -> str:
     """Run one case through the bringup, recording it; returns the bag's path.
 
     For the prototype kind `outer_loop` names the gains ("thesis" or "prototype") and the
@@ -83,8 +93,9 @@ def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: st
     from underact_bringup.bringup import run_graph
     builder = GRAPH_BUILDERS[kind]
     prefix = "thesis" if kind == "sim" else "prototype"
-    bag = os.path.join(out_dir, default_bag_name(f"{prefix}_{case}_{outer_loop}"))
-    specs = builder(case, outer_loop, duration, bag, control_rate)
+    name = f"{prefix}_{case}_{outer_loop}" + (f"_{conditions}" if kind == "sim" else "")
+    bag = os.path.join(out_dir, default_bag_name(name))
+    specs = builder(case, outer_loop, duration, bag, control_rate, conditions)
     run_for = duration if kind == PROTOTYPE_KIND else None
     code, group = run_graph(specs, output=None, timeout=timeout, run_for=run_for)
     if code != 0 or not os.path.exists(bag):
@@ -134,51 +145,128 @@ def write_report(out_dir: str, name: str, markdown: str, payload: dict) -> tuple
     return stem + ".md", stem + ".json"
 
 
+def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: str) -> dict:
+    """Overshoot under other definitions than ours, in % of the case's step (the largest initial
+    error), from simulate() under the same conditions (the graph equals it to 1e-9,
+    tests/test_graph_lockstep.py).  None of them reaches the thesis's 350 % on x3; the
+    closest is the sum of the joints' peak errors (docs/friction.md)."""
+    from underact_bringup.graph import PID_INTEGRAL_GAINS, THESIS_CASES
+    from underact_core.closed_loop import simulate
+    from underact_core.conditions import condition_set
+    from underact_core.control_laws import OuterLoopGains
+    from underact_core.model import SIMULATION_ARM
+    x0 = THESIS_CASES[case]
+    ki = PID_INTEGRAL_GAINS if outer_loop == "pid" else {1: 0.0, 2: 0.0}
+    tr = simulate(SIMULATION_ARM, x0, (0.0, 0.0, 0.0, 0.0), duration, gains1=OuterLoopGains(49.0, 14.0, ki[1]),
+                  gains2=OuterLoopGains(225.0, 30.0, ki[2]), **condition_set(conditions).simulate_kwargs())
+    step = max(abs(x0[0]), abs(x0[2]))
+    peak1 = max(abs(x[0]) for x in tr.x)
+    peak2 = max(abs(x[2]) for x in tr.x)
+    return {"peak_error": 100.0 * max(peak1, peak2) / step,
+            "sum_of_peaks": 100.0 * (peak1 + peak2) / step,
+            "link2_absolute": 100.0 * max(abs(x[0] + x[2]) for x in tr.x) / step}
+
+
 def report_markdown(results: list, band: float, steady_window: float, duration: float) -> str:
+    sets = list(dict.fromkeys(r.get("conditions", "thesis") for r in results))
     lines = ["# Thesis Table 4.2, reproduced through the node graph", "",
              f"Simulation cases of chapter IV, target the origin, {duration:g} s, lockstep at 100 Hz, "
-             f"thesis gains (Kp1 49, Kv1 14, Kp2 225, Kv2 30). Our settling band is +-{band:g} rad (the "
-             f"thesis does not state its band); steady-state error = mean |e| over the last {steady_window:g} s; "
-             f"overshoot in % of the initial error (a joint that starts on target: of the case's step). "
-             "A case's figure is its worse joint's; per-joint values follow as shoulder / elbow.", "",
-             "| outer loop | case | overshoot thesis | overshoot ours | settling thesis | settling ours | "
-             "steady-state error thesis | steady-state error ours | switches | max torque (N m) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in results:
-        fig = r["figures"]
-        th = THESIS_TABLE_4_2.get((r["outer_loop"], r["case"]))
-        ov, st, ss = case_figures(fig)
-        per = per_joint(fig)
-        lines.append(
-            f"| {r['outer_loop'].upper()} | {r['case']}(0) | {th[0]:g} % | {ov:.0f} % ({per('overshoot_percent', '.0f')}) | "
-            f"{th[1]:g} s | {_fmt(st, '.2f', ' s')} ({per('settling_time', '.2f')}) | {th[2]:g} rad | "
-            f"{ss:.4f} rad ({per('steady_state_error', '.4f')}) | {fig['switches']} | {fig['max_abs_torque']:.3f} |")
-    lines += figure_sections(results, lambda r: f"{r['outer_loop'].upper()}, {r['case']}(0)")
+             f"thesis gains (Kp1 49, Kv1 14, Kp2 225, Kv2 30), exact stick-slip Coulomb friction. Our settling "
+             f"band is +-{band:g} rad (the thesis does not state its band); steady-state error = mean |e| over the "
+             f"last {steady_window:g} s; overshoot in % of the initial error (a joint that starts on target: of the "
+             "case's step). A case's figure is its worse joint's; per-joint values follow as shoulder / elbow. "
+             "Condition sets (underact_core/conditions.py): `thesis` = no torque limit, the command applied as is; "
+             "`realistic` = 1.41 N m limit and the Table 5.2 motor (back-EMF).", ""]
+    by_key = {(r["outer_loop"], r["case"], r.get("conditions", "thesis")): r for r in results}
+    for name in sets:
+        lines += [f"## Condition set `{name}`", "",
+                  "| outer loop | case | overshoot thesis | overshoot ours | settling thesis | settling ours | "
+                  "steady-state error thesis | steady-state error ours | switches | max torque (N m) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in results:
+            if r.get("conditions", "thesis") != name:
+                continue
+            fig = r["figures"]
+            th = THESIS_TABLE_4_2.get((r["outer_loop"], r["case"]))
+            ov, st, ss = case_figures(fig)
+            per = per_joint(fig)
+            lines.append(
+                f"| {r['outer_loop'].upper()} | {r['case']}(0) | {th[0]:g} % | {ov:.0f} % ({per('overshoot_percent', '.0f')}) | "
+                f"{th[1]:g} s | {_fmt(st, '.2f', ' s')} ({per('settling_time', '.2f')}) | {th[2]:g} rad | "
+                f"{ss:.4f} rad ({per('steady_state_error', '.4f')}) | {fig['switches']} | {fig['max_abs_torque']:.3f} |")
+        lines.append("")
+    lines += ["## Side by side", "",
+              "Steady-state error (rad), its ratio to the printed value, settling (s) and overshoot: ours, and "
+              "under the definition closest to the thesis's 350 % on x3 (sum of both joints' peak |error|, in % of "
+              "the step).", "",
+              "| outer loop | case | printed: ss error / settling / overshoot | "
+              + " | ".join(f"`{n}`: ss error (ratio) / settling / overshoot ours / sum of peaks" for n in sets) + " |",
+              "|---|---|---|" + "---|" * len(sets)]
+    for (loop, case) in dict.fromkeys((r["outer_loop"], r["case"]) for r in results):
+        th = THESIS_TABLE_4_2[(loop, case)]
+        cells = []
+        for name in sets:
+            r = by_key.get((loop, case, name))
+            if r is None:
+                cells.append("-")
+                continue
+            ov, st, ss = case_figures(r["figures"])
+            alt = r.get("overshoot_variants", {}).get("sum_of_peaks")
+            cells.append(f"{ss:.4f} ({ss / th[2]:.2f}x) / {_fmt(st, '.2f', ' s')} / {ov:.0f} % / "
+                         f"{'-' if alt is None else format(alt, '.0f') + ' %'}")
+        lines.append(f"| {loop.upper()} | {case}(0) | {th[2]:g} rad / {th[1]:g} s / {th[0]:g} % | " + " | ".join(cells) + " |")
+    lines += figure_sections(results, lambda r: f"{r['outer_loop'].upper()}, {r['case']}(0), `{r.get('conditions', 'thesis')}`")
     return "\n".join(lines)
+
+
+def side_by_side_text(results: list) -> str:
+    """Table 4.2 beside our figures under each condition set, for the terminal."""
+    sets = list(dict.fromkeys(r.get("conditions", "thesis") for r in results))
+    head = f"{'loop':<5}{'case':<5}{'printed ss/settle/ovs':>24}" + "".join(f"{n + ': ss (ratio) settle ovs':>40}" for n in sets)
+    rows = [head]
+    by_key = {(r["outer_loop"], r["case"], r.get("conditions", "thesis")): r for r in results}
+    for (loop, case) in dict.fromkeys((r["outer_loop"], r["case"]) for r in results):
+        th = THESIS_TABLE_4_2[(loop, case)]
+        row = f"{loop.upper():<5}{case:<5}{f'{th[2]:g} / {th[1]:g} s / {th[0]:g} %':>24}"
+        for name in sets:
+            r = by_key.get((loop, case, name))
+            if r is None:
+                row += f"{'-':>40}"
+                continue
+            ov, st, ss = case_figures(r["figures"])
+            cell = f"{ss:.4f} ({ss / th[2]:.2f}x) {_fmt(st, '.2f', ' s')} {ov:.0f} %"
+            row += f"{cell:>40}"
+        rows.append(row)
+    return "\n".join(rows)
 
 
 def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, out_dir: str | None = None,
               band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True,
-              log=print) -> dict:
-    """Run, record and analyse every case; write the report; returns {'results', 'report', 'json'}."""
+              log=print, condition_sets=CONDITION_SET_NAMES) -> dict:
+    """Run, record and analyse every case under every condition set; write the report;
+    returns {'results', 'report', 'json', 'table'}."""
     out_dir = os.path.abspath(out_dir or default_bag_dir())
     os.makedirs(out_dir, exist_ok=True)
     results = []
-    for outer_loop in outer_loops:
-        for case in cases:
-            log(f"reproduce_thesis: running {case}(0) with the {outer_loop.upper()} outer loop ({duration:g} s)")
-            started = time.monotonic()
-            bag = run_case(case, outer_loop, duration, out_dir)
-            fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
-            log(f"reproduce_thesis:   {os.path.basename(bag)} in {time.monotonic() - started:.1f} s; "
-                f"overshoot {case_figures(fig)[0]:.0f} %, settling {_fmt(case_figures(fig)[1], '.2f', ' s')}")
-            results.append({"case": case, "outer_loop": outer_loop, "bag": bag, "figures": fig,
-                            "thesis": dict(zip(("overshoot_percent", "settling_time_s", "steady_state_error_rad"),
-                                               THESIS_TABLE_4_2[(outer_loop, case)]))})
+    for conditions in condition_sets:
+        for outer_loop in outer_loops:
+            for case in cases:
+                log(f"reproduce_thesis: running {case}(0) with the {outer_loop.upper()} outer loop "
+                    f"under `{conditions}` ({duration:g} s)")
+                started = time.monotonic()
+                bag = run_case(case, outer_loop, duration, out_dir, conditions=conditions)
+                fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
+                log(f"reproduce_thesis:   {os.path.basename(bag)} in {time.monotonic() - started:.1f} s; "
+                    f"overshoot {case_figures(fig)[0]:.0f} %, settling {_fmt(case_figures(fig)[1], '.2f', ' s')}")
+                results.append({"case": case, "outer_loop": outer_loop, "conditions": conditions, "bag": bag,
+                                "figures": fig,
+                                "overshoot_variants": overshoot_variants(case, outer_loop, duration, conditions),
+                                "thesis": dict(zip(("overshoot_percent", "settling_time_s", "steady_state_error_rad"),
+                                                   THESIS_TABLE_4_2[(outer_loop, case)]))})
     report, report_json = write_report(
         out_dir, "thesis_report", report_markdown(results, band, steady_window, duration),
         {"band_rad": band, "steady_window_s": steady_window, "duration_s": duration, "cases": results})
-    return {"results": results, "report": report, "json": report_json}
+    return {"results": results, "report": report, "json": report_json, "table": side_by_side_text(results)}
 
 
 def prototype_report_markdown(results: list, band: float, steady_window: float, duration: float) -> str:
@@ -233,6 +321,8 @@ def main(argv=None) -> int:
                         help=f"s averaged for the steady-state error (default {DEFAULT_STEADY_WINDOW:g})")
     parser.add_argument("--out-dir", help="where bags, figures and the report go (default <workspace>/bags)")
     parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--conditions", nargs="+", choices=CONDITION_SET_NAMES, default=list(CONDITION_SET_NAMES),
+                        help="condition sets to run the simulation cases under (default both)")
     parser.add_argument("--prototype", action="store_true",
                         help="the prototype cases of chapter V through the board driver and the emulator")
     args = parser.parse_args(argv)
@@ -253,7 +343,8 @@ def main(argv=None) -> int:
                                       not args.no_figures)
         else:
             out = reproduce(cases, args.outer_loops, duration, args.out_dir, args.band, args.steady_window,
-                            not args.no_figures)
+                            not args.no_figures, condition_sets=args.conditions)
+            print(out["table"])
     except CaseFailed as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
