@@ -28,6 +28,7 @@ controller2:
     desired_state: [0.0, 0.0, 0.0, 0.0]
 supervisor:
   ros__parameters:
+    switching_rule: thesis      # eq. 3.37 (with the brakes below); "improved": docs/friction.md
     hysteresis_ratio: 0.0       # 0, 0, 0: exactly the thesis rule E1 > E2 -> controller 1
     hysteresis_band: 0.0
     min_dwell: 0.0

@@ -190,9 +190,8 @@ def sim_graph(run: RunConfig) -> list:
                               params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired}))
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
                           params={"desired_state": desired, "switching_rule": run.switching_rule,
-                                  **({} if run.switching_rule != "thesis" else {
-                                      "hysteresis_ratio": float(run.hysteresis_ratio),
-                                      "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell)})}))
+                                  "hysteresis_ratio": float(run.hysteresis_ratio),
+                                  "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell)}))
     specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
                           params={"desired_state": desired}))
     if run.record:

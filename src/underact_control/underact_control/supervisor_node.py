@@ -11,8 +11,9 @@ drops everything older.
 A non-finite controller output is never forwarded: the last valid command is sent instead
 and the event is logged.
 
-Parameters: desired_state, hysteresis_ratio, hysteresis_band, min_dwell (all 0 by default:
-exactly the thesis rule).
+Parameters: desired_state, switching_rule ("thesis" or "improved"), and for the thesis rule the
+optional hysteresis_ratio, hysteresis_band, min_dwell, terminal_radius, ... (all 0 by default:
+exactly eq. 3.37).
 """
 from __future__ import annotations
 
@@ -77,14 +78,15 @@ class CommandPairing:
 class SupervisorNode(Node):
     def __init__(self):
         super().__init__("supervisor")
-        # switching_rule "thesis" (eq. 3.37) or "improved" gives the defaults of every field
-        # below; a field given explicitly overrides it.
+        # switching_rule "thesis": eq. 3.37, with the optional brakes below as given (all 0 by
+        # default).  "improved": the preset of underact_core.switching (docs/friction.md); the
+        # individual fields are then not used.
         rule = declare(self, "switching_rule", "thesis")
         if rule not in SWITCHING_RULES:
             raise ParameterError(f"parameter switching_rule must be one of {sorted(SWITCHING_RULES)}, got {rule!r}")
-        base = SWITCHING_RULES[rule]
-        self.logic = Supervisor(SwitchingConfig(**{
-            f.name: declare_float(self, f.name, getattr(base, f.name)) for f in fields(SwitchingConfig)}))
+        given = SwitchingConfig(**{f.name: declare_float(self, f.name, getattr(SwitchingConfig(), f.name))
+                                   for f in fields(SwitchingConfig)})
+        self.logic = Supervisor(given if rule == "thesis" else SWITCHING_RULES[rule])
         self.reference = ReferenceFollower(self)
         self.pairing = CommandPairing()
         self.last_valid = 0.0
