@@ -15,6 +15,7 @@ physics), improved {case: {"final": [q1, q2], "switches": n}} (the improved swit
 same runs otherwise).
 """
 import json
+from dataclasses import replace
 
 from underact_core.closed_loop import Rates, simulate
 from underact_core.conditions import THESIS
@@ -46,7 +47,7 @@ def steady_error(tr, window=1.0):
 def main():
     spread = 0.0
     thesis_ss = {}
-    header = "".join(f"{f'{p / 1000:g} kHz':>26}" for p in PHYSICS_HZ)
+    header = "".join(f"{f'{p / 1000:g} kHz':>30}" for p in PHYSICS_HZ)
     for control in CONTROL_HZ:
         print(f"\ncontrol {control:g} Hz; physics rate asked (used):")
         print(f"{'case':<6}{header}")
@@ -69,8 +70,16 @@ def main():
                 cell = f"{e[0]:.5f} / {e[1]:.5f}, {n}"
                 if rates.physics_rate != physics:
                     cell += f" ({rates.physics_rate:g})"
-                row += f"{cell:>26}"
+                row += f"{cell:>30}"
             print(row, flush=True)
+    print("\nfor comparison, x3 at 100 Hz control (final |e| q1 / q2, switches):")
+    for label, arm, physics, aware in (("tanh eps 0.001, 1 kHz", replace(SIMULATION_ARM, coulomb_velocity_scale=0.001), 1000.0, True),
+                                       ("tanh eps 0.001, 10 kHz", replace(SIMULATION_ARM, coulomb_velocity_scale=0.001), 10000.0, True),
+                                       ("stick-slip, sgn(0) = 0 in the controllers", SIMULATION_ARM, 1000.0, False)):
+        tr = simulate(arm, CASES["x3"], ORIGIN, 30.0, rates=Rates(100.0, physics), torque_limit=THESIS.torque_limit,
+                      stiction_aware=aware)
+        e = final_error(tr)
+        print(f"  {label:<44}{e[0]:.5f} / {e[1]:.5f}, {tr.switches}", flush=True)
     improved = {}
     for case, x0 in CASES.items():
         tr = simulate(SIMULATION_ARM, x0, ORIGIN, 30.0, switching=IMPROVED_SWITCHING, **THESIS.simulate_kwargs())

@@ -65,6 +65,8 @@ def test_stick_slip_matches_mujoco_frictionloss(name):
     ours = run_ours(p, torque, duration)
     ref = run_mujoco(p, torque, duration)
     stuck = ours[:, 3] == 0.0
+    print(f"{name}: elbow at rest {stuck.mean():.0%} of the run; largest |q - q_mujoco|: shoulder "
+          f"{np.abs(ours[:, 0] - ref[:, 0]).max():.1e}, elbow {np.abs(ours[:, 2] - ref[:, 2]).max():.1e} rad")
     # the profile exercises both phases: the elbow is at rest for a real share of the run,
     # and moves by more than a hundred times the agreement asked for below
     assert 0.15 < stuck.mean() < 0.85, stuck.mean()

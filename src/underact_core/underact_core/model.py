@@ -253,21 +253,54 @@ def _mode_accelerations(p: ArmParameters, x: State, drive: tuple, coulomb: tuple
 
 
 def _rk4_mode(p: ArmParameters, x: State, drive: tuple, coulomb: tuple, stuck: tuple, dt: float) -> State:
-    def f(y):
-        a1, a2, _, _ = _mode_accelerations(p, y, drive, coulomb, stuck)
-        return (0.0 if stuck[0] else y[1], a1, 0.0 if stuck[1] else y[3], a2)
-    k1 = f(x)
+    """One RK4 step with the mode frozen.  The same equations as _mode_accelerations, written
+    out with local constants: this is the plant's inner loop."""
+    a, b = drive
+    c1, c2 = coulomb
+    s1, s2 = stuck
+    t1, t2, t3 = p.theta1, p.theta2, p.theta3
+    fv1, fv2 = p.fv1, p.fv2
+    cos, sin = math.cos, math.sin
+
+    def f(q2, dq1, dq2):
+        cq, sq = cos(q2), sin(q2)
+        t3c = t3 * cq
+        m11 = t1 + t2 + 2.0 * t3c
+        m12 = t2 + t3c
+        t3s = t3 * sq
+        r1 = a - b * dq1 + t3s * (2.0 * dq1 * dq2 + dq2 * dq2) - fv1 * dq1
+        r2 = -t3s * dq1 * dq1 - fv2 * dq2
+        if not s1 and not s2:
+            r1 -= c1
+            r2 -= c2
+            det = m11 * t2 - m12 * m12
+            return ((t2 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det)
+        if s2 and not s1:
+            return ((r1 - c1) / m11, 0.0)
+        if s1 and not s2:
+            return (0.0, (r2 - c2) / t2)
+        return (0.0, 0.0)
+
+    q1, v1, q2, v2 = x
     h = 0.5 * dt
-    k2 = f(tuple(xi + h * ki for xi, ki in zip(x, k1)))
-    k3 = f(tuple(xi + h * ki for xi, ki in zip(x, k2)))
-    k4 = f(tuple(xi + dt * ki for xi, ki in zip(x, k3)))
+    a11, a12 = f(q2, v1, v2)
+    w1 = 0.0 if s1 else v1
+    w2 = 0.0 if s2 else v2
+    k1 = (w1, a11, w2, a12)
+    y1, y3 = v1 + h * a11, v2 + h * a12
+    a21, a22 = f(q2 + h * k1[2], y1, y3)
+    k2 = (0.0 if s1 else y1, a21, 0.0 if s2 else y3, a22)
+    y1, y3 = v1 + h * a21, v2 + h * a22
+    a31, a32 = f(q2 + h * k2[2], y1, y3)
+    k3 = (0.0 if s1 else y1, a31, 0.0 if s2 else y3, a32)
+    y1, y3 = v1 + dt * a31, v2 + dt * a32
+    a41, a42 = f(q2 + dt * k3[2], y1, y3)
+    k4 = (0.0 if s1 else y1, a41, 0.0 if s2 else y3, a42)
     s = dt / 6.0
-    y = [xi + s * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
-    if stuck[0]:
-        y[1] = 0.0
-    if stuck[1]:
-        y[3] = 0.0
-    return tuple(y)
+    return (q1 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            0.0 if s1 else v1 + s * (a11 + 2.0 * a21 + 2.0 * a31 + a41),
+            q2 + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            0.0 if s2 else v2 + s * (a12 + 2.0 * a22 + 2.0 * a32 + a42))
 
 
 def stick_slip_mode(p: ArmParameters, x: State, drive: tuple = (0.0, 0.0)) -> tuple:
