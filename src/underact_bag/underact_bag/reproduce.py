@@ -104,6 +104,16 @@ def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: st
     return bag
 
 
+def check_complete(fig: dict, duration: float, case: str, outer_loop: str):
+    """A recording that ends early would give figures of a shorter run: refuse it.
+
+    On a loaded machine the lockstep graph can outrun the recorder by more than its drain
+    timeout, and the bag then misses the end of the run."""
+    if fig["duration_s"] < duration - 0.02:
+        raise CaseFailed(f"case {case} ({outer_loop}): the bag covers {fig['duration_s']:.2f} s of the "
+                         f"{duration:g} s run (the recorder fell behind); run again on a less loaded machine")
+
+
 def case_figures(fig: dict) -> tuple:
     """(overshoot %, settling s or None, steady-state error rad) of a case: the worse joint's."""
     joints = fig["joints"].values()
@@ -256,6 +266,7 @@ def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, 
                 started = time.monotonic()
                 bag = run_case(case, outer_loop, duration, out_dir, conditions=conditions)
                 fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
+                check_complete(fig, duration, case, outer_loop)
                 log(f"reproduce_thesis:   {os.path.basename(bag)} in {time.monotonic() - started:.1f} s; "
                     f"overshoot {case_figures(fig)[0]:.0f} %, settling {_fmt(case_figures(fig)[1], '.2f', ' s')}")
                 results.append({"case": case, "outer_loop": outer_loop, "conditions": conditions, "bag": bag,
