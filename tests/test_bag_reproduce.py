@@ -74,3 +74,15 @@ def test_a_simulation_case_name_is_refused_for_the_prototype():
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert out.stderr.strip() == "error: case x1 is not a prototype case (xd1, xd2, xd3, xd4)"
+
+
+def test_a_bag_shorter_than_the_run_is_refused_not_reported():
+    """A recorder that fell behind leaves a bag without the end of the run; its figures would
+    be those of a shorter run."""
+    import pytest
+    from underact_bag.reproduce import CaseFailed, check_complete
+    check_complete({"duration_s": 30.000000000000004}, 30.0, "x1", "pd")
+    with pytest.raises(CaseFailed) as excinfo:
+        check_complete({"duration_s": 14.5}, 30.0, "x2", "pid")
+    message = str(excinfo.value)
+    assert "x2" in message and "14.50 s" in message and "30 s" in message and "\n" not in message

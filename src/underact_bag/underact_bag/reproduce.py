@@ -137,6 +137,8 @@ def figure_sections(results: list, heading) -> list:
     """Markdown lines linking each run's plots under a heading of heading(result)."""
     lines = ["", "## Figures", ""]
     for r in results:
+        if not r["bag"]:
+            continue
         lines += [f"### {heading(r)}  ({os.path.basename(r['bag'])})", ""]
         for key in ("angles", "velocities", "torque", "active"):
             if key in r["figures"]["paths"]:
@@ -179,7 +181,8 @@ def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: 
 
 def report_markdown(results: list, band: float, steady_window: float, duration: float) -> str:
     sets = list(dict.fromkeys(r.get("conditions", "thesis") for r in results))
-    lines = ["# Thesis Table 4.2, reproduced through the node graph", "",
+    graph = all(r["bag"] for r in results)
+    lines = ["# Thesis Table 4.2, reproduced " + ("through the node graph" if graph else "in process (simulate())"), "",
              f"Simulation cases of chapter IV, target the origin, {duration:g} s, lockstep at 100 Hz, "
              f"thesis gains (Kp1 49, Kv1 14, Kp2 225, Kv2 30), exact stick-slip Coulomb friction. Our settling "
              f"band is +-{band:g} rad (the thesis does not state its band); steady-state error = mean |e| over the "
@@ -250,9 +253,33 @@ def side_by_side_text(results: list) -> str:
     return "\n".join(rows)
 
 
+def in_process_figures(case: str, outer_loop: str, duration: float, conditions: str,
+                       band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW) -> dict:
+    """The figures of a case from simulate() instead of a recorded graph run (--in-process).
+
+    The same metrics (underact_core.metrics.run_figures) on the same signals: sample times,
+    angles, the torque applied after each sample, the controller chosen for each sample.  The
+    lockstep graph equals simulate() to 1e-9 rad (tests/test_graph_lockstep.py)."""
+    from underact_bringup.graph import PID_INTEGRAL_GAINS, THESIS_CASES
+    from underact_core.closed_loop import simulate
+    from underact_core.conditions import condition_set
+    from underact_core.control_laws import OuterLoopGains
+    from underact_core.metrics import run_figures
+    from underact_core.model import SIMULATION_ARM
+    ki = PID_INTEGRAL_GAINS if outer_loop == "pid" else {1: 0.0, 2: 0.0}
+    tr = simulate(SIMULATION_ARM, THESIS_CASES[case], (0.0, 0.0, 0.0, 0.0), duration,
+                  gains1=OuterLoopGains(49.0, 14.0, ki[1]), gains2=OuterLoopGains(225.0, 30.0, ki[2]),
+                  **condition_set(conditions).simulate_kwargs())
+    fig = run_figures(tr.t, [(x[0], x[2]) for x in tr.x], (0.0, 0.0), tr.t[:-1], tr.applied, tr.t[:-1],
+                      tr.active, band=band, steady_window=steady_window)
+    fig["max_abs_command"] = max(abs(u) for u in tr.command)
+    fig["paths"] = {}
+    return fig
+
+
 def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, out_dir: str | None = None,
               band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True,
-              log=print, condition_sets=CONDITION_SET_NAMES) -> dict:
+              log=print, condition_sets=CONDITION_SET_NAMES, in_process: bool = False) -> dict:
     """Run, record and analyse every case under every condition set; write the report;
     returns {'results', 'report', 'json', 'table'}."""
     out_dir = os.path.abspath(out_dir or default_bag_dir())
@@ -264,10 +291,14 @@ def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, 
                 log(f"reproduce_thesis: running {case}(0) with the {outer_loop.upper()} outer loop "
                     f"under `{conditions}` ({duration:g} s)")
                 started = time.monotonic()
-                bag = run_case(case, outer_loop, duration, out_dir, conditions=conditions)
-                fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
-                check_complete(fig, duration, case, outer_loop)
-                log(f"reproduce_thesis:   {os.path.basename(bag)} in {time.monotonic() - started:.1f} s; "
+                if in_process:
+                    bag = None
+                    fig = in_process_figures(case, outer_loop, duration, conditions, band, steady_window)
+                else:
+                    bag = run_case(case, outer_loop, duration, out_dir, conditions=conditions)
+                    fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
+                    check_complete(fig, duration, case, outer_loop)
+                log(f"reproduce_thesis:   {os.path.basename(bag) if bag else 'in process'} in {time.monotonic() - started:.1f} s; "
                     f"overshoot {case_figures(fig)[0]:.0f} %, settling {_fmt(case_figures(fig)[1], '.2f', ' s')}")
                 results.append({"case": case, "outer_loop": outer_loop, "conditions": conditions, "bag": bag,
                                 "figures": fig,
@@ -334,6 +365,8 @@ def main(argv=None) -> int:
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--conditions", nargs="+", choices=CONDITION_SET_NAMES, default=list(CONDITION_SET_NAMES),
                         help="condition sets to run the simulation cases under (default both)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="compute the simulation cases with simulate() instead of recorded graph runs")
     parser.add_argument("--prototype", action="store_true",
                         help="the prototype cases of chapter V through the board driver and the emulator")
     args = parser.parse_args(argv)
@@ -354,7 +387,7 @@ def main(argv=None) -> int:
                                       not args.no_figures)
         else:
             out = reproduce(cases, args.outer_loops, duration, args.out_dir, args.band, args.steady_window,
-                            not args.no_figures, condition_sets=args.conditions)
+                            not args.no_figures, condition_sets=args.conditions, in_process=args.in_process)
             print(out["table"])
     except CaseFailed as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -1,4 +1,6 @@
-"""Plant simulator node: the arm of underact_core.model, integrated with fixed-step RK4.
+"""Plant simulator node: the arm of underact_core.model (stick-slip Coulomb friction, RK4 with
+friction events located inside the step), optionally behind the Table 5.2 motor
+(`motor_in_loop`, the `realistic` condition set: config/conditions_realistic.yaml).
 
 Publishes the state on `joint_states` once per control period and applies the latest
 `torque_command` (saturated at torque_limit).  Two clock modes:
