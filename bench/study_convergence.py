@@ -47,7 +47,7 @@ def steady_error(tr, window=1.0):
 def main():
     spread = 0.0
     thesis_ss = {}
-    header = "".join(f"{f'{p / 1000:g} kHz':>30}" for p in PHYSICS_HZ)
+    header = "".join(f"{f'{p / 1000:g} kHz':>33}" for p in PHYSICS_HZ)
     for control in CONTROL_HZ:
         print(f"\ncontrol {control:g} Hz; physics rate asked (used):")
         print(f"{'case':<6}{header}")
@@ -70,7 +70,7 @@ def main():
                 cell = f"{e[0]:.5f} / {e[1]:.5f}, {n}"
                 if rates.physics_rate != physics:
                     cell += f" ({rates.physics_rate:g})"
-                row += f"{cell:>30}"
+                row += f"{cell:>33}"
             print(row, flush=True)
     print("\nfor comparison, x3 at 100 Hz control (final |e| q1 / q2, switches):")
     for label, arm, physics, aware in (("tanh eps 0.001, 1 kHz", replace(SIMULATION_ARM, coulomb_velocity_scale=0.001), 1000.0, True),

@@ -11,9 +11,12 @@ of eqs. 2.7, 2.14, 2.15 and 2.21 corrected by deriving again from the Lagrangian
     theta3 = m2 l1 r2
 
 Everything here is plain floats so that one control step costs microseconds; numpy is not
-needed for 2x2 algebra.  Coulomb friction uses a regularised sign, fs * tanh(dq / eps), so
-that a fixed-step integrator stays well behaved near zero velocity; eps = 0 gives the exact
-sign function (discontinuous, as printed in eq. 2.18).
+needed for 2x2 algebra.  Coulomb friction is the exact stick-slip law by default
+(coulomb_velocity_scale = 0): `integrate` locates the friction events inside each step
+(`stick_slip_step`, docs/friction.md).  coulomb_velocity_scale = eps > 0 selects the
+regularised sign fs * tanh(dq / eps) with plain RK4 steps instead.  `joint_friction` and
+`bias_torques` (what the controllers compensate) use the exact sign for a moving joint and
+the value the caller gives for a joint at rest.
 """
 from __future__ import annotations
 
