@@ -147,3 +147,10 @@ def test_closed_loop_converges_with_the_physics_step(conditions):
         tr = simulate(SIMULATION_ARM, (2.0, 0.0, 2.0, 0.0), ORIGIN, 30.0, **kw)
         finals.append((abs(tr.x[-1][0]), abs(tr.x[-1][2])))
     assert max(abs(a - b) for a, b in zip(*finals)) < 1e-3
+
+
+@pytest.mark.parametrize("scale", [0.0, 0.02], ids=["stick-slip", "tanh"])
+def test_a_diverged_state_becomes_nan_not_an_exception(scale):
+    p = ArmParameters(coulomb_velocity_scale=scale)
+    y = integrate(p, (0.0, 1e308, math.inf, 1e308), 1.0, 1e-3, 2)
+    assert all(math.isnan(v) for v in y)

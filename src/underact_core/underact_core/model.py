@@ -178,17 +178,22 @@ def integrate(p: ArmParameters, x: State, tau1: float, dt: float, substeps: int,
     else:
         n_kt_ra = motor.gear_ratio * motor.kt / motor.Ra
         drive = (n_kt_ra * motor.voltage_for_torque(tau1, x[1]), n_kt_ra * motor.ke * motor.gear_ratio)
-    if p.coulomb_velocity_scale > 0.0:
-        if drive[1] == 0.0:
+    try:
+        if p.coulomb_velocity_scale > 0.0:
+            if drive[1] == 0.0:
+                for _ in range(substeps):
+                    x = rk4_step(p, x, tau1, dt)
+                return x
             for _ in range(substeps):
-                x = rk4_step(p, x, tau1, dt)
+                x = _rk4_smooth_drive(p, x, drive, dt)
             return x
         for _ in range(substeps):
-            x = _rk4_smooth_drive(p, x, drive, dt)
+            x = stick_slip_step(p, x, drive, dt)
         return x
-    for _ in range(substeps):
-        x = stick_slip_step(p, x, drive, dt)
-    return x
+    except (ValueError, OverflowError, ZeroDivisionError):
+        # a diverged state (cos of an infinite angle, ...): say so with NaN, which the
+        # callers check for (the plant stops with "state diverged"), never with a traceback
+        return (math.nan, math.nan, math.nan, math.nan)
 
 
 def _rk4_smooth_drive(p: ArmParameters, x: State, drive: tuple, dt: float) -> State:
