@@ -199,6 +199,7 @@ class ClosedLoop:
     def __init__(self, workspace: str, workdir: str, desired, stream_rate: float = 1000.0, baud: int = 115200,
                  emulator_args=(), driver_params=None, supervisor_params=None, output=None,
                  controller_params_files=()):
+        from underact_bringup.graph import BOARD_COMPENSATION_VELOCITY_SCALE
         from underact_bringup.processes import NodeSpec, ProcessGroup
         self.desired = tuple(float(v) for v in desired)
         self.link = os.path.join(workdir, "board")
@@ -214,7 +215,8 @@ class ClosedLoop:
                           params=params)]
         for exe in ("collocated_controller", "noncollocated_controller"):
             specs.append(NodeSpec("underact_control", exe, params_files=[arm_file, *controller_params_files],
-                                  params={"desired_state": list(self.desired), "control_rate": float(stream_rate)}))
+                                  params={"desired_state": list(self.desired), "control_rate": float(stream_rate),
+                                          "compensation_velocity_scale": BOARD_COMPENSATION_VELOCITY_SCALE}))
         sup = {"desired_state": list(self.desired)}
         sup.update(supervisor_params or {})
         specs.append(NodeSpec("underact_control", "supervisor", params=sup))

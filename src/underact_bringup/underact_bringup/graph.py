@@ -33,6 +33,12 @@ PROTOTYPE_CASES = {
 # ki = kp * 1 s^-1 (integral time 1 s), which keeps s^3 + kv s^2 + kp s + ki stable.
 PID_INTEGRAL_GAINS = {1: THESIS_GAINS[1][0], 2: THESIS_GAINS[2][0]}
 
+# On the board the controllers see filtered encoder velocities, never exactly zero: they
+# compensate Coulomb friction with tanh(dq / 0.02), as before issue 9, not with the exact sign
+# (in an in-process emulation of the encoders and filter, the exact sign ended x_d1..x_d4 at
+# 0.010-0.024 rad against 0.003-0.009 rad; docs/friction.md section 7).
+BOARD_COMPENSATION_VELOCITY_SCALE = 0.02
+
 
 def config_dir() -> str:
     """Where the workspace's config/ is: $UNDERACT_CONFIG_DIR, the installed share, or ./config."""
@@ -187,7 +193,9 @@ def sim_graph(run: RunConfig) -> list:
         ki = PID_INTEGRAL_GAINS[which] if run.outer_loop == "pid" else 0.0
         specs.append(NodeSpec("underact_control", exe, f"controller{which}",
                               params_files=[graph_file, controller_arm, *gains],
-                              params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired}))
+                              params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired,
+                                      "compensation_velocity_scale":
+                                          BOARD_COMPENSATION_VELOCITY_SCALE if run.board_port else 0.0}))
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
                           params={"desired_state": desired, "switching_rule": run.switching_rule,
                                   "hysteresis_ratio": float(run.hysteresis_ratio),

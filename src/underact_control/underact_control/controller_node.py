@@ -10,9 +10,13 @@ PID integral twice.
 
 Parameters: arm.<field> (the controller's model; may differ from the plant's), kp, kv
 (thesis gains by default), ki (0 = PD, the thesis' main design), integral_limit,
-control_rate (Hz; the PID integration step), desired_state.
+control_rate (Hz; the PID integration step), desired_state, compensation_velocity_scale
+(0: compensate Coulomb friction with the arm's own law; > 0: with tanh(dq / this), for
+measured velocities: the board path sets 0.02, docs/friction.md section 7).
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -39,7 +43,16 @@ class ControllerNode(Node):
         if rate <= 0:
             raise ParameterError(f"parameter control_rate must be positive, got {rate!r}")
         self.dt = 1.0 / rate
-        self.controller = PartlyStableController(which, declare_arm(self), gains)
+        model = declare_arm(self)
+        # On the hardware path the velocities are filtered encoder differences, never exactly
+        # at rest: the exact sign would switch the compensation on their noise, so there the
+        # controllers keep the regularised law.
+        scale = declare_float(self, "compensation_velocity_scale", 0.0)
+        if scale < 0:
+            raise ParameterError(f"parameter compensation_velocity_scale must be >= 0, got {scale!r}")
+        if scale > 0:
+            model = replace(model, coulomb_velocity_scale=scale)
+        self.controller = PartlyStableController(which, model, gains)
         self.reference = ReferenceFollower(self)
         self.last_stamp = None
         self.last_torque = 0.0
