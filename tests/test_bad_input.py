@@ -30,6 +30,11 @@ def start_alone(package, executable, params, timeout=20):
     ("underact_control", "collocated_controller", {"arm.I1": -1.0}, "I1"),
     ("underact_control", "noncollocated_controller", {"kp": -5.0}, "kp"),
     ("underact_control", "supervisor", {"min_dwell": -1.0}, "min_dwell"),
+    ("underact_control", "supervisor", {"switching_rule": "calm"}, "switching_rule"),
+    ("underact_control", "supervisor", {"terminal_exit_ratio": 0.5}, "terminal_exit_ratio"),
+    ("underact_control", "collocated_controller", {"compensation_velocity_scale": -0.02}, "compensation_velocity_scale"),
+    ("underact_sim", "plant_simulator", {"motor_in_loop": "yes"}, "motor_in_loop"),
+    ("underact_sim", "plant_simulator", {"motor_in_loop": True, "motor.Ra": 0.0}, "Ra"),
 ])
 def test_invalid_parameter_stops_node_with_one_line(package, executable, params, named):
     result = start_alone(package, executable, params)

@@ -14,6 +14,16 @@ Topics (relative names)
   torque_command std_msgs/Float64              in (N m at the shoulder)
   diagnostics    diagnostic_msgs/DiagnosticArray  out, every diagnostics_period
   board/status   std_msgs/String (latched)     out, on every change of the link's state
+
+Clock modes (parameter clock_mode)
+  realtime  (default) the board streams on its own clock; samples are stamped with the
+            node's clock at the moment the counts were latched.
+  lockstep  for board_emulator --clock lockstep: the board advances one period per DRIVE, and
+            the session sends one DRIVE per torque command (session.py).  Samples are stamped
+            with board time, k / stream_rate (k counts board sequence numbers, gaps included).
+            As the lockstep plant does, the node opens the port only when
+            `lockstep_subscribers` readers of joint_states and a torque_command publisher are
+            matched, plus `start_delay` seconds, so the first sample is not lost.
 """
 from __future__ import annotations
 
@@ -26,7 +36,7 @@ from std_msgs.msg import Float64, String
 from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC
+from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
 from underact_core.model import ParameterError
 from underact_core.node_support import (declare, declare_float, declare_motor, declare_vector, joint_state,
                                         make_executor, reliable_qos, run_until_done, spin_node)  # noqa: F401
@@ -34,9 +44,10 @@ from underact_core.node_support import (declare, declare_float, declare_motor, d
 from .drive import CommandError
 from .encoders import EncoderGeometry
 from .port import PortLost, SerialPort
-from .protocol import link_budget
-from .session import RUN, BoardSession, SessionConfig
+from .protocol import link_budget, sequence_gap
+from .session import ERROR, FREE_RUN_RPM, RPM, RUN, SPEED_MARGIN, WARN, BoardSession, SessionConfig
 
+CLOCK_MODES = ("realtime", "lockstep")
 DIAGNOSTICS_TOPIC = "diagnostics"
 STATUS_TOPIC = "board/status"
 
@@ -74,7 +85,14 @@ def config_from_parameters(node) -> SessionConfig:
     shoulder = EncoderGeometry(ppr[0], quadrature, int(direction[0]))
     elbow = EncoderGeometry(ppr[1], quadrature, int(direction[1]))
     rate = declare_float(node, "stream_rate", 1000.0)
+    clock_mode = declare_string(node, "clock_mode", "realtime")
+    if clock_mode not in CLOCK_MODES:
+        raise ParameterError(f"parameter clock_mode must be one of {list(CLOCK_MODES)}, got {clock_mode!r}")
+    defaults = SessionConfig()
+    free_run_rpm = declare_positive(node, "plausibility.free_run_rpm", FREE_RUN_RPM)
+    speed_margin = declare_positive(node, "plausibility.speed_margin", SPEED_MARGIN)
     return SessionConfig(
+        lockstep=clock_mode == "lockstep",
         stream_rate=rate,
         baud=declare_int(node, "baud", 115200, low=1),
         board_watchdog=declare_float(node, "board_watchdog", 0.1),
@@ -83,7 +101,16 @@ def config_from_parameters(node) -> SessionConfig:
         velocity_cutoff_hz=declare_float(node, "velocity_cutoff_hz", 50.0),
         motor=declare_motor(node),
         handshake_timeout=declare_float(node, "handshake_timeout", 0.2),
-        link_timeout=declare_float(node, "link_timeout", 0.25))
+        link_timeout=declare_float(node, "link_timeout", defaults.link_timeout),
+        speed_limits=(free_run_rpm * RPM * speed_margin,
+                      declare_positive(node, "plausibility.elbow_speed", defaults.speed_limits[1])),
+        implausible_limit=declare_int(node, "plausibility.implausible_limit", defaults.implausible_limit, low=1),
+        sample_margin=declare_positive(node, "sample_margin", defaults.sample_margin),
+        torque_limit=declare_positive(node, "torque_limit", defaults.torque_limit),
+        max_command=declare_positive(node, "max_command", defaults.max_command),
+        rate_window=declare_positive(node, "rate_window", defaults.rate_window),
+        rate_tolerance=declare_positive(node, "rate_tolerance", defaults.rate_tolerance),
+        log_throttle=declare_positive(node, "log_throttle", defaults.log_throttle))
 
 
 class BoardDriverNode(Node):
@@ -117,17 +144,26 @@ class BoardDriverNode(Node):
         self.exit_code = 0
         self.closed = False
         self.status = None
-        self.last_stamp = 0
+        self.last_stamp = -1
         self.sample_offset_ns = int(c.board_frame_time * 1e9)   # the board latched the counts this earlier
         self.rate_mark = (time.monotonic(), 0)
         self.frame_rate = 0.0
         self.last_log = time.monotonic()
         self.last_open_error = None
+        self.lockstep_subscribers = declare_int(self, "lockstep_subscribers", 3, low=0)
+        self.start_delay = declare_float(self, "start_delay", 0.5)
+        self.board_index = None     # lockstep: board samples since the first (sequence gaps included)
+        self.board_seq = None
+        # stop by itself (duty 0, bridge off, exit 0) after this much board time; 0 = run until stopped
+        self.duration = declare_float(self, "duration", 0.0)
+        if self.duration < 0.0:
+            raise ParameterError(f"parameter duration must be >= 0 s (0 = until stopped), got {self.duration!r}")
+        self.first_stamp = None
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos(depth=10))
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
-        self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
+        self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
         self.create_timer(diagnostics_period, self.publish_diagnostics)
 
         self.get_logger().info(f"port {self.port.path}; {link_budget(c.stream_rate, c.baud).describe()}; "
@@ -183,8 +219,23 @@ class BoardDriverNode(Node):
                     pass          # the I/O thread sees the same failure on its next read
 
     # ------------------------------------------------------------------ the I/O thread
+    def wait_for_the_graph(self):
+        """Lockstep: the board answers nothing until the host does, so a sample published
+        before its readers match would stall the loop; wait until they are matched."""
+        self.set_status("connecting", f"waiting for {self.lockstep_subscribers} joint_states readers and a "
+                                      f"torque_command publisher (lockstep)")
+        while not self.stopping.is_set():
+            if (self.state_pub.get_subscription_count() >= self.lockstep_subscribers
+                    and self.command_sub.get_publisher_count() >= 1):
+                self.get_logger().info("graph matched; opening the port after the settle delay (lockstep)")
+                self.stopping.wait(self.start_delay)
+                return
+            self.stopping.wait(0.02)
+
     def io_loop(self):
         try:
+            if self.config.lockstep:
+                self.wait_for_the_graph()
             while not self.stopping.is_set():
                 if not self.port.is_open:
                     self.try_open()
@@ -235,28 +286,35 @@ class BoardDriverNode(Node):
             if out:
                 self.port.write(out)
             events = self.session.drain_events()
-            state = self.session.state
-            fault = self.session.fault_latched
-            referenced = self.session.referenced
+            _, word, detail = self.session.status()
         for s in samples:
             self.publish_sample(s)
         if events:
             self.log_events(events)
-        if state == RUN:
-            self.set_status("fault" if fault else "running",
-                            "H-bridge fault, motor off until restart" if fault else "")
-        elif referenced:
-            self.set_status("disconnected", f"no frames from the board on {self.port.path}; motor off, "
-                                            f"asking it to stream again")
-        else:
-            self.set_status("connecting", f"configuring the board on {self.port.path}")
+        if word == "connecting":
+            detail = f"configuring the board on {self.port.path}"
+        elif word == "disconnected":
+            detail = f"no frames from the board on {self.port.path}; motor off, asking it to stream again"
+        self.set_status(word, detail)
 
     def publish_sample(self, s):
-        stamp = self.get_clock().now().nanoseconds - self.sample_offset_ns
+        if self.config.lockstep:
+            seq = s.frame.seq
+            self.board_index = 0 if self.board_index is None else \
+                self.board_index + sequence_gap(self.board_seq, seq) + 1
+            self.board_seq = seq
+            stamp = sample_time_ns(self.board_index, self.config.stream_rate)
+        else:
+            stamp = self.get_clock().now().nanoseconds - self.sample_offset_ns
         if stamp <= self.last_stamp:
             stamp = self.last_stamp + 1     # stamps are keys downstream: strictly increasing
         self.last_stamp = stamp
         self.state_pub.publish(joint_state(stamp, s.x, s.effort))
+        if self.first_stamp is None:
+            self.first_stamp = stamp
+        if self.duration > 0.0 and (stamp - self.first_stamp) * 1e-9 >= self.duration and not self.done:
+            self.get_logger().info(f"run of {self.duration:g} s complete; stopping")
+            self.done = True
 
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self):
@@ -264,20 +322,23 @@ class BoardDriverNode(Node):
         with self.lock:
             st = self.session.stats.as_dict()
             state = self.session.state
-            fault = self.session.fault_latched
+            level = self.session.report_level()     # the worst since the last diagnostics
+            observed = self.session.observed_rate
         t0, n0 = self.rate_mark
         self.frame_rate = (st["frames"] - n0) / (now - t0) if now > t0 else 0.0
         self.rate_mark = (now, st["frames"])
         st["frame_rate_hz"] = round(self.frame_rate, 1)
+        st["observed_stream_rate_hz"] = "" if observed is None else round(observed, 1)
         st["write_timeouts"] = self.port.write_timeouts
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         status = DiagnosticStatus()
         status.name = "board_driver: serial link"
         status.hardware_id = self.port.path
-        if fault or not self.port.is_open:
+        if level == ERROR or not self.port.is_open:
             status.level = DiagnosticStatus.ERROR
-        elif state != RUN or self.frame_rate < 0.9 * self.config.stream_rate:
+        elif level == WARN or state != RUN or (not self.config.lockstep
+                                               and self.frame_rate < 0.9 * self.config.stream_rate):
             status.level = DiagnosticStatus.WARN
         else:
             status.level = DiagnosticStatus.OK
@@ -291,7 +352,9 @@ class BoardDriverNode(Node):
                 f"link {self.status}: {self.frame_rate:.1f} frames/s, {st['bad_frames']} bad frames, "
                 f"{st['dropped_frames']} dropped, {st['board_watchdog_trips']} board watchdog trips, "
                 f"{st['command_timeouts']} command timeouts, {st['commands_rejected']} rejected commands, "
-                f"{st['gaps']} gaps")
+                f"{st['gaps']} gaps, {st['implausible_frames']} implausible frames, {st['duplicate_frames']} "
+                f"duplicate and {st['out_of_order_frames']} out-of-order frames, {st['reference_losses']} "
+                f"re-zeroes while running, {st['host_link_failures']} host->board failures")
 
     # ------------------------------------------------------------------ shutdown
     def close(self):
@@ -312,7 +375,10 @@ class BoardDriverNode(Node):
             st = self.session.stats
         text = (f"stopped: sent duty 0 and disabled the bridge; {st.frames} frames, {st.bad_frames} bad, "
                 f"{st.dropped_frames} dropped, {st.board_watchdog_trips} board watchdog trips, "
-                f"{st.command_timeouts} command timeouts")
+                f"{st.command_timeouts} command timeouts; safety: {st.implausible_frames} implausible frames, "
+                f"{st.reference_losses} re-zeroes while running, {st.commands_out_of_range} commands beyond "
+                f"max_command, {st.commands_clamped} clamped (peak {st.peak_command:.3f} N m), {st.blind_spells} "
+                f"blind spells, {st.rate_mismatches} rate mismatches, {st.host_link_failures} host->board failures")
         if self.context.ok():
             self.get_logger().info(text)
         else:    # after a signal the context is gone and so is /rosout: say it on stderr
