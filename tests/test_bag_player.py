@@ -18,9 +18,9 @@ BASE = 1_700_000_000 * 10**9
 PERIOD_NS = 10_000_000   # 100 Hz
 
 
-def write_bag(path, n=100):
+def write_bag(path, n=100, **writer_options):
     from rclpy.serialization import serialize_message
-    w = BagWriter(str(path))
+    w = BagWriter(str(path), **writer_options)
     w.add_topic("/torque_command", "std_msgs/msg/Float64",
                 "- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n")
     for k in range(n):
@@ -103,3 +103,18 @@ def test_loop_plays_until_stopped_and_bad_arguments_are_one_line(tmp_path):
         out = subprocess.run(player(*args), capture_output=True, text=True, timeout=20)
         lines = out.stderr.strip().splitlines()
         assert out.returncode == 2 and len(lines) == 1 and words in lines[0], out.stderr
+
+
+def test_a_split_bag_directory_plays_every_file_in_order(tmp_path):
+    bag = tmp_path / "split"
+    write_bag(bag, n=60, max_bag_duration=0.2)        # 0.6 s of messages in three files
+    assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "split_0.mcap", "split_1.mcap", "split_2.mcap"]
+    listener = Listener("/torque_command")
+    try:
+        out = subprocess.run(player(str(bag), "--rate", "2", "--wait-subscribers", "1", "--no-clock"),
+                             capture_output=True, text=True, timeout=30)
+        time.sleep(0.3)
+    finally:
+        listener.close()
+    assert out.returncode == 0, out.stderr
+    assert listener.values == [float(k) for k in range(60)]

@@ -174,3 +174,116 @@ def test_an_unusable_output_or_parameter_is_one_line_and_a_nonzero_exit(tmp_path
     err = (tmp_path / "recorder.err").read_text().strip().splitlines()
     assert code != 0
     assert len(err) == 1 and err[0].startswith("error: ") and words in err[0], err
+
+
+# --- rosbag2 bag directories, read by the third-party rosbags library ------------------------
+
+def _rosbags_counts_types_last(path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    counts, last = {}, None
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for connection, _, raw in reader.messages():
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+            if connection.topic == "/joint_states":
+                last = reader.deserialize(raw, connection.msgtype)
+    return counts, types, last
+
+
+def test_a_default_recording_is_a_bag_directory_that_rosbags_reads_as_we_do(tmp_path):
+    rec = start_recorder(tmp_path, output_dir=str(tmp_path), scenario="dir",
+                         topics=["joint_states", "torque_command", "supervisor/active_controller"])
+    try:
+        published = publish(200, 2, "--wait-on", "joint_states", "torque_command")
+    finally:
+        code = stop(rec, signal.SIGINT)
+    assert code == 0, (tmp_path / "recorder.err").read_text()
+    (bag,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert bag.name.endswith("_dir") and sorted(os.listdir(bag)) == sorted(["metadata.yaml", f"{bag.name}_0.mcap"])
+    ours = bag_info(str(bag))
+    assert ours.complete and ours.rosbag2["ros_distro"] == "jazzy"
+    expected_counts = {f"/{t}": published[t] for t in ("joint_states", "torque_command", "supervisor/active_controller")}
+    last_k = published["joint_states"] - 1
+    for path in (bag, bag / f"{bag.name}_0.mcap"):
+        counts, types, last = _rosbags_counts_types_last(path)
+        assert counts == {t: v["count"] for t, v in ours.topics.items()} == expected_counts
+        assert types == {t: v["type"] for t, v in ours.topics.items()}
+        position, velocity, _ = syn.state_value("joint_states", last_k)
+        assert list(last.position) == position and list(last.velocity) == velocity
+    the_last = [m for _, _, _, m in iter_decoded(str(bag), ["/joint_states"])][-1]
+    assert list(the_last.position) == list(last.position)
+
+
+def test_after_sigkill_bag_recover_makes_a_directory_rosbags_opens(tmp_path):
+    bag = tmp_path / "killed"
+    rec = start_recorder(tmp_path, output=str(bag), chunk_interval=0.5)
+    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "500",
+                            "--duration", "6", "--topics", "joint_states", "torque_command"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    mcap_file = bag / "killed_0.mcap"
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (mcap_file.exists() and os.path.getsize(mcap_file) > 10000):
+            time.sleep(0.05)
+        time.sleep(1.0)
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(timeout=5)
+    finally:
+        pub.kill()
+        pub.wait()
+    assert not (bag / "metadata.yaml").exists()       # as rosbag2 after a kill
+    out = subprocess.run([executable_path("underact_bag", "bag_recover"), str(bag)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    recovered = tmp_path / "killed.recovered"
+    assert (recovered / "metadata.yaml").exists()
+    counts, types, last = _rosbags_counts_types_last(recovered)
+    info = bag_info(str(recovered))
+    assert counts == {t: v["count"] for t, v in info.topics.items()} and counts["/joint_states"] > 300
+    assert types["/joint_states"] == "sensor_msgs/msg/JointState"
+    k = counts["/joint_states"] - 1
+    assert list(last.position) == syn.state_value("joint_states", k)[0]
+    assert f"recovered {info.message_count} messages" in out.stdout
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 2 MiB tmpfs (needs root and mount; skipped elsewhere)."""
+    mount_point = tmp_path / "tiny"
+    mount_point.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount_point)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    try:
+        yield mount_point
+    finally:
+        subprocess.run(["umount", "-l", str(mount_point)], capture_output=True)
+
+
+def test_a_full_disk_is_one_line_exit_1_and_an_honest_count(tmp_path, tiny_disk):
+    bag = tiny_disk / "full"
+    rec = start_recorder(tmp_path, output=str(bag), min_free_mb=0.0)
+    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
+                            "--duration", "40"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        code = rec.wait(timeout=90)        # it stops by itself when the disk is full
+    finally:
+        pub.kill()
+        pub.wait()
+        if rec.poll() is None:
+            rec.kill()
+    err = (tmp_path / "recorder.err").read_text()
+    assert code == 1, err
+    assert "Traceback" not in err
+    errors = [line for line in err.splitlines() if "[ERROR]" in line]
+    assert len(errors) == 1 and "No space left on device" in errors[0], err
+    summary = [line for line in err.splitlines() if line.startswith("recorder: ")]
+    claimed = int(summary[-1].split()[1])
+    from mcap.records import Message
+    from underact_bag.reader import scan_records
+    on_disk = sum(isinstance(r, Message) for r in scan_records(str(bag)))
+    assert claimed == on_disk > 10000      # the count is what the file holds
+    import yaml
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == on_disk

@@ -19,7 +19,7 @@ def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
     summary = json.load(open(tmp_path / report.replace(".md", ".json")))
     (case,) = summary["cases"]
     assert case["case"] == "x1" and case["outer_loop"] == "pd"
-    assert os.path.isfile(case["bag"]) and case["bag"].startswith(str(tmp_path))
+    assert os.path.isfile(os.path.join(case["bag"], "metadata.yaml")) and case["bag"].startswith(str(tmp_path))
     fig = json.load(open(case["figures"]["paths"]["json"]))
     assert fig["duration_s"] == 2.0, fig
     assert fig["desired_state"] == [0.0, 0.0, 0.0, 0.0], fig["desired_source"]
@@ -45,7 +45,7 @@ def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_pa
     text = open(report).read()
     row = next(line for line in text.splitlines() if line.startswith("| xd4 | prototype |"))
     finals = [float(v) for v in row.split("|")[3].split("/")]
-    bags = [p for p in os.listdir(tmp_path) if p.endswith(".mcap")]
+    bags = [p for p in os.listdir(tmp_path) if os.path.isdir(os.path.join(tmp_path, p))]   # bag directories
     assert len(bags) == 1 and "prototype_xd4_prototype" in bags[0]
     # the report says what the bag holds: the driver's states at about 1 kHz, toward x_d4.
     # (Whether the loop converges is asserted without a recorder running beside it, in

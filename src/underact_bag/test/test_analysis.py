@@ -102,3 +102,23 @@ def test_the_command_prints_the_figures_and_shows_progress(step_bag, tmp_path, c
     assert "reading step.mcap:" in err and "(100 %)" in err
     assert main([str(tmp_path / "missing.mcap")]) == 1
     assert capsys.readouterr().err.strip().startswith("error: cannot read bag")
+
+
+def test_a_split_bag_directory_gives_the_figures_of_the_bare_file(step_bag, tmp_path):
+    from underact_bag.bagfile import BagWriter
+    from underact_bag.reader import bag_files, iter_raw
+    w = BagWriter(str(tmp_path / "split"), max_bag_duration=3.0, free_space=lambda d: 10**12)
+    for schema, channel, message in iter_raw(step_bag):
+        if not w.has_topic(channel.topic):
+            w.add_topic(channel.topic, schema.name, channel.metadata.get("offered_qos_profiles", ""),
+                        definition=schema.data.decode())
+        w.write(channel.topic, message.data, message.log_time)
+    w.finish()
+    assert len(bag_files(str(tmp_path / "split"))) == 4          # 10 s in files of 3 s
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    from_file = analyze(step_bag, figures=False, out_dir=str(tmp_path / "a"))
+    from_dir = analyze(str(tmp_path / "split") + "/", figures=False, out_dir=str(tmp_path / "b"))
+    for key in ("joints", "switches", "time_in_controller_s", "max_abs_torque", "duration_s", "desired_state"):
+        assert from_dir[key] == from_file[key]
+    assert from_dir["paths"]["json"] == str(tmp_path / "b" / "split.analysis.json")

@@ -252,8 +252,11 @@ def markdown_report(name: str, fig: dict, sig: RunSignals, plots: dict) -> str:
 
 
 def report_stem(bag_path: str, out_dir: str | None = None) -> str:
-    base = os.path.splitext(os.path.basename(bag_path))[0]
-    return os.path.join(out_dir or os.path.dirname(os.path.abspath(bag_path)), base)
+    bag_path = os.path.normpath(os.path.abspath(bag_path))
+    base = os.path.basename(bag_path)
+    if base.endswith(".mcap"):
+        base = base[:-len(".mcap")]
+    return os.path.join(out_dir or os.path.dirname(bag_path), base)
 
 
 def analyze(bag_path: str, band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW,

@@ -1,10 +1,12 @@
-"""recorder: record the graph's topics, as received (serialized), to one MCAP file.
+"""recorder: record the graph's topics, as received (serialized), to a rosbag2 bag directory
+(metadata.yaml + <name>_0.mcap, ...) or, when `output` ends in .mcap, to one bare MCAP file.
 
 Parameters (all optional):
   topics          [str]  names to record ('name' or 'name:pkg/msg/Type'); empty = every topic
                          of the graph: the graph's own topics are subscribed at start, others
                          as discovery finds them
-  output          str    full path of the bag; default output_dir/<date>_<time>_<scenario>.mcap
+  output          str    full path of the bag (a directory; a path ending in .mcap: one bare
+                         file); default output_dir/<date>_<time>_<scenario>/
   output_dir      str    default <workspace>/bags
   scenario        str    part of the default file name ('run')
   run_metadata    str    JSON: the run's conditions (docs/recording.md)
@@ -12,6 +14,8 @@ Parameters (all optional):
   chunk_interval  float  s, a chunk is closed when its oldest message is this old (0.5)
   chunk_size      int    bytes, a chunk is closed at this size (1 MiB)
   min_free_mb     float  stop cleanly when less is free on the bag's disk (16)
+  max_bag_size    int    bytes: split the bag into a new file beyond this size (0: never)
+  max_bag_duration float s: split the bag into a new file after this long (0: never)
   queue_depth     int    subscription history depth (10000: 10 s of a 1 kHz topic the
                          recorder may fall behind without losing a message)
   discovery_period float s between looks for new topics (0.2)
@@ -117,6 +121,8 @@ def make_recorder_class():
             self.chunk_interval = _declare_positive(self, "chunk_interval", 0.5)
             chunk_size = int(_declare_positive(self, "chunk_size", 1024 * 1024))
             min_free_mb = _declare_positive(self, "min_free_mb", 16.0, allow_zero=True)
+            max_bag_size = int(_declare_positive(self, "max_bag_size", 0, allow_zero=True))
+            max_bag_duration = _declare_positive(self, "max_bag_duration", 0.0, allow_zero=True)
             self.depth = int(_declare_positive(self, "queue_depth", 10000))
             discovery_period = _declare_positive(self, "discovery_period", 0.2)
             self.duration = _declare_positive(self, "duration", 0.0, allow_zero=True)
@@ -132,10 +138,11 @@ def make_recorder_class():
             for _, type_name in entries:
                 if type_name:
                     message_class(type_name)   # an unknown type is an error before any file exists
-            path = output or os.path.join(output_dir, default_bag_name(scenario))
+            path = output or os.path.join(output_dir, default_bag_name(scenario, suffix=""))
             self.bag = BagWriter(path, compression=compression, chunk_size=chunk_size,
                                  chunk_interval=self.chunk_interval,
-                                 min_free_bytes=int(min_free_mb * 1024 * 1024))
+                                 min_free_bytes=int(min_free_mb * 1024 * 1024),
+                                 max_bag_size=max_bag_size, max_bag_duration=max_bag_duration)
             try:
                 self._start(entries, sections, scenario, compression, chunk_size, discovery_period)
             except BaseException:
@@ -258,7 +265,7 @@ def make_recorder_class():
         def _tick(self):
             if self.error:
                 return
-            failure = self.bag.tick()
+            failure = self.bag.tick()   # a failed write comes back as text, the file closed
             if failure:
                 self._fail(failure)
             if self.duration and time.monotonic() - self.started >= self.duration:
@@ -277,7 +284,9 @@ def make_recorder_class():
                 self.get_logger().error(str(exc))
                 self.exit_code = 1
             counts = ", ".join(f"{t} {n}" for t, n in sorted(self.bag.message_counts.items()))
-            print(f"recorder: {self.bag.message_count} messages in {self.bag.path}" + (f" ({counts})" if counts else ""),
+            where = self.bag.path if not self.bag.abandoned else (
+                f"{self.bag.path} (all in complete chunks, the file has no summary: run bag_recover on it)")
+            print(f"recorder: {self.bag.message_count} messages in {where}" + (f" ({counts})" if counts else ""),
                   file=sys.stderr, flush=True)
 
     return Recorder

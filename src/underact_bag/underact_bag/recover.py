@@ -1,9 +1,15 @@
-"""bag_recover: rebuild a complete bag from one whose writer was killed.
+"""bag_recover: rebuild a complete bag from one whose writer was killed, and write its
+rosbag2 metadata.yaml (as `ros2 bag reindex` does).
 
-Reads every complete record of the damaged file in order (schemas, channels, metadata and
+Reads every complete record of each damaged file in order (schemas, channels, metadata and
 the messages of every complete chunk) and writes them to a new, cleanly closed MCAP with a
-summary and indexes.  The recorder closes a chunk at least every `chunk_interval` seconds,
-so what is lost is at most the last interval before the kill.
+summary, indexes and the rosbag2 record.  The recorder closes a chunk at least every
+`chunk_interval` seconds, so what is lost is at most the last interval before the kill.
+
+- a bare file BAG.mcap: writes BAG.recovered.mcap;
+- a bag directory BAG/: writes BAG.recovered/ (every file rewritten, metadata.yaml); when
+  every file is complete and only metadata.yaml is missing, writes metadata.yaml in place.
+The source is never changed, except for that metadata.yaml.
 
 usage: bag_recover BAG [-o OUTPUT] [--force]
 """
@@ -16,69 +22,172 @@ import sys
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, IndexType, Writer
 
-from .bagfile import LIBRARY, PROFILE, BagError
-from .reader import read_summary, scan_records
+from .bagfile import LIBRARY, PROFILE, BagError, split_file_name
+from .reader import _file_info, bag_files, read_summary, scan_records
+from .rosbag2_metadata import (METADATA_FILE, ROS_DISTRO, ROSBAG2_RECORD, bag_metadata,
+                               dump_metadata_yaml, serialized_metadata)
 
 RECOVERED_RECORD = "underact.recovered"
 
 
 def recovered_path(path: str) -> str:
+    path = os.path.normpath(path)
+    if os.path.isdir(path):
+        return f"{path}.recovered"
     stem, ext = os.path.splitext(path)
     return f"{stem}.recovered{ext or '.mcap'}"
 
 
+class _Tally:
+    """What the files written so far hold, for metadata.yaml and the rosbag2 records."""
+
+    def __init__(self):
+        self.files = []     # {path, start_ns, end_ns, message_count}
+        self.topics = {}    # name -> {name, type, offered_qos_profiles, type_description_hash, message_count}
+
+    def metadata(self, extra_file=None, extra_counts=None):
+        files = self.files + ([extra_file] if extra_file else [])
+        topics = {k: dict(v) for k, v in self.topics.items()}
+        for name, entry in (extra_counts or {}).items():
+            topics.setdefault(name, dict(entry, message_count=0))["message_count"] += entry["message_count"]
+        return bag_metadata(files, list(topics.values()))
+
+    def add(self, file_entry, counts):
+        self.files.append(file_entry)
+        for name, entry in counts.items():
+            self.topics.setdefault(name, dict(entry, message_count=0))["message_count"] += entry["message_count"]
+
+
+def _recover_file(source: str, output: str, tally: _Tally) -> dict:
+    notes = []
+    schemas, channels = {}, {}      # old id -> new id
+    channel_topic = {}              # new id -> topic entry
+    counts = {}                     # topic -> entry with message_count
+    start = end = None
+    messages = 0
+    metadata = []
+    try:
+        stream = open(output, "xb")
+    except OSError as exc:
+        raise BagError(f"cannot write {output}: {exc.strerror}")
+    with stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD, index_types=IndexType.ALL)
+        writer.start(profile=PROFILE, library=LIBRARY)
+        schema_names = {}
+        for record in scan_records(source, on_error=notes.append):
+            if isinstance(record, Schema):
+                if record.id not in schemas:
+                    schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                    schema_names[record.id] = record.name
+            elif isinstance(record, Channel):
+                if record.id not in channels:
+                    new_id = writer.register_channel(record.topic, record.message_encoding,
+                                                     schemas.get(record.schema_id, 0), dict(record.metadata))
+                    channels[record.id] = new_id
+                    channel_topic[new_id] = record.topic
+                    counts.setdefault(record.topic, {
+                        "name": record.topic, "type": schema_names.get(record.schema_id, ""),
+                        "offered_qos_profiles": record.metadata.get("offered_qos_profiles", ""),
+                        "type_description_hash": record.metadata.get("topic_type_hash", ""),
+                        "message_count": 0})
+            elif isinstance(record, Message):
+                new_id = channels.get(record.channel_id)
+                if new_id is None:
+                    continue
+                writer.add_message(new_id, record.log_time, record.data, record.publish_time, record.sequence)
+                counts[channel_topic[new_id]]["message_count"] += 1
+                start = record.log_time if start is None else min(start, record.log_time)
+                end = record.log_time if end is None else max(end, record.log_time)
+                messages += 1
+            elif isinstance(record, Metadata):
+                if record.name != ROSBAG2_RECORD:
+                    metadata.append(record)
+        for record in metadata:
+            writer.add_metadata(record.name, dict(record.metadata))
+        note = notes[0] if notes else "file ended cleanly between records"
+        writer.add_metadata(RECOVERED_RECORD, {"source": os.path.basename(source), "note": note,
+                                               "messages": str(messages)})
+        file_entry = {"path": os.path.basename(output), "start_ns": start, "end_ns": end, "message_count": messages}
+        writer.add_metadata(ROSBAG2_RECORD, {
+            "serialized_metadata": serialized_metadata(tally.metadata(file_entry, counts)), "ROS_DISTRO": ROS_DISTRO})
+        writer.finish()
+    tally.add(file_entry, counts)
+    return {"messages": messages, "note": note}
+
+
+def _tally_complete_files(files) -> _Tally:
+    tally = _Tally()
+    for path in files:
+        info = _file_info(path)
+        counts = {t: {"name": t, "type": e["type"], "offered_qos_profiles": e["offered_qos_profiles"],
+                      "type_description_hash": e.get("type_description_hash", ""), "message_count": e["count"]}
+                  for t, e in info.topics.items()}
+        tally.add({"path": os.path.basename(path), "start_ns": info.start_ns, "end_ns": info.end_ns,
+                   "message_count": info.message_count}, counts)
+    return tally
+
+
+def write_metadata_yaml(directory: str, metadata: dict) -> str:
+    target = os.path.join(directory, METADATA_FILE)
+    with open(target + ".tmp", "w") as f:
+        f.write(dump_metadata_yaml(metadata))
+    os.replace(target + ".tmp", target)
+    return target
+
+
 def recover(path: str, output: str | None = None, force: bool = False) -> dict:
-    """Write the readable part of `path` to `output`; returns counts and the scan's end note."""
-    if not os.path.isfile(path):
-        raise BagError(f"no bag file {path}")
-    if read_summary(path) is not None and not force:
+    """Write the readable part of `path` (a file or a bag directory) to `output`; returns
+    {output, complete, messages, note} (output None when nothing had to be written)."""
+    if not os.path.exists(path):
+        raise BagError(f"no bag {path}")
+    path = os.path.normpath(path)
+    files = bag_files(path)
+    complete = all(read_summary(f) is not None for f in files)
+    if os.path.isdir(path):
+        has_yaml = os.path.isfile(os.path.join(path, METADATA_FILE))
+        if complete and not force:
+            if has_yaml:
+                return {"output": None, "complete": True, "messages": None, "note": "bag is complete; nothing to recover"}
+            tally = _tally_complete_files(files)
+            try:
+                target = write_metadata_yaml(path, tally.metadata())
+            except OSError as exc:
+                raise BagError(f"cannot write {os.path.join(path, METADATA_FILE)}: {exc.strerror}")
+            return {"output": target, "complete": True, "messages": sum(f["message_count"] for f in tally.files),
+                    "note": f"every file complete; wrote {METADATA_FILE}"}
+        output = os.path.normpath(output or recovered_path(path))
+        if output == path:
+            raise BagError("the recovered bag must be written to another directory than the damaged one")
+        if os.path.exists(output):
+            raise BagError(f"{output} exists already; remove it or choose another with -o")
+        try:
+            os.makedirs(output)
+        except OSError as exc:
+            raise BagError(f"cannot write {output}: {exc.strerror}")
+        tally = _Tally()
+        notes = []
+        for index, source in enumerate(files):
+            result = _recover_file(source, os.path.join(output, split_file_name(output, index)), tally)
+            notes.append(f"{os.path.basename(source)}: {result['note']}")
+        write_metadata_yaml(output, tally.metadata())
+        return {"output": output, "complete": False, "messages": sum(f["message_count"] for f in tally.files),
+                "note": "; ".join(notes)}
+    if complete and not force:
         return {"output": None, "complete": True, "messages": None, "note": "bag is complete; nothing to recover"}
     output = output or recovered_path(path)
     if os.path.abspath(output) == os.path.abspath(path):
         raise BagError("the recovered bag must be written to another file than the damaged one")
     if os.path.exists(output):
         raise BagError(f"{output} exists already; remove it or choose another with -o")
-    notes = []
-    schemas, channels = {}, {}      # old id -> new id
-    messages = 0
-    metadata = []
-    try:
-        stream = open(output, "wb")
-    except OSError as exc:
-        raise BagError(f"cannot write {output}: {exc.strerror}")
-    with stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD, index_types=IndexType.ALL)
-        writer.start(profile=PROFILE, library=LIBRARY)
-        for record in scan_records(path, on_error=notes.append):
-            if isinstance(record, Schema):
-                if record.id not in schemas:
-                    schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
-            elif isinstance(record, Channel):
-                if record.id not in channels:
-                    channels[record.id] = writer.register_channel(
-                        record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
-                        dict(record.metadata))
-            elif isinstance(record, Message):
-                new_id = channels.get(record.channel_id)
-                if new_id is None:
-                    continue
-                writer.add_message(new_id, record.log_time, record.data, record.publish_time, record.sequence)
-                messages += 1
-            elif isinstance(record, Metadata):
-                metadata.append(record)
-        for record in metadata:
-            writer.add_metadata(record.name, dict(record.metadata))
-        note = notes[0] if notes else "file ended cleanly between records"
-        writer.add_metadata(RECOVERED_RECORD, {"source": os.path.basename(path), "note": note,
-                                               "messages": str(messages)})
-        writer.finish()
-    return {"output": output, "complete": False, "messages": messages, "note": note}
+    result = _recover_file(path, output, _Tally())
+    return {"output": output, "complete": False, **result}
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="bag_recover", description=__doc__.split("\n\n")[0])
-    parser.add_argument("bag", help="the MCAP file left by a killed recorder")
-    parser.add_argument("-o", "--output", help="where to write the recovered bag (default BAG.recovered.mcap)")
+    parser.add_argument("bag", help="the bag directory or MCAP file left by a killed recorder")
+    parser.add_argument("-o", "--output",
+                        help="where to write the recovered bag (default BAG.recovered/ or BAG.recovered.mcap)")
     parser.add_argument("--force", action="store_true", help="rewrite even a complete bag")
     args = parser.parse_args(argv)
     try:
@@ -86,8 +195,11 @@ def main(argv=None) -> int:
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    if result["complete"]:
+    if result["complete"] and result["output"] is None:
         print(f"{args.bag}: {result['note']}")
+        return 0
+    if result["complete"]:
+        print(f"{args.bag}: {result['note']} ({result['messages']} messages)")
         return 0
     print(f"recovered {result['messages']} messages to {result['output']} ({result['note']})")
     return 0

@@ -60,13 +60,17 @@ PROTOTYPE_GAINS = {"thesis": "", "prototype": "gains_prototype.yaml"}
 PROTOTYPE_TOPICS = ("joint_states", "reference", "supervisor/active_controller", "torque_command")
 
 
+def _without_mcap(path: str) -> str:
+    return path[:-len(".mcap")] if path.endswith(".mcap") else path
+
+
 def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, control_rate: float = 1000.0):
     """The board graph with the emulator behind a pty link next to the bag."""
     from underact_bringup.graph import PROTOTYPE_CASES as DESIRED, RunConfig, sim_graph
     run = RunConfig(scenario=f"prototype_{case}_{gains}", initial_state=(0.0, 0.0, 0.0, 0.0),
                     desired_state=DESIRED[case], duration=duration, control_rate=control_rate,
                     physics_rate=control_rate, controller_arm="arm_prototype.yaml",
-                    controller_gains=PROTOTYPE_GAINS[gains], board_port=bag_path[:-len(".mcap")] + ".board",
+                    controller_gains=PROTOTYPE_GAINS[gains], board_port=_without_mcap(bag_path) + ".board",
                     emulate_board=True, record=bag_path, record_topics=PROTOTYPE_TOPICS)
     return sim_graph(run)
 
@@ -83,7 +87,7 @@ def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: st
     from underact_bringup.bringup import run_graph
     builder = GRAPH_BUILDERS[kind]
     prefix = "thesis" if kind == "sim" else "prototype"
-    bag = os.path.join(out_dir, default_bag_name(f"{prefix}_{case}_{outer_loop}"))
+    bag = os.path.join(out_dir, default_bag_name(f"{prefix}_{case}_{outer_loop}", suffix=""))   # a bag directory
     specs = builder(case, outer_loop, duration, bag, control_rate)
     run_for = duration if kind == PROTOTYPE_KIND else None
     code, group = run_graph(specs, output=None, timeout=timeout, run_for=run_for)
@@ -126,7 +130,7 @@ def figure_sections(results: list, heading) -> list:
 
 def write_report(out_dir: str, name: str, markdown: str, payload: dict) -> tuple:
     """<out_dir>/<date>_<name>.md and .json; returns their paths."""
-    stem = os.path.join(out_dir, default_bag_name(name)[:-len(".mcap")])
+    stem = os.path.join(out_dir, default_bag_name(name, suffix=""))
     with open(stem + ".md", "w") as f:
         f.write(markdown)
     with open(stem + ".json", "w") as f:

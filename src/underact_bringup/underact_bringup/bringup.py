@@ -46,7 +46,8 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--hysteresis-band", type=float, default=0.0)
     parser.add_argument("--min-dwell", type=float, default=0.0, help="s between switches (default 0)")
     parser.add_argument("--record", nargs="?", const="auto", default="",
-                        help="record to MCAP (default name under bags/), or to the path given")
+                        help="record a rosbag2 bag directory (default name under bags/), or to the path "
+                             "given (a bare MCAP file if it ends in .mcap)")
     parser.add_argument("--record-topics", nargs="+", default=(), metavar="TOPIC",
                         help="record only these topics (default: all)")
     parser.add_argument("--timing-report", default="", help="realtime mode: write latency figures to this JSON")

@@ -22,7 +22,7 @@ from .processes import LaunchError
 
 def default_bag_path(scenario: str) -> str:
     stamp = datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
-    return os.path.abspath(os.path.join("bags", f"{stamp}_demo_{scenario}.mcap"))
+    return os.path.abspath(os.path.join("bags", f"{stamp}_demo_{scenario}"))   # a rosbag2 bag directory
 
 
 def main(argv=None):
@@ -30,7 +30,8 @@ def main(argv=None):
     parser.add_argument("--case", choices=sorted(THESIS_CASES), default="x3")
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--band", type=float, default=DEFAULT_BAND, help="settling band, rad (default 0.05)")
-    parser.add_argument("--bag", default="", help="where to record (default bags/<date>_<time>_demo_<case>.mcap)")
+    parser.add_argument("--bag", default="", help="where to record: a bag directory, or a file if it ends in .mcap "
+                        "(default bags/<date>_<time>_demo_<case>/)")
     parser.add_argument("--outer-loop", choices=("pd", "pid"), default="pd",
                         help="pd: the thesis (default); pid: ki = kp with the anti-windup clamp")
     parser.add_argument("--hysteresis-ratio", type=float, default=0.0, help="0: the thesis rule (default)")

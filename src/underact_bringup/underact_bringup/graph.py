@@ -76,7 +76,7 @@ class RunConfig:
     hysteresis_ratio: float = 0.0
     hysteresis_band: float = 0.0
     min_dwell: float = 0.0
-    record: str = ""                  # "": no recording; a path or "auto" (bags/<date>_<scenario>.mcap)
+    record: str = ""                  # "": no recording; a path or "auto" (bag directory bags/<date>_<scenario>/)
     record_topics: tuple = ()         # () = every topic of the graph
     timing_report: str = ""
     extra_subscribers: int = 0        # other readers of joint_states the plant must wait for
