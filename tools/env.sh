@@ -5,4 +5,6 @@ source "$_ws/.venv/bin/activate"
 export AMENT_PREFIX_PATH="$_ws/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 source "$_ws/install/setup.bash"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+# `underact topic echo ...`: the introspection command (package underact_cli) on the PATH
+export PATH="$_ws/install/underact_cli/lib/underact_cli${PATH:+:$PATH}"
 unset _ws

@@ -1,0 +1,95 @@
+"""The short-lived rclpy node behind each verb (ros2cli without its daemon: `--no-daemon`).
+
+It is hidden (its name starts with '_', as ros2cli's own nodes), discovers on the same
+LOCALHOST / ROS_DOMAIN_ID rules as every process of the project (the environment decides;
+unset ROS_AUTOMATIC_DISCOVERY_RANGE means LOCALHOST here too), and takes `--ros-args` like
+any node (e.g. `-p use_sim_time:=true` for `topic hz` on a lockstep graph).
+"""
+from __future__ import annotations
+
+import os
+import time
+from contextlib import contextmanager
+
+DEFAULT_SPIN_TIME = 1.0     # s of discovery before a graph query answers (ros2cli: 0.5 s without its daemon)
+SETTLE_TIME = 0.5           # ... and then until the graph has not changed for this long
+SETTLE_LIMIT = 10.0         # s: at most this much longer
+
+
+def hidden(name: str) -> bool:
+    """ros2cli's rule: a name any of whose tokens starts with '_' is hidden."""
+    return any(token.startswith("_") for token in name.split("/") if token)
+
+
+def fully_qualified(node_name: str) -> str:
+    return node_name if node_name.startswith("/") else "/" + node_name
+
+
+def split_node_name(full: str):
+    """('/ns', 'name') of '/ns/name'."""
+    full = fully_qualified(full)
+    namespace, _, name = full.rpartition("/")
+    return namespace or "/", name
+
+
+@contextmanager
+def cli_node(ros_args=(), name="underact_cli"):
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    args = ["underact", "--ros-args", *ros_args] if ros_args else ["underact"]
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(f"_{name}_{os.getpid()}", start_parameter_services=False)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def spin_for(node, seconds: float, until=None):
+    """Spin `node` for `seconds` (discovery, answers), or until until() is true."""
+    import rclpy
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if until is not None and until():
+            return True
+        rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+    return until() if until is not None else True
+
+
+def graph_signature(node):
+    nodes = tuple(sorted(node.get_node_names_and_namespaces()))
+    topics = tuple(sorted((name, tuple(types)) for name, types in node.get_topic_names_and_types()))
+    return nodes, topics
+
+
+def discover(node, spin_time: float):
+    """Spin for spin_time, then on until the graph (nodes, topics) has been quiet for
+    SETTLE_TIME: discovery of a whole graph trickles in over seconds on a loaded machine."""
+    import rclpy
+    start = time.monotonic()
+    last_change, signature = start, None
+    while True:
+        now = time.monotonic()
+        current = graph_signature(node)
+        if current != signature:
+            signature, last_change = current, now
+        if now - start >= spin_time and (now - last_change >= SETTLE_TIME or now - start >= spin_time + SETTLE_LIMIT):
+            return
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def node_names(node, include_hidden=False):
+    """Fully qualified names of the graph's nodes (sorted, ours and hidden ones left out)."""
+    names = set()
+    for name, namespace in node.get_node_names_and_namespaces():
+        full = (namespace.rstrip("/") + "/" + name)
+        if include_hidden or not hidden(full):
+            names.add(full)
+    return sorted(names)
+
+
+def wait_for_node(node, full_name: str, seconds: float) -> bool:
+    return spin_for(node, seconds, until=lambda: full_name in node_names(node, include_hidden=True))
