@@ -1,29 +1,47 @@
 # Two commands for a fresh machine with Python 3.11+:
 #   make demo   set up everything and run thesis case x3(0) through the node graph
 #   make test   set up everything and run the whole test suite
-# Both are idempotent: the virtual environment is rebuilt only when requirements.txt
+# Both are idempotent: the virtual environment is rebuilt only when requirements.lock
 # changes, the workspace only when a package's manifest or setup files change
 # (Python sources are symlinked into install/).
+#   make lock   regenerate requirements.lock (exact versions with hashes) from requirements.txt
+# Every install is from requirements.lock, with --require-hashes, so two machines get the
+# same environment; a requirements.txt changed since the lock was made stops make with one line.
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 VPY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.deps-installed
+LOCK := requirements.lock
+# pip-compile (pip-tools, itself installed from the lock) for this Python: hashes of every
+# file of each pinned release, pip and setuptools pinned too, no index or find-links lines
+LOCK_FLAGS := --generate-hashes --allow-unsafe --strip-extras --no-emit-index-url --no-emit-find-links --quiet
 BUILD_STAMP := install/.built
 PKG_FILES := $(wildcard config/*.yaml) $(shell find src -name package.xml -o -name setup.py -o -name setup.cfg -o -path '*/resource/*' -type f 2>/dev/null)
 ENV := source tools/env.sh &&
 
-.PHONY: setup build demo test bench clean
+.PHONY: setup build demo test bench clean lock
 
 setup: $(DEPS_STAMP)
 
-$(DEPS_STAMP): requirements.txt
+$(DEPS_STAMP): requirements.txt $(LOCK)
+	@$(PYTHON) tools/lockcheck.py check requirements.txt $(LOCK)
+	@$(MAKE) --no-print-directory venv-from-lock
+	touch $@
+
+# the virtual environment, installed from the lock (no freshness check: `make lock` uses it)
+.PHONY: venv-from-lock
+venv-from-lock:
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python 3.11 or newer is needed (ROS 2 Jazzy wheels are cp311/cp312)")'
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV) || { rm -rf $(VENV); \
 	  echo "make: cannot create a virtual environment; on Debian/Ubuntu: sudo apt install python3-venv" >&2; exit 1; }
-	$(VPY) -m pip install --quiet --upgrade pip
-	$(VPY) -m pip install --quiet -r requirements.txt
-	touch $@
+	$(VPY) -m pip install --quiet --require-hashes -r $(LOCK)
+
+lock:
+	@test -f $(LOCK) || { echo "make: $(LOCK) is missing; restore it with git checkout first (it holds the lock tool)" >&2; exit 1; }
+	@$(MAKE) --no-print-directory venv-from-lock
+	$(VPY) -m piptools compile $(LOCK_FLAGS) --output-file $(LOCK) requirements.txt
+	$(PYTHON) tools/lockcheck.py stamp requirements.txt $(LOCK)
 
 build: $(BUILD_STAMP)
 
