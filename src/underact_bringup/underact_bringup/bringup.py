@@ -51,6 +51,9 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--record-topics", nargs="+", default=(), metavar="TOPIC",
                         help="record only these topics (default: all)")
     parser.add_argument("--timing-report", default="", help="realtime mode: write latency figures to this JSON")
+    parser.add_argument("--foxglove", nargs="?", type=int, const=8765, default=0, metavar="PORT",
+                        help="also start foxglove_bridge: a Foxglove WebSocket server on ws://localhost:PORT "
+                             "(default 8765)")
     parser.add_argument("--gains", default=None,
                         help="params file with the controllers' kp/kv (default: the thesis gains; with --board "
                              f"config/{BOARD_GAINS})")
@@ -88,7 +91,7 @@ def run_config_from(args) -> RunConfig:
                      hysteresis_ratio=args.hysteresis_ratio, hysteresis_band=args.hysteresis_band,
                      min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
-                     emulate_board=args.emulate)
+                     emulate_board=args.emulate, foxglove_port=args.foxglove)
 
 
 class _Terminated(Exception):

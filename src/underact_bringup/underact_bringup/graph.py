@@ -85,6 +85,7 @@ class RunConfig:
     board_port: str = ""              # "" = simulator; else the board's device (or the emulator's link)
     board_baud: int = 115200
     emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
+    foxglove_port: int = 0            # 0: no live view; else start foxglove_bridge on this port
 
     def __post_init__(self):
         if self.outer_loop not in ("pd", "pid"):
@@ -183,6 +184,10 @@ def sim_graph(run: RunConfig) -> list:
                           params={"desired_state": desired}))
     if run.record:
         specs.insert(0, recorder_spec(run))
+    if run.foxglove_port:
+        # first, so that its /robot_description is there for the recorder from the start
+        specs.insert(0, NodeSpec("underact_foxglove", "foxglove_bridge", "foxglove_bridge",
+                                 params={"port": int(run.foxglove_port)}))
     return specs
 
 
