@@ -15,7 +15,7 @@ EXECUTABLES = {
 }
 
 
-@pytest.mark.parametrize("package", sorted(EXECUTABLES) + ["underact_core"])
+@pytest.mark.parametrize("package", sorted(EXECUTABLES) + ["underact_core", "underact_cli", "underact_description", "underact_foxglove"])
 def test_package_is_in_the_ament_index(package):
     prefix = get_package_prefix(package)
     assert package in get_packages_with_prefixes()
@@ -51,3 +51,20 @@ def test_workspace_config_is_installed_with_the_bringup():
     share = get_package_share_directory("underact_bringup")
     for name in ("graph.yaml", "arm_simulation.yaml", "arm_prototype.yaml"):
         assert os.path.isfile(os.path.join(share, "config", name))
+
+
+@pytest.mark.parametrize("package,executable", [("underact_cli", "underact"), ("underact_description", "make_urdf"),
+                                                ("underact_foxglove", "make_layout")])
+def test_tools_of_the_new_packages_are_where_ros2_run_looks(package, executable):
+    path = executable_path(package, executable)
+    assert path == os.path.join(get_package_prefix(package), "lib", package, executable)
+    result = subprocess.run([path, "--help"], capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 0 and "usage" in result.stdout
+
+
+def test_the_urdf_and_the_layout_are_installed():
+    from underact_description.urdf import arm_urdf, installed_urdf_path
+    from underact_foxglove.layout import installed_layout_path, layout_json
+    assert open(installed_urdf_path()).read() == arm_urdf()
+    assert open(installed_layout_path()).read() == layout_json()
+    assert get_package_prefix("underact_foxglove") in get_packages_with_prefixes().values()
