@@ -238,3 +238,21 @@ def test_our_tools_take_the_directory_or_the_file(tmp_path):
     assert bag_info(str(tmp_path / "both")).message_count == 60
     with pytest.raises(BagError, match="holds no .mcap file"):
         bag_info(str(tmp_path))
+
+
+def test_a_full_disk_at_metadata_yaml_leaves_the_closed_mcap_whole(tmp_path, monkeypatch):
+    w = _writer(tmp_path / "late")
+    _record(w, 50)
+    real_open = open
+
+    def no_room_for_yaml(path, mode="r", *args, **kw):
+        if str(path).endswith(".tmp"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_open(path, mode, *args, **kw)
+    monkeypatch.setattr(bagfile, "open", no_room_for_yaml, raising=False)
+    with pytest.raises(BagError, match="metadata.yaml failed: No space left on device; the MCAP files are complete"):
+        w.finish()
+    monkeypatch.undo()
+    assert not w.abandoned and bag_info(str(tmp_path / "late" / "late_0.mcap")).complete
+    result = recover(str(tmp_path / "late"))     # writes the missing metadata.yaml in place
+    assert result["complete"] and result["messages"] == 100 and (tmp_path / "late" / "metadata.yaml").exists()

@@ -282,14 +282,15 @@ class BagWriter:
         self.abandoned = True
         self._pending = {}
         self._pending_times = None
-        try:
-            os.ftruncate(self._sink.raw.fileno(), self._committed_position)
-        except OSError:
-            pass
-        try:
-            self._sink.close()
-        except OSError:
-            pass
+        if not self._sink.raw.closed:   # a file already closed whole is left as it is
+            try:
+                os.ftruncate(self._sink.raw.fileno(), self._committed_position)
+            except OSError:
+                pass
+            try:
+                self._sink.close()
+            except OSError:
+                pass
         if not self.bare_file:
             try:
                 self._write_metadata_yaml()
@@ -451,11 +452,16 @@ class BagWriter:
         self.finished = True
         try:
             self._close_file()
-            self._write_metadata_yaml()
         except OSError as exc:
             self.failed = f"closing {self.file_path} failed: {exc.strerror or exc}"
             self._abandon()
             raise BagError(self.failed + " (run bag_recover on it)")
+        try:
+            self._write_metadata_yaml()
+        except OSError as exc:
+            self.failed = (f"writing {os.path.join(self.path, METADATA_FILE)} failed: {exc.strerror or exc}; "
+                           "the MCAP files are complete (bag_recover writes it)")
+            raise BagError(self.failed)
 
     def _finish_after_failure(self):
         message = self.failed
