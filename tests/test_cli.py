@@ -47,19 +47,30 @@ class Probe:
         self.executor.add_node(self.node)
         self.received = {}
         self.running = True
+        # entities are made only between two spins: making them while the executor waits on
+        # the node from another thread can deadlock rclpy
+        self.lock = threading.Lock()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self):
         while self.running:
-            self.executor.spin_once(timeout_sec=0.02)
+            with self.lock:
+                self.executor.spin_once(timeout_sec=0.02)
+            time.sleep(0.001)
 
-    def listen(self, topic, msg_type):
-        self.received[topic] = []
-        self.node.create_subscription(msg_type, topic, self.received[topic].append, reliable_qos(1000))
+    def listen(self, topic, msg_type, qos=None):
+        with self.lock:
+            self.received[topic] = []
+            self.node.create_subscription(msg_type, topic, self.received[topic].append, qos or reliable_qos(1000))
+
+    def publisher(self, msg_type, topic, qos):
+        with self.lock:
+            return self.node.create_publisher(msg_type, topic, qos)
 
     def call(self, srv_type, name, request):
-        client = self.node.create_client(srv_type, name)
+        with self.lock:
+            client = self.node.create_client(srv_type, name)
         assert client.wait_for_service(timeout_sec=20), name
         future = client.call_async(request)
         assert wait_for(future.done, 20)
@@ -86,10 +97,22 @@ def graph():
         probe.listen("/joint_states", JointState)
         assert wait_for(lambda: len(probe.received["/joint_states"]) > 20 and GRAPH_TOPICS <= set(probe.topics()),
                         timeout=60), group.lines
+        probe.group = group
         yield probe
     finally:
         group.stop()
         probe.close()
+
+
+@pytest.fixture(autouse=True)
+def graph_alive(request):
+    """Each test starts with the whole graph running (else: the plant's last words)."""
+    if "graph" in request.fixturenames:
+        group = request.getfixturevalue("graph").group
+        dead = [label for label in ("plant_simulator", "controller1", "controller2", "supervisor", "reference")
+                if not group.running(label)]
+        assert not dead, {label: group.lines.get(label, [])[-10:] for label in dead}
+    yield
 
 
 def test_topic_list_shows_the_graphs_topics_and_types(graph):
@@ -184,8 +207,8 @@ def test_topic_pub_reaches_a_subscriber(graph):
 def test_topic_hz_measures_the_rate_in_the_nodes_time(graph):
     """A publisher whose /clock advances 10 ms per message: with use_sim_time the rate is 100 Hz
     of ROS time, whatever the wall clock does."""
-    clock_pub = graph.node.create_publisher(Clock, "/clock", reliable_qos(10))
-    pub = graph.node.create_publisher(Float64, "/cli_test/sampled", reliable_qos(10))
+    clock_pub = graph.publisher(Clock, "/clock", reliable_qos(10))
+    pub = graph.publisher(Float64, "/cli_test/sampled", reliable_qos(10))
     proc = subprocess.Popen([executable_path("underact_cli", "underact"), "topic", "hz", "/cli_test/sampled",
                              "--reports", "3", "--ros-args", "-p", "use_sim_time:=true"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=graph_environment())
