@@ -82,7 +82,7 @@ class RunConfig:
     hysteresis_ratio: float = 0.0
     hysteresis_band: float = 0.0
     min_dwell: float = 0.0
-    record: str = ""                  # "": no recording; a path or "auto" (bags/<date>_<scenario>.mcap)
+    record: str = ""                  # "": no recording; a path or "auto" (bag directory bags/<date>_<scenario>/)
     record_topics: tuple = ()         # () = every topic of the graph
     timing_report: str = ""
     extra_subscribers: int = 0        # other readers of joint_states the plant must wait for
@@ -94,6 +94,7 @@ class RunConfig:
     conditions: str = ""              # "thesis" / "realistic" (underact_core.conditions): sets the limit and motor
     motor_in_loop: bool = False       # the Table 5.2 motor between command and joint
     switching_rule: str = "thesis"    # or "improved" (underact_core.switching.SWITCHING_RULES)
+    foxglove_port: int = 0            # 0: no live view; else start foxglove_bridge on this port
 
     def __post_init__(self):
         if self.outer_loop not in ("pd", "pid"):
@@ -212,6 +213,10 @@ def sim_graph(run: RunConfig) -> list:
                           params={"desired_state": desired}))
     if run.record:
         specs.insert(0, recorder_spec(run))
+    if run.foxglove_port:
+        # first, so that its /robot_description is there for the recorder from the start
+        specs.insert(0, NodeSpec("underact_foxglove", "foxglove_bridge", "foxglove_bridge",
+                                 params={"port": int(run.foxglove_port)}))
     return specs
 
 
