@@ -354,7 +354,9 @@ def test_bad_parameters_are_one_line_and_exit_2():
     exe = executable_path("underact_board_driver", "board_driver")
     for params, words in ((["stream_rate:=2048.0"], "use 230400 baud"), (["baud:=57600"], "57600 baud"),
                           (["encoder.quadrature:=3"], "quadrature"), (["command_timeout:=0.0001"], "command_timeout"),
-                          (["velocity_cutoff_hz:=-1.0"], "cutoff")):
+                          (["velocity_cutoff_hz:=-1.0"], "cutoff"),
+                          (["link_timeout:=0.25"], "must not exceed board_watchdog"),
+                          (["max_command:=1.0"], "max_command")):
         cmd = [exe, "--ros-args", "--params-file", str(DRIVER_CONFIG)]
         for p in params:
             cmd += ["-p", p]
