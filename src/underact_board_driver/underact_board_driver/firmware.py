@@ -8,19 +8,27 @@ State at power-up: bridge disabled, duty 0, WATCHDOG set (no DRIVE yet), not str
 counters at 0, ZEROED clear.  ENABLE is refused until a ZERO has been applied since
 power-up: the board never drives the motor for a host that has not referenced the
 encoders, and a host that finds the bridge disabled after a gap knows the board was reset.
+
+The watchdog time is kept exact (a Fraction of a second, arg1 / 1000): given exact times
+(Fractions), the deadline is exact, as on the board's tick timer, which is what the
+differential tests of the C core (firmware/core) need; given float times it is a float.
 """
 from __future__ import annotations
 
-from .protocol import (CMD_CONFIGURE, CMD_DRIVE, CMD_ZERO, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG,
-                       FLAG_ZEROED, HostFrame, encode_board, host_frame_problem, host_parser)
+from fractions import Fraction
 
-DEFAULT_WATCHDOG_S = 0.1
+from .compact import BoardReceiver, COMPACT_FRAME_BYTES, encode_compact_board
+from .protocol import (BOARD_FRAME_BYTES, CMD_CONFIGURE, CMD_DRIVE, CMD_ZERO, CONFIGURE_COMPACT, FLAG_ENABLED,
+                       FLAG_FAULT, FLAG_WATCHDOG, FLAG_ZEROED, HostFrame, encode_board, host_frame_problem)
+
+DEFAULT_WATCHDOG_S = Fraction(100, 1000)
 
 
 class BoardFirmware:
     def __init__(self, watchdog_s: float = DEFAULT_WATCHDOG_S, max_stream_rate: float = float("inf")):
-        self.parser = host_parser()
-        self.max_stream_rate = max_stream_rate
+        self.parser = BoardReceiver()       # 9-byte frames and compact DRIVEs
+        self.max_stream_rate = max_stream_rate     # for 10-byte frames; compact frames: twice as many
+        self.compact = False                # CONFIGURE with COMPACT: stream compact frames (compact.py)
         self.watchdog_s = watchdog_s
         self.enable_request = False
         self.duty_request = (0, 0)
@@ -41,11 +49,14 @@ class BoardFirmware:
 
     # -------------------------------------------------------------- host frames
     def receive(self, data, now: float, counts) -> list:
-        """Feed received bytes; apply every complete frame at `now`. Returns the frames applied."""
+        """Feed received bytes; apply every complete frame at `now`. Returns the frames applied.
+        Byte by byte, as the board does: a CONFIGURE switches the receiver's mode for the
+        bytes after it."""
         applied = []
-        for frame in self.parser.feed(data):
-            if self.apply(frame, now, counts):
-                applied.append(frame)
+        for byte in bytes(data):
+            for frame in self.parser.feed(bytes((byte,))):
+                if self.apply(frame, now, counts):
+                    applied.append(frame)
         return applied
 
     def apply(self, f: HostFrame, now: float, counts) -> bool:
@@ -70,8 +81,13 @@ class BoardFirmware:
             self.zeroed = True
             self.referenced = True
         elif f.command == CMD_CONFIGURE:
-            self.stream_rate = min(float(f.arg0), self.max_stream_rate)
-            self.watchdog_s = f.arg1 / 1000.0
+            self.compact = bool(f.flags & CONFIGURE_COMPACT)
+            self.parser.set_compact(self.compact)
+            # compact frames are half as long: twice the 10-byte frames' limit
+            limit = self.max_stream_rate * (BOARD_FRAME_BYTES // COMPACT_FRAME_BYTES) if self.compact \
+                else self.max_stream_rate
+            self.stream_rate = min(float(f.arg0), limit)
+            self.watchdog_s = Fraction(f.arg1, 1000)
         return True
 
     # -------------------------------------------------------------- timing
@@ -123,6 +139,9 @@ class BoardFirmware:
     def board_frame(self, counts) -> bytes:
         """The next frame to stream, latching counters, applied duty and flags now."""
         r1, r2 = self.registers(counts)
-        frame = encode_board(self.seq, r1, r2, self.applied_duties()[0], self.flags())
+        if self.compact:
+            frame = encode_compact_board(self.seq, r1, r2, self.flags())
+        else:
+            frame = encode_board(self.seq, r1, r2, self.applied_duties()[0], self.flags())
         self.seq = (self.seq + 1) & 0xFF
         return frame

@@ -33,6 +33,12 @@ PROTOTYPE_CASES = {
 # ki = kp * 1 s^-1 (integral time 1 s), which keeps s^3 + kv s^2 + kp s + ki stable.
 PID_INTEGRAL_GAINS = {1: THESIS_GAINS[1][0], 2: THESIS_GAINS[2][0]}
 
+# On the board the controllers see filtered encoder velocities, never exactly zero: they
+# compensate Coulomb friction with tanh(dq / 0.02), as before issue 9, not with the exact sign
+# (in an in-process emulation of the encoders and filter, the exact sign ended x_d1..x_d4 at
+# 0.010-0.024 rad against 0.003-0.009 rad; docs/friction.md section 7).
+BOARD_COMPENSATION_VELOCITY_SCALE = 0.02
+
 
 def config_dir() -> str:
     """Where the workspace's config/ is: $UNDERACT_CONFIG_DIR, the installed share, or ./config."""
@@ -85,6 +91,9 @@ class RunConfig:
     board_port: str = ""              # "" = simulator; else the board's device (or the emulator's link)
     board_baud: int = 115200
     emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
+    conditions: str = ""              # "thesis" / "realistic" (underact_core.conditions): sets the limit and motor
+    motor_in_loop: bool = False       # the Table 5.2 motor between command and joint
+    switching_rule: str = "thesis"    # or "improved" (underact_core.switching.SWITCHING_RULES)
 
     def __post_init__(self):
         if self.outer_loop not in ("pd", "pid"):
@@ -94,6 +103,14 @@ class RunConfig:
         if self.board_port and not self.emulate_board and self.clock_mode == "lockstep":
             raise ParameterError("a real board runs in real time: --clock-mode lockstep needs --emulate")
         Rates(self.control_rate, self.physics_rate)   # raises ParameterError naming the rate
+        if self.conditions:
+            from underact_core.conditions import condition_set
+            c = condition_set(self.conditions)
+            self.torque_limit = c.torque_limit
+            self.motor_in_loop = c.motor_in_loop
+        from underact_core.switching import SWITCHING_RULES
+        if self.switching_rule not in SWITCHING_RULES:
+            raise ParameterError(f"switching rule must be one of {sorted(SWITCHING_RULES)}, got {self.switching_rule!r}")
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
                 raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")
@@ -167,6 +184,7 @@ def plant_specs(run: RunConfig) -> list:
                              "physics_rate": float(run.physics_rate), "duration": float(run.duration),
                              "initial_state": [float(v) for v in run.initial_state],
                              "torque_limit": float(run.torque_limit), "lockstep_subscribers": subscribers,
+                             "motor_in_loop": bool(run.motor_in_loop),
                              "timing_report": run.timing_report})]
 
 
@@ -183,9 +201,12 @@ def sim_graph(run: RunConfig) -> list:
         ki = PID_INTEGRAL_GAINS[which] if run.outer_loop == "pid" else 0.0
         specs.append(NodeSpec("underact_control", exe, f"controller{which}",
                               params_files=[graph_file, controller_arm, *gains],
-                              params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired}))
+                              params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired,
+                                      "compensation_velocity_scale":
+                                          BOARD_COMPENSATION_VELOCITY_SCALE if run.board_port else 0.0}))
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
-                          params={"desired_state": desired, "hysteresis_ratio": float(run.hysteresis_ratio),
+                          params={"desired_state": desired, "switching_rule": run.switching_rule,
+                                  "hysteresis_ratio": float(run.hysteresis_ratio),
                                   "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell)}))
     specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
                           params={"desired_state": desired}))
