@@ -28,7 +28,7 @@ def start_recorder(tmp_path, **params):
 def publish(rate, duration, *extra_args, wait=1):
     out = subprocess.run([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", str(rate),
                           "--duration", str(duration), "--wait-subscribers", str(wait), *extra_args],
-                         capture_output=True, text=True, timeout=duration + 60)
+                         capture_output=True, text=True, timeout=duration + 300)
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -43,12 +43,17 @@ RUN_METADATA = {"run": {"scenario": "synthetic", "desired_state": [0.5, 0.0, -0.
 
 
 def test_every_message_at_1khz_is_recorded_with_the_published_values(tmp_path):
+    """What the recorder gets it writes, all of it.  Whether it keeps up with 1 kHz in real time
+    is measured in bench/bench_recorder_60s.py; here the publishers keep every sample until it
+    is acknowledged and the recorder may take as long as it needs to drain its queues, so the
+    verdict does not depend on how busy the machine is."""
     bag = tmp_path / "all.mcap"
-    rec = start_recorder(tmp_path, output=str(bag), scenario="synthetic", run_metadata=json.dumps(RUN_METADATA))
+    rec = start_recorder(tmp_path, output=str(bag), scenario="synthetic", run_metadata=json.dumps(RUN_METADATA),
+                         drain_time=1.0, drain_timeout=120.0)
     try:
         published = publish(1000, 5, "--extra")
     finally:
-        code = stop(rec, signal.SIGINT)
+        code = stop(rec, signal.SIGINT, timeout=150)
     assert code == 0, (tmp_path / "recorder.err").read_text()
     info = bag_info(str(bag))
     assert info.complete

@@ -52,17 +52,21 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
 
     rclpy.init()
     node = Node("synthetic_graph")
+    # Every message of the run fits in the writers' history, so a reliable writer never
+    # overwrites a sample a slow (CPU-starved) reader has not acknowledged yet: what the
+    # reader gets does not depend on how busy the machine is, only on the reader.
+    depth = max(1000, int(round(duration * rate)) + 1)
     wanted = set(topics) if topics else set(FLOAT_TOPICS + STATE_TOPICS + (itf.REFERENCE_TOPIC,))
     pubs = {}
     for t in FLOAT_TOPICS:
         if t in wanted:
-            pubs[t] = node.create_publisher(Float64, t, reliable_qos(1000))
+            pubs[t] = node.create_publisher(Float64, t, reliable_qos(depth))
     for t in STATE_TOPICS:
         if t in wanted:
-            pubs[t] = node.create_publisher(JointState, t, reliable_qos(1000))
+            pubs[t] = node.create_publisher(JointState, t, reliable_qos(depth))
     if extra:
         from std_msgs.msg import String
-        pubs[EXTRA_TOPIC] = node.create_publisher(String, EXTRA_TOPIC, reliable_qos(1000))
+        pubs[EXTRA_TOPIC] = node.create_publisher(String, EXTRA_TOPIC, reliable_qos(depth))
         extra_msg = String()
     counts = {t: 0 for t in pubs}
     if itf.REFERENCE_TOPIC in wanted:
@@ -103,7 +107,7 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
                 counts[t] += 1
     from rclpy.duration import Duration
     for p in pubs.values():  # reliable delivery finishes before the publishers go away
-        p.wait_for_all_acked(Duration(seconds=5.0))
+        p.wait_for_all_acked(Duration(seconds=60.0))
     node.destroy_node()
     rclpy.shutdown()
     return counts
