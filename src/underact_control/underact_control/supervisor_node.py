@@ -1,5 +1,9 @@
 """Supervisor node: picks controller 1 or 2 from the joint error energies (eqs. 3.35-3.37).
 
+The switching rule and the pairing are underact_core's (switching.Supervisor and
+switched_controller.CommandPairing), the same objects the in-process loop and the realtime
+control process use through SwitchedController.
+
 Pairing rule.  A decision is made once per state sample, from that sample's energies, and
 the command sent to the plant is the chosen controller's output computed from that same
 sample: both are keyed by the JointState stamp (controllers copy the state's stamp into
@@ -25,52 +29,10 @@ from std_msgs.msg import Float64
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       STATE_TOPIC, stamp_to_ns)
 from underact_core.node_support import accepted_state, declare_float, reliable_qos, spin_node
+from underact_core.switched_controller import CommandPairing  # noqa: F401  (the pairing lives in core)
 from underact_core.switching import Supervisor, SwitchingConfig
 
 from .reference_input import ReferenceFollower
-
-MAX_PENDING = 1000
-
-
-class CommandPairing:
-    """Pairs decisions and controller outputs by stamp; pure, so it is tested without ROS."""
-
-    def __init__(self):
-        self.decisions = {}   # stamp -> active controller
-        self.outputs = {}     # (controller, stamp) -> torque
-        self.answered = set()
-        self.newest_answered = None
-
-    def add_decision(self, stamp, active):
-        """Returns the torque to send now, or None."""
-        if stamp in self.answered or stamp in self.decisions:
-            return None
-        self.decisions[stamp] = active
-        return self._try(stamp)
-
-    def add_output(self, which, stamp, torque):
-        if stamp in self.answered:
-            return None
-        self.outputs[(which, stamp)] = torque
-        if len(self.outputs) > 2 * MAX_PENDING:
-            for key in sorted(self.outputs, key=lambda k: k[1])[:MAX_PENDING]:
-                del self.outputs[key]
-        return self._try(stamp) if stamp in self.decisions else None
-
-    def _try(self, stamp):
-        key = (self.decisions[stamp], stamp)
-        if key not in self.outputs:
-            return None
-        torque = self.outputs[key]
-        self.answered.add(stamp)
-        self.newest_answered = stamp if self.newest_answered is None else max(stamp, self.newest_answered)
-        cutoff = self.newest_answered
-        self.decisions = {s: a for s, a in self.decisions.items() if s > cutoff}
-        self.outputs = {k: v for k, v in self.outputs.items() if k[1] > cutoff}
-        if len(self.answered) > MAX_PENDING:
-            self.answered = {s for s in self.answered if s >= cutoff}
-        return torque
-
 
 class SupervisorNode(Node):
     def __init__(self):

@@ -12,9 +12,10 @@ import math
 from dataclasses import dataclass, field
 
 from .interfaces import sample_time_ns
-from .control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
+from .control_laws import OuterLoopGains
 from .model import ArmParameters, integrate, saturate, ParameterError
-from .switching import Supervisor, SwitchingConfig
+from .switched_controller import SwitchedController
+from .switching import SwitchingConfig
 
 STALL_TORQUE = 1.41  # N m at the gearbox output, Table 5.2 section 5.3
 
@@ -73,35 +74,28 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
     """Run the switched closed loop in one process and return the sampled trajectory.
 
     only_controller 1 or 2 forces that controller at every sample; None (or 0) lets the
-    supervisor choose.
+    supervisor choose.  The control law of a sample is SwitchedController.step, the same
+    object the realtime control process runs.
     """
-    if only_controller not in (None, 0, COLLOCATED, NONCOLLOCATED) or isinstance(only_controller, (bool, str)):
-        raise ParameterError(
-            f"only_controller must be 1 (collocated), 2 (non-collocated) or None, got {only_controller!r}")
     model = controller_model if controller_model is not None else plant
-    c1 = PartlyStableController(COLLOCATED, model, gains1)
-    c2 = PartlyStableController(NONCOLLOCATED, model, gains2)
-    sup = Supervisor(switching)
+    control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
+                                 only_controller=only_controller)
     n = steps_for(duration, rates.control_rate)
-    dt_c, dt_p, sub = rates.control_dt, rates.physics_dt, rates.substeps
+    dt_p, sub = rates.physics_dt, rates.substeps
     x = tuple(float(v) for v in x0)
-    xd = tuple(float(v) for v in x_desired)
     out = Trajectory()
     for k in range(n):
-        t = sample_time_ns(k, rates.control_rate) * 1e-9
-        u1 = c1.torque(x, xd, dt_c)
-        u2 = c2.torque(x, xd, dt_c)
-        active = only_controller or sup.select(t, x, xd)
-        u = u1 if active == COLLOCATED else u2
-        tau = saturate(u, torque_limit)
-        out.t.append(t)
+        stamp = sample_time_ns(k, rates.control_rate)
+        step = control.step(stamp, x)
+        tau = saturate(step.command, torque_limit)
+        out.t.append(stamp * 1e-9)
         out.x.append(x)
-        out.command.append(u)
+        out.command.append(step.command)
         out.applied.append(tau)
-        out.active.append(active)
-        out.energies.append(sup.energies)
+        out.active.append(step.active)
+        out.energies.append(step.energies)
         x = integrate(plant, x, tau, dt_p, sub)
     out.t.append(sample_time_ns(n, rates.control_rate) * 1e-9)
     out.x.append(x)
-    out.switches = sup.switches
+    out.switches = control.switches
     return out
