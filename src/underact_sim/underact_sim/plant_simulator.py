@@ -1,5 +1,8 @@
 """Plant simulator node: the arm of underact_core.model, integrated with fixed-step RK4.
 
+The plant itself is underact_core.hardware.SimulatedHardware (state, saturation, rejected
+commands, RK4 periods and steps); this node moves its samples and commands over ROS.
+
 Publishes the state on `joint_states` once per control period and applies the latest
 `torque_command` (saturated at torque_limit).  Two clock modes:
 
@@ -31,8 +34,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.closed_loop import Rates, STALL_TORQUE, steps_for
-from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, finite_torque, sample_time_ns
-from underact_core.model import ParameterError, integrate, saturate
+from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
+from underact_core.hardware import HardwareError, SimulatedHardware
+from underact_core.model import ParameterError
 from underact_core.node_support import (declare, declare_arm, declare_float, declare_vector,
                                         joint_state, reliable_qos, spin_node)
 
@@ -42,24 +46,21 @@ CLOCK_MODES = ("lockstep", "realtime")
 class PlantSimulator(Node):
     def __init__(self):
         super().__init__("plant_simulator")
-        self.arm = declare_arm(self)
+        arm = declare_arm(self)
         self.rates = Rates(declare_float(self, "control_rate", 100.0), declare_float(self, "physics_rate", 1000.0))
         self.mode = declare(self, "clock_mode", "lockstep")
         if self.mode not in CLOCK_MODES:
             raise ParameterError(f"parameter clock_mode must be one of {list(CLOCK_MODES)}, got {self.mode!r}")
-        self.x = declare_vector(self, "initial_state", (0.0, 0.0, 0.0, 0.0), 4)
+        x0 = declare_vector(self, "initial_state", (0.0, 0.0, 0.0, 0.0), 4)
         duration = declare_float(self, "duration", 30.0)
         self.steps = steps_for(duration, self.rates.control_rate) if duration > 0 else None
         self.torque_limit = declare_float(self, "torque_limit", STALL_TORQUE)
+        self.hardware = SimulatedHardware(arm, self.rates.control_rate, self.rates.physics_rate, x0, self.torque_limit)
         self.min_subscribers = int(declare_float(self, "lockstep_subscribers", 3))
         self.lockstep_timeout = declare_float(self, "lockstep_timeout", 2.0)
         self.start_delay = declare_float(self, "start_delay", 0.5)
         self.timing_report = str(declare(self, "timing_report", ""))
 
-        self.k = 0
-        self.applied = 0.0          # torque held over the period that ended at sample k
-        self.last_valid = 0.0       # last finite command
-        self.rejected = 0
         self.done = False
         self.exit_code = 0
 
@@ -67,7 +68,7 @@ class PlantSimulator(Node):
         self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
         self.get_logger().info(
             f"{self.mode} plant: control {self.rates.control_rate:g} Hz, physics {self.rates.physics_rate:g} Hz, "
-            f"x0 {list(self.x)}, duration {duration:g} s, torque limit {self.torque_limit:g} N m")
+            f"x0 {list(x0)}, duration {duration:g} s, torque limit {self.torque_limit:g} N m")
         if self.mode == "lockstep":
             self.clock_pub = self.create_publisher(Clock, "/clock", reliable_qos(10))
             self.awaiting = False
@@ -84,14 +85,24 @@ class PlantSimulator(Node):
             self.start_time = None
             self.thread.start()
 
+    # --- the plant's state lives in the hardware ------------------------------------------
+    @property
+    def k(self) -> int:
+        return self.hardware.k
+
+    @property
+    def x(self) -> tuple:
+        return self.hardware.x
+
+    @property
+    def rejected(self) -> int:
+        return self.hardware.rejected
+
     # --- commands -----------------------------------------------------------------------
-    def valid_command(self, value) -> float:
-        if finite_torque(value):
-            self.last_valid = float(value)
-        else:
-            self.rejected += 1
-            self.get_logger().error(f"non-finite torque command {value!r} rejected; holding {self.last_valid:g} N m")
-        return self.last_valid
+    def hold_command(self, value):
+        if not self.hardware.set_command(value):
+            self.get_logger().error(f"non-finite torque command {value!r} rejected; "
+                                    f"holding {self.hardware.last_valid:g} N m")
 
     def on_command(self, msg):
         if self.mode == "lockstep":
@@ -100,12 +111,12 @@ class PlantSimulator(Node):
                     self.get_logger().warning("torque command arrived while no sample was waiting for one; ignored")
                 return
             self.awaiting = False
-            self.advance(self.valid_command(msg.data))
+            self.hold_command(msg.data)
+            self.advance()
         else:
             now = time.perf_counter()
             with self.lock:
-                u = self.valid_command(msg.data)
-                self.command = u
+                self.hold_command(msg.data)
                 if not self.answered:
                     self.answered = True
                     self.latencies.append(now - self.sample_wall)
@@ -119,7 +130,7 @@ class PlantSimulator(Node):
             self.clock_pub.publish(clock)
         else:
             stamp = self.get_clock().now().nanoseconds
-        self.state_pub.publish(joint_state(stamp, self.x, self.applied))
+        self.state_pub.publish(joint_state(stamp, self.hardware.x, self.hardware.applied))
 
     def lockstep_watch(self):
         if self.done:
@@ -146,12 +157,11 @@ class PlantSimulator(Node):
             self.last_publish_wall = now
             self.publish_sample()
 
-    def advance(self, command: float):
-        self.applied = saturate(command, self.torque_limit)
-        self.x = integrate(self.arm, self.x, self.applied, self.rates.physics_dt, self.rates.substeps)
-        self.k += 1
-        if not all(math.isfinite(v) for v in self.x):
-            self.get_logger().error(f"state diverged at sample {self.k}: {list(self.x)}")
+    def advance(self):
+        try:
+            self.hardware.hold(1)
+        except HardwareError as exc:
+            self.get_logger().error(str(exc))
             self.finish(1)
             return
         last = self.steps is not None and self.k >= self.steps
@@ -181,7 +191,6 @@ class PlantSimulator(Node):
         # Two threads share the GIL here (this loop and the executor delivering commands);
         # a short switch interval keeps a command from waiting behind a physics step.
         sys.setswitchinterval(1e-4)
-        self.command = 0.0
         period = self.rates.control_dt
         # wait for the graph like lockstep does, so the first periods are not all "late"
         while not self.done and (self.state_pub.get_subscription_count() < self.min_subscribers
@@ -203,17 +212,17 @@ class PlantSimulator(Node):
                     self.answered = False
                     self.sample_wall = time.perf_counter()
                     self.publish_sample()
-                    self.applied_sum = 0.0
                 if self.steps is not None and self.k >= self.steps:
                     break
             with self.lock:
-                u = saturate(self.command, self.torque_limit)
-            self.x = integrate(self.arm, self.x, u, dt, 1)
-            self.applied_sum += u
+                self.hardware.physics_step()
             j += 1
             if j % sub == 0:
-                self.k += 1
-                self.applied = self.applied_sum / sub   # mean torque over the period
+                try:
+                    self.hardware.end_period()   # effort = the mean torque over the period
+                except HardwareError as exc:
+                    self.get_logger().error(str(exc))
+                    break
             delay = start + j * dt - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
