@@ -128,14 +128,14 @@ class SimulatedHardware(Hardware):
         """Advance whole control periods with the held torque."""
         r = self.rates
         for _ in range(periods):
-            self.x = integrate(self.arm, self.x, self.held, r.physics_dt, r.substeps)
+            self.x = self._integrate(r.substeps)
             self.applied = self.held
             self.k += 1
             self._check()
 
     def physics_step(self):
         """One RK4 step of the period, with the torque held now (wall-clock plants)."""
-        self.x = integrate(self.arm, self.x, self.held, self.rates.physics_dt, 1)
+        self.x = self._integrate(1)
         self._period_sum += self.held
         self._steps_in_period += 1
 
@@ -146,6 +146,12 @@ class SimulatedHardware(Hardware):
         self._period_sum, self._steps_in_period = 0.0, 0
         self.k += 1
         self._check()
+
+    def _integrate(self, steps: int) -> tuple:
+        try:
+            return integrate(self.arm, self.x, self.held, self.rates.physics_dt, steps)
+        except (ValueError, OverflowError):     # math domain errors once the state is enormous
+            raise HardwareError(f"state diverged at sample {self.k + 1}: {list(self.x)}") from None
 
     def _check(self):
         if not all(math.isfinite(v) for v in self.x):
