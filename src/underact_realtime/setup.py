@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'underact_realtime'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='underact maintainers',
+    maintainer_email='maintainers@underact.invalid',
+    description='The realtime control process: hardware, both controllers and the supervisor in one loop',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'control_loop = underact_realtime.control_loop:main'
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""The realtime control process: hardware read -> both controllers -> supervisor -> write, in one loop."""

@@ -1,0 +1,516 @@
+"""control_loop: the realtime control process.
+
+One process holds the hardware (simulated plant or serial board), both controllers and the
+supervisor, and runs read -> both controllers -> supervisor -> write at the hardware rate
+(loop.ControlLoop).  The pieces keep their identities: each is an rclpy node of its own
+name in this process (plant_simulator or board_driver, controller1, controller2,
+supervisor), declaring its own parameters, so the same parameter files (keyed by node
+name) configure both forms, `ros2 param set /controller1 kp 60.0` works, and each node
+publishes its own topics:
+
+  plant_simulator | board_driver   joint_states
+  controller1, controller2         controllerN/torque
+  supervisor                       torque_command, supervisor/active_controller,
+                                   supervisor/energy1, supervisor/energy2
+  (controllerN/command, the graph's pairing plumbing, is not needed in one process and is
+  not published: no duplicate messages)
+
+Nothing is published from the loop: each cycle appends its numbers to a queue, and a side
+thread serializes them (cdr.py, once per message), publishes the bytes, and, if asked,
+records the same bytes to MCAP (underact_bag.bagfile, the recorder's conventions).
+Parameter changes and `reference` messages are queued and applied at a cycle boundary.
+
+Parameters of node control_loop:
+  hardware           sim (default) | board
+  clock_mode         lockstep | realtime; default: the plant_simulator's clock_mode
+                     (board: always paced by the board)
+  publish_decimation publish every Nth sample (1); recording always takes every sample
+  record             MCAP path ('' = no recording), record_topics (default: every topic
+                     above), scenario, run_metadata (JSON, as the recorder's)
+  wait_for_subscribers  readers of joint_states to wait for before sample 0 (0)
+  start_delay        s after they matched (0.5)
+  sched_priority     SCHED_FIFO priority of the loop thread (80; 0 = do not ask)
+  timing_report      JSON file for the loop's figures ('' = none)
+  max_queue          samples the side thread may fall behind before the realtime loop
+                     drops a sample's messages (counted; lockstep waits instead) (20000)
+"""
+from __future__ import annotations
+
+import collections
+import gc
+import json
+import math
+import os
+import sys
+import threading
+import time
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from underact_core.closed_loop import STALL_TORQUE, Rates, steps_for
+from underact_core.control_laws import COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains
+from underact_core.hardware import SimulatedHardware
+from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC,
+                                      JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC, MessageError,
+                                      reference_from_arrays)
+from underact_core.model import ParameterError
+from underact_core.node_support import (declare, declare_arm, declare_float, declare_vector, make_executor,
+                                        reliable_qos, stop_on_signals)
+from underact_core.switched_controller import SwitchedController
+from underact_core.switching import SwitchingConfig
+
+from . import cdr
+from .loop import ControlLoop
+
+GAIN_NAMES = ("kp", "kv", "ki", "integral_limit")
+SWITCHING_NAMES = ("hysteresis_ratio", "hysteresis_band", "min_dwell")
+# every topic the process publishes, by relative name
+LOOP_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC.format(1), CONTROLLER_TORQUE_TOPIC.format(2),
+               ACTIVE_TOPIC, ENERGY_TOPIC.format(1), ENERGY_TOPIC.format(2))
+
+
+def _number(value, name):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(f"parameter {name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def declare_string(node, name, default) -> str:
+    value = declare(node, name, default)
+    if not isinstance(value, str):
+        raise ParameterError(f"parameter {name} must be a string, got {value!r}")
+    return value
+
+
+def declare_count(node, name, default, low=0) -> int:
+    value = declare(node, name, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) or value < low:
+        raise ParameterError(f"parameter {name} must be a whole number >= {low}, got {value!r}")
+    return int(value)
+
+
+# ----------------------------------------------------------------------------- the nodes
+class ControllerParameters(Node):
+    """controllerN: its parameters (the graph's controller node's) and its torque topic."""
+
+    def __init__(self, which: int, loop_ref):
+        super().__init__(f"controller{which}")
+        self.which = which
+        self.loop_ref = loop_ref
+        kp, kv = THESIS_GAINS[which]
+        self.gains = OuterLoopGains(kp=declare_float(self, "kp", kp), kv=declare_float(self, "kv", kv),
+                                    ki=declare_float(self, "ki", 0.0),
+                                    integral_limit=declare_float(self, "integral_limit", DEFAULT_INTEGRAL_LIMIT))
+        self.control_rate = declare_float(self, "control_rate", 0.0)
+        self.arm = declare_arm(self)
+        self.desired = declare_vector(self, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
+        self.torque_pub = self.create_publisher(Float64, CONTROLLER_TORQUE_TOPIC.format(which), reliable_qos())
+        self.add_on_set_parameters_callback(self.on_parameters)
+
+    def on_parameters(self, params):
+        values = {name: getattr(self.gains, name) for name in GAIN_NAMES}
+        reference = None
+        for p in params:
+            try:
+                if p.name in GAIN_NAMES:
+                    values[p.name] = _number(p.value, p.name)
+                elif p.name == "desired_state":
+                    reference = SwitchedController._state(p.value, "desired_state")
+                elif p.name in ("control_rate",) or p.name.startswith("arm."):
+                    return SetParametersResult(successful=False, reason=f"{p.name} cannot change while running")
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        try:
+            gains = OuterLoopGains(**values)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        loop = self.loop_ref()
+        if gains != self.gains:
+            self.gains = gains
+            if loop is not None:
+                loop.submit(lambda c, w=self.which, g=gains: c.set_gains(w, g))
+        if reference is not None and loop is not None:
+            loop.submit(lambda c, r=reference: c.set_reference(r))
+        return SetParametersResult(successful=True)
+
+
+class SupervisorParameters(Node):
+    """supervisor: the switching rule's parameters, the reference topic, its outputs."""
+
+    def __init__(self, loop_ref):
+        super().__init__("supervisor")
+        self.loop_ref = loop_ref
+        self.config = SwitchingConfig(hysteresis_ratio=declare_float(self, "hysteresis_ratio", 0.0),
+                                      hysteresis_band=declare_float(self, "hysteresis_band", 0.0),
+                                      min_dwell=declare_float(self, "min_dwell", 0.0))
+        self.desired = declare_vector(self, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
+        self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
+        self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
+        self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
+        self.create_subscription(JointState, REFERENCE_TOPIC, self.on_reference, reliable_qos(1, latched=True))
+        self.add_on_set_parameters_callback(self.on_parameters)
+
+    def on_reference(self, msg):
+        try:
+            value = reference_from_arrays(msg.name, msg.position, msg.velocity)
+        except MessageError as exc:
+            self.get_logger().warning(f"reference rejected: {exc}")
+            return
+        loop = self.loop_ref()
+        if loop is not None:
+            loop.submit(lambda c, r=value: c.set_reference(r))
+
+    def on_parameters(self, params):
+        values = {name: getattr(self.config, name) for name in SWITCHING_NAMES}
+        reference = None
+        for p in params:
+            try:
+                if p.name in SWITCHING_NAMES:
+                    values[p.name] = _number(p.value, p.name)
+                elif p.name == "desired_state":
+                    reference = SwitchedController._state(p.value, "desired_state")
+                config = SwitchingConfig(**values)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        loop = self.loop_ref()
+        if config != self.config:
+            self.config = config
+            if loop is not None:
+                loop.submit(lambda c, s=config: c.set_switching(s))
+        if reference is not None and loop is not None:
+            loop.submit(lambda c, r=reference: c.set_reference(r))
+        return SetParametersResult(successful=True)
+
+
+class SimulatedPlantNode(Node):
+    """plant_simulator: the simulated hardware's parameters (the plant node's) and joint_states."""
+
+    def __init__(self):
+        super().__init__("plant_simulator")
+        arm = declare_arm(self)
+        rates = Rates(declare_float(self, "control_rate", 100.0), declare_float(self, "physics_rate", 1000.0))
+        self.clock_mode = declare_string(self, "clock_mode", "lockstep")
+        if self.clock_mode not in ("lockstep", "realtime"):
+            raise ParameterError(f"parameter clock_mode must be one of ['lockstep', 'realtime'], got {self.clock_mode!r}")
+        x0 = declare_vector(self, "initial_state", (0.0, 0.0, 0.0, 0.0), 4)
+        duration = declare_float(self, "duration", 30.0)
+        self.steps = steps_for(duration, rates.control_rate) if duration > 0 else None
+        self.hardware = SimulatedHardware(arm, rates.control_rate, rates.physics_rate, x0,
+                                          declare_float(self, "torque_limit", STALL_TORQUE))
+        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
+
+
+class BoardNode(Node):
+    """board_driver: the board driver's parameters and joint_states."""
+
+    def __init__(self, stop):
+        super().__init__("board_driver")
+        from underact_board_driver.driver_node import config_from_parameters
+        from underact_board_driver.hardware import BoardHardware
+        config = config_from_parameters(self)
+        port = declare_string(self, "port", "/dev/ttyUSB0")
+        write_timeout = declare_float(self, "write_timeout", 0.05)
+        reconnect = declare_float(self, "reconnect_interval", 0.5)
+        trace = declare_string(self, "trace_file", "")
+        duration = declare_float(self, "duration", 0.0)
+        self.clock_mode = "hardware"
+        self.steps = steps_for(duration, config.stream_rate) if duration > 0 else None
+        log = self.get_logger()
+
+        def say(level, text):
+            (log.error if level == "error" else log.warning if level == "warn" else log.info)(text)
+        try:
+            self.hardware = BoardHardware(config, port, write_timeout, reconnect, trace_file=trace, log=say, stop=stop)
+        except OSError as exc:
+            raise ParameterError(f"parameter trace_file: cannot write {trace}: {exc}") from None
+        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
+
+
+# ----------------------------------------------------------------------------- beside the loop
+class SidePublisher:
+    """The loop's sink: takes each cycle's numbers, and in its own thread serializes them
+    once, publishes the bytes (every `decimation`th sample) and records them (every sample)."""
+
+    def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None):
+        self.topics = topics                  # relative name -> rclpy publisher
+        self.decimation = decimation
+        self.max_queue = max_queue
+        self.bag = bag
+        self.recorded = set(recorded)
+        self.log = log
+        self.queue = collections.deque()
+        self.wake = threading.Event()
+        self.closing = False
+        self.dropped = 0
+        self.published = 0
+        self.taken = 0
+        self.bag_error = None
+        self.cpu_ns = 0
+        self.record_cpu_ns = 0
+        self.thread = threading.Thread(target=self._run, name="loop-publisher", daemon=True)
+        self.thread.start()
+
+    # the loop's side: cheap and never blocking
+    def put(self, k, sample, output, t_read, t_done):
+        if len(self.queue) >= self.max_queue:
+            self.dropped += 1
+            return
+        self.queue.append((k, sample, output))
+        self.wake.set()
+
+    def backlog(self) -> int:
+        return len(self.queue)
+
+    # the side thread
+    def _run(self):
+        q = self.queue
+        while True:
+            self.wake.wait(0.05)
+            self.wake.clear()
+            t = time.thread_time_ns()
+            while q:
+                self._one(*q.popleft())
+            self.cpu_ns += time.thread_time_ns() - t
+            if self.closing and not q:
+                return
+
+    def _one(self, k, sample, output):
+        data = [(STATE_TOPIC, cdr.joint_state(sample.stamp, sample.x, sample.effort))]
+        if output is not None:
+            f = cdr.float64
+            data += [(CONTROLLER_TORQUE_TOPIC.format(1), f(output.u1)), (CONTROLLER_TORQUE_TOPIC.format(2), f(output.u2)),
+                     (COMMAND_TOPIC, f(output.command)), (ACTIVE_TOPIC, f(float(output.active))),
+                     (ENERGY_TOPIC.format(1), f(output.energies[0])), (ENERGY_TOPIC.format(2), f(output.energies[1]))]
+        self.taken += 1
+        if k % self.decimation == 0 or output is None:
+            for topic, payload in data:
+                self.topics[topic].publish(payload)
+            self.published += len(data)
+        if self.bag is not None and self.bag_error is None:
+            t = time.thread_time_ns()
+            now = time.time_ns()
+            try:
+                for topic, payload in data:
+                    if topic in self.recorded:
+                        self.bag.write(self.resolved[topic], payload, now, sample.stamp)
+            except Exception as exc:     # BagError: stop recording, never the loop
+                self.bag_error = str(exc)
+                if self.log:
+                    self.log(f"recording stopped: {exc}")
+            self.record_cpu_ns += time.thread_time_ns() - t
+
+    def close(self, timeout=10.0):
+        self.closing = True
+        self.wake.set()
+        self.thread.join(timeout)
+
+
+def open_bag(path, topics, publishers, node, scenario, run_metadata_text):
+    """An MCAP writer for the loop's topics, with the recorder's metadata records."""
+    import socket
+
+    from underact_bag.bagfile import RECORDER_RECORD, RUN_RECORD_PREFIX, BagError, BagWriter
+    from underact_bag.graph_topics import GRAPH_TOPICS
+    from underact_bag.qos import profiles_to_yaml
+    from underact_bag.runinfo import RunMetadataError, parse_run_metadata, software_version
+    try:
+        sections = parse_run_metadata(run_metadata_text)
+        bag = BagWriter(path)
+    except (RunMetadataError, BagError) as exc:
+        raise ParameterError(str(exc)) from None
+    bag.add_metadata(RECORDER_RECORD, {
+        "node": node.get_fully_qualified_name(), "topics": json.dumps(list(topics)), "record_all": "false",
+        "scenario": scenario, "compression": "zstd", "chunk_interval_s": repr(bag.chunk_interval),
+        "in_process": "true: written by the realtime control process from the loop's own samples",
+        "log_time": "write time, system clock (ns since the epoch)",
+        "publish_time": "header stamp when the type starts with a std_msgs/Header, else the sample stamp",
+        "start_time_ns": str(time.time_ns()), "host": socket.gethostname()})
+    sections["software"] = {**software_version(), **sections.get("software", {})}
+    for name, section in sections.items():
+        bag.add_metadata(RUN_RECORD_PREFIX + name, section)
+    resolved = {}
+    for topic in topics:
+        pub = publishers[topic]
+        resolved[topic] = pub.topic_name
+        bag.add_topic(pub.topic_name, GRAPH_TOPICS[topic][0], profiles_to_yaml([pub.qos_profile]))
+    return bag, resolved
+
+
+# ----------------------------------------------------------------------------- the process
+class ControlProcess:
+    def __init__(self, stop: threading.Event):
+        self.stop = stop
+        self.loop = None
+        ref = lambda: self.loop   # noqa: E731  (the nodes queue changes on the loop once it exists)
+        self.node = Node("control_loop")
+        n = self.node
+        kind = declare_string(n, "hardware", "sim")
+        if kind not in ("sim", "board"):
+            raise ParameterError(f"parameter hardware must be 'sim' or 'board', got {kind!r}")
+        self.decimation = declare_count(n, "publish_decimation", 1, low=1)
+        self.record = declare_string(n, "record", "")
+        record_topics = list(declare(n, "record_topics", list(LOOP_TOPICS)))
+        for t in record_topics:
+            if t not in LOOP_TOPICS:
+                raise ParameterError(f"parameter record_topics: {t!r} is not one of the loop's topics {list(LOOP_TOPICS)}")
+        self.record_topics = record_topics
+        scenario = declare_string(n, "scenario", "run")
+        run_metadata = declare_string(n, "run_metadata", "")
+        self.wait_for = declare_count(n, "wait_for_subscribers", 0)
+        self.start_delay = declare_float(n, "start_delay", 0.5)
+        self.priority = declare_count(n, "sched_priority", 80)
+        self.timing_report = declare_string(n, "timing_report", "")
+        max_queue = declare_count(n, "max_queue", 20000, low=1)
+        requested_mode = declare_string(n, "clock_mode", "")
+
+        self.hw_node = SimulatedPlantNode() if kind == "sim" else BoardNode(stop)
+        self.hardware = self.hw_node.hardware
+        mode = self.hw_node.clock_mode
+        if kind == "sim" and requested_mode:
+            if requested_mode not in ("lockstep", "realtime"):
+                raise ParameterError(f"parameter clock_mode must be 'lockstep' or 'realtime', got {requested_mode!r}")
+            mode = requested_mode
+        self.mode = mode
+        self.controllers = [ControllerParameters(w, ref) for w in (COLLOCATED, NONCOLLOCATED)]
+        self.supervisor = SupervisorParameters(ref)
+        c1, c2 = self.controllers
+        rate = self.hardware.rate
+        for c in self.controllers:
+            if c.control_rate and abs(c.control_rate - rate) > 1e-9:
+                c.get_logger().warning(f"control_rate {c.control_rate:g} Hz ignored: the loop runs at the "
+                                       f"hardware's {rate:g} Hz")
+        if not (c1.desired == c2.desired == self.supervisor.desired):
+            raise ParameterError("parameter desired_state must be the same for controller1, controller2 and "
+                                 "supervisor in one control process")
+        self.control = SwitchedController(c1.arm, c1.gains, c2.gains, self.supervisor.config, rate, c1.desired,
+                                          model2=c2.arm)
+        publishers = {STATE_TOPIC: self.hw_node.state_pub,
+                      CONTROLLER_TORQUE_TOPIC.format(1): c1.torque_pub, CONTROLLER_TORQUE_TOPIC.format(2): c2.torque_pub,
+                      COMMAND_TOPIC: self.supervisor.command_pub, ACTIVE_TOPIC: self.supervisor.active_pub,
+                      ENERGY_TOPIC.format(1): self.supervisor.energy_pubs[0],
+                      ENERGY_TOPIC.format(2): self.supervisor.energy_pubs[1]}
+        self.publishers = publishers
+        bag, resolved = (None, {})
+        if self.record:
+            bag, resolved = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata)
+        self.bag = bag
+        self.sink = SidePublisher(publishers, self.decimation, max_queue, bag, record_topics,
+                                  log=n.get_logger().error)
+        self.sink.resolved = resolved
+        self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop)
+        n.get_logger().info(f"{kind} hardware at {rate:g} Hz, {mode} loop, publishing every {self.decimation} "
+                            f"sample(s)" + (f", recording {record_topics} to {bag.path}" if bag else ""))
+
+    @property
+    def nodes(self):
+        return [self.node, self.hw_node, *self.controllers, self.supervisor]
+
+    def wait_for_readers(self):
+        if self.wait_for <= 0:
+            return
+        pub = self.hw_node.state_pub
+        while not self.stop.is_set() and pub.get_subscription_count() < self.wait_for:
+            time.sleep(0.02)
+        self.stop.wait(self.start_delay)
+
+    def ask_for_realtime(self):
+        """SCHED_FIFO for this (the loop's) thread; one warning if refused."""
+        if self.mode == "lockstep" or self.priority <= 0:
+            return "SCHED_OTHER (not asked)"
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+            return f"SCHED_FIFO {self.priority}"
+        except (AttributeError, OSError) as exc:
+            self.node.get_logger().warning(f"SCHED_FIFO refused ({exc}); the loop runs at normal priority")
+            return "SCHED_OTHER (SCHED_FIFO refused)"
+
+    def run(self) -> int:
+        self.wait_for_readers()
+        if self.stop.is_set():
+            return 0
+        policy = self.ask_for_realtime()
+        sys.setswitchinterval(1e-4)     # the loop waits at most this long for the GIL
+        gc.collect()
+        gc.freeze()                     # long-lived objects out of the collector's way
+        t0 = time.perf_counter()
+        cpu0 = time.thread_time_ns()
+        self.loop.run()
+        wall = time.perf_counter() - t0
+        loop_cpu = time.thread_time_ns() - cpu0
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except (AttributeError, OSError):
+            pass
+        self.sink.close()
+        for pub in self.publishers.values():
+            from rclpy.duration import Duration
+            pub.wait_for_all_acked(Duration(seconds=2.0))
+        if self.bag is not None:
+            self.bag.finish()
+        st = self.loop.stats
+        report = {"form": "realtime", "mode": self.mode, "rate": self.hardware.rate, "policy": policy, **st.summary(),
+                  "wall_s": wall, "real_time_factor": st.cycles / self.hardware.rate / wall if wall > 0 else math.nan,
+                  "loop_cpu_us_per_sample": loop_cpu / 1e3 / max(st.cycles, 1),
+                  "publisher_cpu_us_per_sample": (self.sink.cpu_ns - self.sink.record_cpu_ns) / 1e3 / max(st.cycles, 1),
+                  "recorder_cpu_us_per_sample": self.sink.record_cpu_ns / 1e3 / max(st.cycles, 1),
+                  "messages_published": self.sink.published, "samples_dropped_from_publishing": self.sink.dropped,
+                  "messages_recorded": self.bag.message_count if self.bag is not None else 0,
+                  "switches": self.control.switches, "final_state": list(getattr(self.hardware, "x", ()))}
+        if hasattr(self.hardware, "stats"):
+            report["board"] = self.hardware.stats
+        log = self.node.get_logger()
+        if self.loop.error:
+            log.error(self.loop.error)
+        log.info("timing: " + json.dumps(report))
+        motor = "duty 0 sent and the bridge disabled" if self.mode == "hardware" else "torque 0"
+        log.info(f"stopped after {st.cycles} samples: motor off ({motor})")
+        if self.timing_report:
+            with open(self.timing_report, "w") as f:
+                json.dump(report, f, indent=2)
+        return 1 if self.loop.error else 0
+
+
+def main(args=None):
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    signals = stop_on_signals()
+    stop = signals.__enter__()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    process = None
+    code = 0
+    spinning = threading.Event()
+    try:
+        try:
+            process = ControlProcess(stop)
+        except ParameterError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            code = 2
+            return code
+        executor = make_executor()
+        for node in process.nodes:
+            executor.add_node(node)
+        spinning.set()
+
+        def spin():
+            while spinning.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+        spinner = threading.Thread(target=spin, name="executor", daemon=True)
+        spinner.start()       # before the loop asks for SCHED_FIFO: threads inherit the policy
+        try:
+            code = process.run()
+        finally:
+            spinning.clear()
+            spinner.join(timeout=2.0)
+    finally:
+        if process is not None:
+            process.hardware.deactivate()       # idempotent: motor off on every way out
+            for node in process.nodes:
+                node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+        signals.__exit__()
+    raise SystemExit(code)
