@@ -12,6 +12,7 @@ EXECUTABLES = {
     "underact_sim": ["plant_simulator"],
     "underact_control": ["collocated_controller", "noncollocated_controller", "supervisor", "reference"],
     "underact_bringup": ["bringup", "demo"],
+    "underact_realtime": ["control_loop"],
 }
 
 

@@ -19,7 +19,7 @@ import time
 
 from underact_core.model import ParameterError
 
-from .graph import PROTOTYPE_CASES, THESIS_CASES, RunConfig, sim_graph
+from .graph import PROTOTYPE_CASES, THESIS_CASES, RunConfig, graph_for
 
 BOARD_GAINS = "gains_prototype.yaml"
 from .processes import LaunchError, ProcessGroup
@@ -53,6 +53,11 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--gains", default=None,
                         help="params file with the controllers' kp/kv (default: the thesis gains; with --board "
                              f"config/{BOARD_GAINS})")
+    parser.add_argument("--form", choices=("graph", "realtime"), default="",
+                        help="graph: every node a process (default for the simulator); realtime: one control "
+                             "process at the hardware rate (default with --board)")
+    parser.add_argument("--publish-decimation", type=int, default=1,
+                        help="realtime form: publish every Nth sample (recording takes every sample)")
     hw = parser.add_argument_group("hardware path (the board driver replaces the simulator)")
     hw.add_argument("--board", metavar="PORT", default="",
                     help="serial device of the control board, or the link path of --emulate")
@@ -87,7 +92,7 @@ def run_config_from(args) -> RunConfig:
                      hysteresis_ratio=args.hysteresis_ratio, hysteresis_band=args.hysteresis_band,
                      min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
-                     emulate_board=args.emulate)
+                     emulate_board=args.emulate, form=args.form, publish_decimation=args.publish_decimation)
 
 
 class _Terminated(Exception):
@@ -146,7 +151,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         run = run_config_from(args)
-        specs = sim_graph(run)
+        specs = graph_for(run)
         if args.print_commands:
             for spec in specs:
                 print(spec.ros2_run_line())

@@ -85,10 +85,20 @@ class RunConfig:
     board_port: str = ""              # "" = simulator; else the board's device (or the emulator's link)
     board_baud: int = 115200
     emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
+    # the form: "graph" (every node a process of its own) or "realtime" (underact_realtime's
+    # control_loop: hardware, controllers and supervisor in one loop); "" = graph for the
+    # simulator, realtime for the board (only it holds the board's rate)
+    form: str = ""
+    publish_decimation: int = 1       # realtime form: publish every Nth sample (recording takes all)
 
     def __post_init__(self):
         if self.outer_loop not in ("pd", "pid"):
             raise ParameterError(f"outer loop must be 'pd' or 'pid', got {self.outer_loop!r}")
+        if self.form not in ("", "graph", "realtime"):
+            raise ParameterError(f"form must be 'graph' or 'realtime', got {self.form!r}")
+        if isinstance(self.publish_decimation, bool) or not isinstance(self.publish_decimation, int) \
+                or self.publish_decimation < 1:
+            raise ParameterError(f"publish decimation must be a whole number >= 1, got {self.publish_decimation!r}")
         if self.clock_mode not in ("lockstep", "realtime"):
             raise ParameterError(f"clock mode must be 'lockstep' or 'realtime', got {self.clock_mode!r}")
         Rates(self.control_rate, self.physics_rate)   # raises ParameterError naming the rate
@@ -193,3 +203,106 @@ def recorder_spec(run: RunConfig) -> NodeSpec:
     if run.record != "auto":
         params["output"] = os.path.abspath(run.record)
     return NodeSpec("underact_bag", "recorder", "recorder", params=params)
+
+
+# ----------------------------------------------------------------------------- the realtime form
+REALTIME_NODES = ("control_loop", "plant_simulator", "board_driver", "controller1", "controller2", "supervisor")
+
+
+def resolved_form(run: RunConfig) -> str:
+    return run.form or ("realtime" if run.board_port else "graph")
+
+
+def graph_for(run: RunConfig) -> list:
+    """The NodeSpecs of the run in its form (see RunConfig.form)."""
+    return realtime_graph(run) if resolved_form(run) == "realtime" else sim_graph(run)
+
+
+def _nested(flat: dict) -> dict:
+    out = {}
+    for key, value in flat.items():
+        d = out
+        *parents, leaf = key.split(".")
+        for name in parents:
+            d = d.setdefault(name, {})
+        d[leaf] = value
+    return out
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in (tree or {}).items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flat(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def node_parameters(files, node: str, params: dict | None = None) -> dict:
+    """A node's parameters from params files as rcl reads them (the '/**' section, then the
+    node's own, file after file; later values win), then explicit -p values."""
+    import yaml
+    values = {}
+    for path in files:
+        with open(path) as f:
+            doc = yaml.safe_load(f) or {}
+        for key in ("/**", node, f"/{node}"):
+            values.update(_flat((doc.get(key) or {}).get("ros__parameters", {})))
+    values.update(params or {})
+    return values
+
+
+def _plain_dumper():
+    import yaml
+
+    class PlainDumper(yaml.SafeDumper):
+        def ignore_aliases(self, data):      # rcl's params parser knows no YAML anchors
+            return True
+    return PlainDumper
+
+
+def realtime_params_file(run: RunConfig, directory: str | None = None) -> str:
+    """One params file keyed by node name for the control process, composed from the same
+    files and values the graph form gives each node (so both forms run the same set-up)."""
+    import tempfile
+    import yaml
+    by_name = {spec.name or spec.executable: spec for spec in sim_graph(RunConfig(**{**asdict(run), "record": ""}))}
+    doc = {}
+    for name in REALTIME_NODES[1:]:
+        spec = by_name.get(name)
+        if spec is not None:
+            doc[name] = {"ros__parameters": _nested(node_parameters(spec.params_files, name, spec.params))}
+    loop = {"hardware": "board" if run.board_port else "sim", "publish_decimation": int(run.publish_decimation),
+            "wait_for_subscribers": int(run.extra_subscribers), "timing_report": run.timing_report}
+    if run.record:
+        from underact_bag.bagfile import default_bag_name
+        from underact_bag.runinfo import default_bag_dir
+        loop["record"] = (os.path.abspath(run.record) if run.record != "auto"
+                          else os.path.join(default_bag_dir(), default_bag_name(run.scenario)))
+        loop["scenario"] = run.scenario
+        loop["run_metadata"] = json.dumps(run_metadata(run))
+        if run.record_topics:
+            loop["record_topics"] = [t.lstrip("/") for t in run.record_topics]
+    if run.board_port:
+        doc["board_driver"]["ros__parameters"]["duration"] = float(run.duration)
+    doc["control_loop"] = {"ros__parameters": loop}
+    _PlainDumper = _plain_dumper()
+    directory = directory or tempfile.mkdtemp(prefix="underact-realtime-")
+    path = os.path.join(directory, f"control_loop_{run.scenario}.yaml")
+    with open(path, "w") as f:
+        f.write("# Composed by underact_bringup.graph.realtime_params_file from config/*.yaml and the run's options\n")
+        yaml.dump(doc, f, Dumper=_PlainDumper, sort_keys=False)
+    return path
+
+
+def realtime_graph(run: RunConfig, directory: str | None = None) -> list:
+    """The realtime form: one control process (plus the board emulator, if asked, and the
+    reference node, so `ros2 param set /reference desired_state` works as in the graph)."""
+    specs = [s for s in plant_specs(run) if s.executable == "board_emulator"] if run.board_port else []
+    specs.append(NodeSpec("underact_realtime", "control_loop",   # no __node remap: it holds several nodes
+                          params_files=[realtime_params_file(run, directory)], required=not run.board_port))
+    specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[config_file("graph.yaml")],
+                          params={"desired_state": [float(v) for v in run.desired_state]}))
+    return specs

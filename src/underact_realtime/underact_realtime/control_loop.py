@@ -220,8 +220,13 @@ class BoardNode(Node):
         self.steps = steps_for(duration, config.stream_rate) if duration > 0 else None
         log = self.get_logger()
 
-        def say(level, text):
-            (log.error if level == "error" else log.warning if level == "warn" else log.info)(text)
+        def say(level, text):     # one call site per severity: rclpy refuses mixing them on one line
+            if level == "error":
+                log.error(text)
+            elif level == "warn":
+                log.warning(text)
+            else:
+                log.info(text)
         try:
             self.hardware = BoardHardware(config, port, write_timeout, reconnect, trace_file=trace, log=say, stop=stop)
         except OSError as exc:
@@ -234,8 +239,12 @@ class SidePublisher:
     """The loop's sink: takes each cycle's numbers, and in its own thread serializes them
     once, publishes the bytes (every `decimation`th sample) and records them (every sample)."""
 
-    def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None):
+    def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None,
+                 ack_every: int = 0):
         self.topics = topics                  # relative name -> rclpy publisher
+        # lockstep: every ack_every samples wait until every reader acknowledged, so a slow
+        # reader never falls further behind than the writers' history (5000) and loses nothing
+        self.ack_every = ack_every
         self.decimation = decimation
         self.max_queue = max_queue
         self.bag = bag
@@ -289,6 +298,10 @@ class SidePublisher:
             for topic, payload in data:
                 self.topics[topic].publish(payload)
             self.published += len(data)
+            if self.ack_every and k % self.ack_every == 0:
+                from rclpy.duration import Duration
+                for pub in self.topics.values():
+                    pub.wait_for_all_acked(Duration(seconds=5.0))
         if self.bag is not None and self.bag_error is None:
             t = time.thread_time_ns()
             now = time.time_ns()
@@ -398,7 +411,7 @@ class ControlProcess:
             bag, resolved = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata)
         self.bag = bag
         self.sink = SidePublisher(publishers, self.decimation, max_queue, bag, record_topics,
-                                  log=n.get_logger().error)
+                                  log=n.get_logger().error, ack_every=500 if mode == "lockstep" else 0)
         self.sink.resolved = resolved
         self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop)
         n.get_logger().info(f"{kind} hardware at {rate:g} Hz, {mode} loop, publishing every {self.decimation} "

@@ -1,0 +1,144 @@
+"""The realtime control process (underact_realtime control_loop) seen from outside: in
+lockstep it equals the in-process loop, its topics reach other processes, parameter
+changes land between two samples, and a signal stops it with the motor off.
+
+No assertion here depends on timing: lockstep runs have no wall clock, and the realtime
+runs only check what happens, not how fast."""
+import math
+import os
+import signal
+import time
+
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from graph_harness import Collector, run_specs, wait_for
+from underact_bringup.graph import THESIS_CASES, RunConfig, realtime_graph
+from underact_bringup.processes import ProcessGroup
+from underact_core.closed_loop import Rates, simulate
+from underact_core.control_laws import COLLOCATED, OuterLoopGains, PartlyStableController
+from underact_core.model import SIMULATION_ARM
+
+ALL_TOPICS = {"joint_states": JointState, "torque_command": Float64, "controller1/torque": Float64,
+              "controller2/torque": Float64, "supervisor/active_controller": Float64,
+              "supervisor/energy1": Float64, "supervisor/energy2": Float64}
+
+
+def data(collector, topic):
+    return [m.data for m in collector.messages[topic]]
+
+
+@pytest.mark.parametrize("case", ["x1", "x2", "x3"])
+def test_lockstep_realtime_process_equals_the_in_process_loop(case, tmp_path):
+    run = RunConfig(scenario=case, initial_state=THESIS_CASES[case], duration=30.0, extra_subscribers=1,
+                    form="realtime")
+    codes, collector, group = run_specs(realtime_graph(run, str(tmp_path)), ALL_TOPICS)
+    assert codes["control_loop"] == 0, group.lines["control_loop"][-5:]
+    expected = simulate(SIMULATION_ARM, THESIS_CASES[case], (0, 0, 0, 0), 30.0, Rates(100.0, 1000.0))
+    states = collector.states()
+    assert len(states) == len(expected.x) == 3001
+    assert [s[0] for s in states] == [round(t * 1e9) for t in expected.t]
+    worst = max(abs(a - b) for (_, x, _), xe in zip(states, expected.x) for a, b in zip(x, xe))
+    assert worst <= 1e-9, f"the control process departs from simulate() by {worst:g}"
+    assert max(abs(s[2] - u) for s, u in zip(states[1:], expected.applied)) <= 1e-9
+    # every topic, once per answered sample, with the in-process loop's values
+    assert max(abs(a - b) for a, b in zip(data(collector, "torque_command"), expected.command)) <= 1e-9
+    assert data(collector, "supervisor/active_controller") == [float(a) for a in expected.active]
+    for i in (1, 2):
+        got = data(collector, f"supervisor/energy{i}")
+        assert len(got) == 3000
+        assert max(abs(a - e[i - 1]) for a, e in zip(got, expected.energies)) <= 1e-9
+    for i in (1, 2):
+        assert len(data(collector, f"controller{i}/torque")) == 3000
+    chosen = [u1 if a == 1 else u2 for u1, u2, a in zip(data(collector, "controller1/torque"),
+                                                        data(collector, "controller2/torque"), expected.active)]
+    assert chosen == data(collector, "torque_command")
+
+
+def test_a_gain_change_takes_effect_at_one_cycle_boundary(tmp_path):
+    """kp of controller1 set through its parameter service while the loop runs: every
+    output before some sample used the old gain, every output from it on the new one."""
+    run = RunConfig(scenario="x1", initial_state=THESIS_CASES["x1"], duration=0.0, extra_subscribers=1,
+                    form="realtime")
+    topics = {"joint_states": JointState, "controller1/torque": Float64}
+    collector = Collector(topics)
+    group = ProcessGroup(output=None)
+    try:
+        for spec in realtime_graph(run, str(tmp_path)):
+            group.start(spec)
+        assert wait_for(lambda: len(collector.messages["joint_states"]) >= 500, 60), group.lines
+        from rclpy.parameter_client import AsyncParameterClient
+        client = AsyncParameterClient(collector.node, "controller1")
+        assert client.wait_for_services(timeout_sec=20.0)
+        future = client.set_parameters([Parameter("kp", value=100.0)])
+        assert wait_for(future.done, 20), "set_parameters did not answer"
+        assert future.result().results[0].successful
+        n = len(collector.messages["joint_states"])
+        assert wait_for(lambda: len(collector.messages["controller1/torque"]) >= n + 500, 60)
+    finally:
+        group.stop()
+        collector.close()
+    states = collector.states()
+    outputs = data(collector, "controller1/torque")
+    old = PartlyStableController(COLLOCATED, SIMULATION_ARM, OuterLoopGains(49.0, 14.0))
+    new = PartlyStableController(COLLOCATED, SIMULATION_ARM, OuterLoopGains(100.0, 14.0))
+    used = []
+    for (_, x, _), u in zip(states, outputs):    # PD: no integral state, a pure function of x
+        a, b = old.torque(x, (0, 0, 0, 0), 0.01), new.torque(x, (0, 0, 0, 0), 0.01)
+        assert u in (a, b), f"an output that is neither gain's: {u}"
+        used.append("old" if u == a else "new")
+    switch = used.index("new")
+    assert switch >= 500 and used[:switch] == ["old"] * switch and used[switch:] == ["new"] * (len(used) - switch)
+
+
+def test_sigint_stops_the_realtime_loop_with_the_motor_off(tmp_path):
+    run = RunConfig(scenario="x3", initial_state=THESIS_CASES["x3"], duration=0.0, clock_mode="realtime",
+                    control_rate=500.0, physics_rate=1000.0, form="realtime")
+    collector = Collector({"joint_states": JointState, "torque_command": Float64})
+    group = ProcessGroup(output=None)
+    try:
+        spec = realtime_graph(run, str(tmp_path))[0]
+        proc = group.start(spec)
+        assert wait_for(lambda: len(collector.messages["torque_command"]) >= 200, 60), group.lines
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)
+    finally:
+        group.stop()
+        collector.close()
+    assert proc.returncode == 0, group.lines["control_loop"][-10:]
+    log = "\n".join(group.lines["control_loop"])
+    assert "motor off" in log and "SCHED_" in log
+    # it published the whole time it ran, from both nodes' publishers
+    assert all(math.isfinite(m.data) for m in collector.messages["torque_command"])
+
+
+def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
+    """The control process against board_emulator: after SIGINT the last frames the board
+    applied are duty 0 with the bridge off, and it says so."""
+    from underact_board_driver.harness import EmulatorProcess, read_trace
+    from underact_board_driver.protocol import CMD_DRIVE
+    link = str(tmp_path / "board")
+    emulator = EmulatorProcess(link, str(tmp_path / "emu.csv"), "--baud", 115200)
+    run = RunConfig(scenario="board", desired_state=(1.0, 0.0, 0.0, 0.0), duration=0.0, control_rate=1000.0,
+                    physics_rate=1000.0, board_port=link, controller_arm="arm_prototype.yaml",
+                    controller_gains="gains_prototype.yaml", form="realtime")
+    group = ProcessGroup(output=None)
+    try:
+        proc = group.start(realtime_graph(run, str(tmp_path))[0])
+
+        def enabled_drives():
+            return [a for a in read_trace(emulator.trace).applied if a.command == CMD_DRIVE and a.flags & 1 and a.duty]
+        assert wait_for(lambda: len(enabled_drives()) >= 300, 60), group.lines
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)
+        time.sleep(0.2)
+    finally:
+        group.stop()
+        emulator.stop()
+    assert proc.returncode == 0, group.lines["control_loop"][-10:]
+    drives = [a for a in read_trace(emulator.trace).applied if a.command == CMD_DRIVE]
+    assert drives[-1].duty == 0 and not drives[-1].flags & 1, drives[-3:]
+    assert "bridge disabled" in emulator.summary()
+    assert "duty 0 sent and the bridge disabled" in "\n".join(group.lines["control_loop"])
