@@ -429,22 +429,32 @@ class ControlProcess:
             time.sleep(0.02)
         self.stop.wait(self.start_delay)
 
-    def ask_for_realtime(self):
-        """SCHED_FIFO for this (the loop's) thread; one warning if refused."""
+    def ask_for_realtime(self, helper_threads=()):
+        """SCHED_FIFO for this (the loop's) thread; one warning if refused.
+
+        The threads that share the loop's GIL (the side publisher, the executor) get
+        SCHED_FIFO too, at a lower priority: a thread holding the GIL must never be
+        preempted by other processes while the loop waits for it (priority inversion; on
+        the loaded 2-core machine that made whole periods late).  They only block or work
+        briefly, so they cannot starve the machine."""
         if self.mode == "lockstep" or self.priority <= 0:
             return "SCHED_OTHER (not asked)"
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+            helper = max(1, self.priority - 10)
+            for thread in helper_threads:
+                if thread is not None and thread.native_id is not None:
+                    os.sched_setscheduler(thread.native_id, os.SCHED_FIFO, os.sched_param(helper))
             return f"SCHED_FIFO {self.priority}"
         except (AttributeError, OSError) as exc:
             self.node.get_logger().warning(f"SCHED_FIFO refused ({exc}); the loop runs at normal priority")
             return "SCHED_OTHER (SCHED_FIFO refused)"
 
-    def run(self) -> int:
+    def run(self, helper_threads=()) -> int:
         self.wait_for_readers()
         if self.stop.is_set():
             return 0
-        policy = self.ask_for_realtime()
+        policy = self.ask_for_realtime([self.sink.thread, *helper_threads])
         sys.setswitchinterval(1e-4)     # the loop waits at most this long for the GIL
         gc.collect()
         gc.freeze()                     # long-lived objects out of the collector's way
@@ -514,7 +524,7 @@ def main(args=None):
         spinner = threading.Thread(target=spin, name="executor", daemon=True)
         spinner.start()       # before the loop asks for SCHED_FIFO: threads inherit the policy
         try:
-            code = process.run()
+            code = process.run([spinner])
         finally:
             spinning.clear()
             spinner.join(timeout=2.0)
