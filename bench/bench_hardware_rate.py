@@ -138,7 +138,7 @@ def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1
     except OSError:
         pass
     run = RunConfig(scenario="board", desired_state=PROTOTYPE_CASES["xd1"], duration=0.0, control_rate=rate,
-                    physics_rate=rate, board_port=link, board_baud=baud, controller_arm="arm_prototype.yaml",
+                    physics_rate=rate, board_port=link, board_baud=baud, controller_arm="arm_prototype.yaml", clock_mode="realtime",
                     controller_gains="gains_prototype.yaml", form=form, record=bag if record else "",
                     record_topics=BOARD_TOPICS, publish_decimation=decimation)
     if form == "realtime":

@@ -122,7 +122,7 @@ def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
     link = str(tmp_path / "board")
     emulator = EmulatorProcess(link, str(tmp_path / "emu.csv"), "--baud", 115200)
     run = RunConfig(scenario="board", desired_state=(1.0, 0.0, 0.0, 0.0), duration=0.0, control_rate=1000.0,
-                    physics_rate=1000.0, board_port=link, controller_arm="arm_prototype.yaml",
+                    physics_rate=1000.0, board_port=link, controller_arm="arm_prototype.yaml", clock_mode="realtime",
                     controller_gains="gains_prototype.yaml", form="realtime")
     group = ProcessGroup(output=None)
     try:
@@ -142,3 +142,37 @@ def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
     assert drives[-1].duty == 0 and not drives[-1].flags & 1, drives[-3:]
     assert "bridge disabled" in emulator.summary()
     assert "duty 0 sent and the bridge disabled" in "\n".join(group.lines["control_loop"])
+
+
+def test_on_board_time_the_realtime_form_drives_the_board_exactly_as_the_graph_does(tmp_path):
+    """board_emulator --clock lockstep: the board advances one period per DRIVE frame, so the
+    true arm (the emulator's trace) depends only on the commands.  The control process
+    (hardware:=board) and the graph (board_driver + controller nodes + supervisor) give the
+    same arm, sample for sample, over 2 s of board time at 1 kHz."""
+    from underact_board_driver.harness import read_trace
+    from underact_bringup.graph import PROTOTYPE_CASES, sim_graph
+    arms = {}
+    for form in ("realtime", "graph"):
+        run = RunConfig(scenario="board", desired_state=PROTOTYPE_CASES["xd1"], duration=2.0, control_rate=1000.0,
+                        physics_rate=1000.0, board_port=str(tmp_path / f"board_{form}"), emulate_board=True,
+                        clock_mode="lockstep", controller_arm="arm_prototype.yaml",
+                        controller_gains="gains_prototype.yaml", form=form)
+        specs = realtime_graph(run, str(tmp_path)) if form == "realtime" else sim_graph(run)
+        trace = str(tmp_path / f"trace_{form}.csv")
+        assert specs[0].executable == "board_emulator"
+        specs[0].args += ["--trace", trace]
+        group = ProcessGroup(output=None)
+        try:
+            for spec in specs:
+                group.start(spec)
+            ended = group.wait_required(240)
+            assert ended is not None, f"{form}: the run did not end"
+        finally:
+            group.stop(only=[label for label in group.procs if label != "board_emulator"])
+            group.stop()
+        assert group.returncodes()[ended] == 0, group.lines[ended][-5:]
+        arms[form] = [(s.seq, s.x, s.duty) for s in read_trace(trace).samples]
+    rt, graph = arms["realtime"], arms["graph"]
+    assert len(rt) >= 2001 and len(graph) >= 2001
+    assert rt[:2001] == graph[:2001]
+    assert abs(rt[2000][1][0]) > 1.0        # the arm moved towards x_d1 (q1 = 2 rad): it was driven

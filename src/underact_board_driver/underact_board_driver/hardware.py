@@ -12,6 +12,9 @@ counted as skipped), servicing the session's time-driven duties while it waits.
     read()        the next sample: stamp = wall clock minus one board frame time (when the
                   board latched the counters), x from the encoders, effort of the duty
     write(u)      session.command(u): a DRIVE frame with the duty for u
+    (lockstep, config.lockstep, for board_emulator --clock lockstep: the board advances one
+    period per DRIVE, so the loop runs on board time; samples are stamped k / stream_rate,
+    k counting board sequence numbers, gaps included, as the board driver does)
     deactivate()  shutdown_bytes(): duty 0 braking, bridge disabled, streaming off
 
 A lost port is reopened every reconnect_interval while read() waits (no DRIVE frame goes
@@ -22,9 +25,11 @@ from __future__ import annotations
 import time
 
 from underact_core.hardware import Hardware, HardwareError, Sample
+from underact_core.interfaces import sample_time_ns
 
 from .drive import CommandError
 from .port import PortLost, SerialPort
+from .protocol import sequence_gap
 from .session import RUN, BoardSession, SessionConfig
 
 
@@ -45,8 +50,11 @@ class BoardHardware(Hardware):
         self.clock = clock
         self.wall_ns = wall_ns
         self.offset_ns = int(config.board_frame_time * 1e9)
-        self.last_stamp = 0
+        self.last_stamp = -1
+        self.board_index = None          # lockstep: board samples since the first
+        self.board_seq = None
         self.skipped = 0                 # samples that came together with a newer one
+        self.pending = []                # samples that arrived during activate(): read() returns them
         self.commands_rejected = 0
         self.trace = open(trace_file, "w", buffering=1 << 16) if trace_file else None
         if self.trace:
@@ -81,7 +89,7 @@ class BoardHardware(Hardware):
             if self.clock() > end:
                 raise HardwareError(f"no handshake with the board on {self.port.path} within "
                                     f"{self.handshake_limit:g} s: is it powered, and set to {self.config.baud} baud?")
-            self._service(0.01)
+            self.pending = self._service(0.01)   # the frame that ends the handshake is sample 0
         self._events()
 
     def deactivate(self):
@@ -134,15 +142,21 @@ class BoardHardware(Hardware):
         self.log("info", f"reopened {self.port.path}; configuring the board")
 
     def read(self) -> Sample:
-        while True:
+        samples, self.pending = self.pending, []
+        while not samples:
             if self._stopping():
                 raise HardwareError("stopped while waiting for a board frame")
             samples = self._service(0.01)
-            if samples:
-                break
         self.skipped += len(samples) - 1
         s = samples[-1]
-        stamp = self.wall_ns() - self.offset_ns
+        if self.config.lockstep:
+            seq = s.frame.seq
+            self.board_index = 0 if self.board_index is None else \
+                self.board_index + sequence_gap(self.board_seq, seq) + 1
+            self.board_seq = seq
+            stamp = sample_time_ns(self.board_index, self.rate)
+        else:
+            stamp = self.wall_ns() - self.offset_ns
         if stamp <= self.last_stamp:
             stamp = self.last_stamp + 1      # stamps are keys downstream: strictly increasing
         self.last_stamp = stamp

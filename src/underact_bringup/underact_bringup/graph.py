@@ -309,8 +309,10 @@ def realtime_graph(run: RunConfig, directory: str | None = None) -> list:
     """The realtime form: one control process (plus the board emulator, if asked, and the
     reference node, so `ros2 param set /reference desired_state` works as in the graph)."""
     specs = [s for s in plant_specs(run) if s.executable == "board_emulator"] if run.board_port else []
+    board_time = run.board_port and run.emulate_board and run.clock_mode == "lockstep"
     specs.append(NodeSpec("underact_realtime", "control_loop",   # no __node remap: it holds several nodes
-                          params_files=[realtime_params_file(run, directory)], required=not run.board_port))
+                          params_files=[realtime_params_file(run, directory)],
+                          required=not run.board_port or bool(board_time)))
     specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[config_file("graph.yaml")],
                           params={"desired_state": [float(v) for v in run.desired_state]}))
     return specs

@@ -217,6 +217,7 @@ class BoardNode(Node):
         trace = declare_string(self, "trace_file", "")
         duration = declare_float(self, "duration", 0.0)
         self.clock_mode = "hardware"
+        self.virtual_time = config.lockstep      # board_emulator --clock lockstep: board time
         self.steps = steps_for(duration, config.stream_rate) if duration > 0 else None
         log = self.get_logger()
 
@@ -387,6 +388,7 @@ class ControlProcess:
                 raise ParameterError(f"parameter clock_mode must be 'lockstep' or 'realtime', got {requested_mode!r}")
             mode = requested_mode
         self.mode = mode
+        virtual_time = mode == "lockstep" or getattr(self.hw_node, "virtual_time", False)
         self.controllers = [ControllerParameters(w, ref) for w in (COLLOCATED, NONCOLLOCATED)]
         self.supervisor = SupervisorParameters(ref)
         c1, c2 = self.controllers
@@ -411,9 +413,11 @@ class ControlProcess:
             bag, resolved = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata)
         self.bag = bag
         self.sink = SidePublisher(publishers, self.decimation, max_queue, bag, record_topics,
-                                  log=n.get_logger().error, ack_every=500 if mode == "lockstep" else 0)
+                                  log=n.get_logger().error, ack_every=500 if virtual_time else 0)
         self.sink.resolved = resolved
-        self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop)
+        self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop,
+                                wait_for_sink=virtual_time)
+        self.virtual_time = virtual_time
         n.get_logger().info(f"{kind} hardware at {rate:g} Hz, {mode} loop, publishing every {self.decimation} "
                             f"sample(s)" + (f", recording {record_topics} to {bag.path}" if bag else ""))
 
@@ -437,8 +441,8 @@ class ControlProcess:
         preempted by other processes while the loop waits for it (priority inversion; on
         the loaded 2-core machine that made whole periods late).  They only block or work
         briefly, so they cannot starve the machine."""
-        if self.mode == "lockstep" or self.priority <= 0:
-            return "SCHED_OTHER (not asked)"
+        if self.virtual_time or self.priority <= 0:
+            return "SCHED_OTHER (not asked: virtual time)" if self.virtual_time else "SCHED_OTHER (not asked)"
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
             helper = max(1, self.priority - 10)

@@ -70,7 +70,7 @@ class NullSink:
 class ControlLoop:
     def __init__(self, hardware, controller, sink=None, mode: str = "lockstep", steps: int | None = None,
                  stop: threading.Event | None = None, clock=time.perf_counter, sleep=time.sleep,
-                 max_backlog: int = 2000):
+                 max_backlog: int = 2000, wait_for_sink: bool | None = None):
         if mode not in MODES:
             raise ValueError(f"loop mode must be one of {list(MODES)}, got {mode!r}")
         self.hardware = hardware
@@ -82,6 +82,9 @@ class ControlLoop:
         self.clock = clock
         self.sleep = sleep
         self.max_backlog = max_backlog
+        # on virtual time (lockstep, or a board on board time) the loop waits for the sink
+        # instead of letting it drop anything
+        self.wait_for_sink = (mode == "lockstep") if wait_for_sink is None else wait_for_sink
         self.changes = collections.deque()
         self.stats = LoopStatistics()
         self.error = None
@@ -135,7 +138,7 @@ class ControlLoop:
     def _run_unpaced(self):
         k = 0
         while not self._done(k):
-            if self.mode == "lockstep":
+            if self.wait_for_sink:
                 while self.sink.backlog() > self.max_backlog and not self.stop.is_set():
                     self.sleep(0.001)      # lockstep waits for the publisher: nothing is dropped
             self._cycle(k, self.clock())
