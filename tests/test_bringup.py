@@ -89,9 +89,11 @@ def test_bad_arguments_are_one_line_errors():
     assert len(result.stderr.strip().splitlines()) == 1
 
 
-def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
-    """The hardware path from the same command: emulator, driver, controllers, supervisor;
-    the run ends after --duration (board time: --emulate runs the emulator and the driver in
+@pytest.mark.parametrize("form", ["", "graph"])
+def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
+    """The hardware path from the same command: emulator, then the realtime control process
+    (the default with --board) or, with --form graph, driver, controllers, supervisor; the
+    run ends after --duration (board time: --emulate runs the emulator and the driver in
     lockstep by default) with every process stopped and the board at duty 0."""
     from sensor_msgs.msg import JointState
     from graph_harness import Collector
@@ -99,7 +101,7 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     link = tmp_path / "board"
     try:
         result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
-                                 "--prototype-case", "xd4", "--duration", "12"],
+                                 "--prototype-case", "xd4", "--duration", "12"] + (["--form", form] if form else []),
                                 capture_output=True, text=True, timeout=600, env=graph_environment())
     finally:
         collector.close()
@@ -107,11 +109,16 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path):
     assert result.returncode == 0, out[-3000:]
     assert "Traceback" not in out and "FATAL" not in out
     started = set(re.findall(r"\[bringup\] started (\S+) \(pid", out))
-    assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference"}
+    if form == "graph":
+        assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference"}
+        assert re.search(r"\[board_driver\] .*run of 12 s complete", out), out[-2000:]
+    else:
+        assert started == {"board_emulator", "control_loop", "reference"}
+        assert re.search(r"\[control_loop\] .*stopped after 12000 samples: motor off \(duty 0 sent and the bridge "
+                         r"disabled\)", out), out[-2000:]
     assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
     states = collector.states()
     assert len(states) > 10000, len(states)         # 12 s of board time at 1 kHz, start-up aside
-    assert re.search(r"\[board_driver\] .*run of 12 s complete", out), out[-2000:]
     q1, _, q2, _ = states[-1][1]
     # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s of board time
     assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)
