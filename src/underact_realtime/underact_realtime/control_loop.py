@@ -241,8 +241,11 @@ class SidePublisher:
     once, publishes the bytes (every `decimation`th sample) and records them (every sample)."""
 
     def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None,
-                 ack_every: int = 0):
+                 ack_every: int = 0, inline: bool = False):
         self.topics = topics                  # relative name -> rclpy publisher
+        # inline (virtual time only): publish in the caller's thread, no hand-over; nothing
+        # waits on the wall clock there, and two threads taking turns on the GIL cost more
+        self.inline = inline
         # lockstep: every ack_every samples wait until every reader acknowledged, so a slow
         # reader never falls further behind than the writers' history (5000) and loses nothing
         self.ack_every = ack_every
@@ -265,6 +268,11 @@ class SidePublisher:
 
     # the loop's side: cheap and never blocking
     def put(self, k, sample, output, t_read, t_done):
+        if self.inline:
+            t = time.thread_time_ns()
+            self._one(k, sample, output)
+            self.cpu_ns += time.thread_time_ns() - t
+            return
         if len(self.queue) >= self.max_queue:
             self.dropped += 1
             return
@@ -413,7 +421,8 @@ class ControlProcess:
             bag, resolved = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata)
         self.bag = bag
         self.sink = SidePublisher(publishers, self.decimation, max_queue, bag, record_topics,
-                                  log=n.get_logger().error, ack_every=500 if virtual_time else 0)
+                                  log=n.get_logger().error, ack_every=500 if virtual_time else 0,
+                                  inline=virtual_time)
         self.sink.resolved = resolved
         self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop,
                                 wait_for_sink=virtual_time)
@@ -467,6 +476,8 @@ class ControlProcess:
         self.loop.run()
         wall = time.perf_counter() - t0
         loop_cpu = time.thread_time_ns() - cpu0
+        if self.sink.inline:
+            loop_cpu -= self.sink.cpu_ns         # the publishing done in this thread is counted apart
         try:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         except (AttributeError, OSError):
