@@ -181,6 +181,13 @@ def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1
         if found:
             dropped = int(found.group(1))
             break
+    board = {}
+    for line in lines:
+        if "timing: {" in line:
+            board = json.loads(line.split("timing: ", 1)[1]).get("board", {})
+    m["why"] = (f"the loop skipped {board['skipped_samples']} samples that came with a newer one, and sent "
+                f"{board['drive_frames_sent']} DRIVE frames for {board['frames']} board frames"
+                if board else "")
     m.update(late_share=late_share, actuation_p50_ms=percentile(actuation, 0.5) * 1e3,
              actuation_p99_ms=percentile(actuation, 0.99) * 1e3, dropped=dropped, samples=len(samples),
              stalls=emulator.summary())
@@ -287,7 +294,7 @@ def main():
                 results[("board", form, rate)] = r = board_run(form, rate, baud, args.seconds, tmp, counter)
                 print(f"board {form:8s} {rate:6.0f} Hz / {baud}: late share {r['late_share']:.4f}, actuation p50 "
                       f"{r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, dropped {r['dropped']}, "
-                      f"{r['samples']} samples", flush=True)
+                      f"{r['samples']} samples" + (f"; {r['why']}" if r["why"] else ""), flush=True)
         for rate in (2048.0, 1000.0):
             for form in ("realtime", "graph"):
                 results[("sim", form, rate)] = r = sim_run(form, rate, args.seconds, tmp, counter)

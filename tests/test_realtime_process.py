@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import Collector, run_specs, wait_for
+from graph_harness import Collector, wait_for
 from underact_bringup.graph import THESIS_CASES, RunConfig, realtime_graph
 from underact_bringup.processes import ProcessGroup
 from underact_core.closed_loop import Rates, simulate
@@ -30,11 +30,32 @@ def data(collector, topic):
     return [m.data for m in collector.messages[topic]]
 
 
+def run_until_collected(specs, topics, expected: dict, timeout=240.0):
+    """Run until the required process exits, then until the collector has taken `expected`
+    messages per topic (the process runs faster than a Python reader; what it published is
+    acknowledged, but a reader may still be taking it when the process ends)."""
+    collector = Collector(topics)
+    group = ProcessGroup(output=None)
+    try:
+        for spec in specs:
+            group.start(spec)
+        ended = group.wait_required(timeout)
+        assert ended is not None, "the run did not end:\n" + "\n".join(
+            f"[{k}] " + "\n".join(v[-20:]) for k, v in group.lines.items())
+        wait_for(lambda: all(len(collector.messages[t]) >= n for t, n in expected.items()), 60)
+    finally:
+        group.stop()
+        collector.close()
+    return group.returncodes(), collector, group
+
+
 @pytest.mark.parametrize("case", ["x1", "x2", "x3"])
 def test_lockstep_realtime_process_equals_the_in_process_loop(case, tmp_path):
     run = RunConfig(scenario=case, initial_state=THESIS_CASES[case], duration=30.0, extra_subscribers=1,
                     form="realtime")
-    codes, collector, group = run_specs(realtime_graph(run, str(tmp_path)), ALL_TOPICS)
+    expected_counts = {t: 3000 for t in ALL_TOPICS}
+    expected_counts["joint_states"] = 3001
+    codes, collector, group = run_until_collected(realtime_graph(run, str(tmp_path)), ALL_TOPICS, expected_counts)
     assert codes["control_loop"] == 0, group.lines["control_loop"][-5:]
     expected = simulate(SIMULATION_ARM, THESIS_CASES[case], (0, 0, 0, 0), 30.0, Rates(100.0, 1000.0))
     states = collector.states()
