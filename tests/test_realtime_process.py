@@ -136,32 +136,39 @@ def test_sigint_stops_the_realtime_loop_with_the_motor_off(tmp_path):
 
 
 def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
-    """The control process against board_emulator: after SIGINT the last frames the board
-    applied are duty 0 with the bridge off, and it says so."""
-    from underact_board_driver.harness import EmulatorProcess, read_trace
+    """The control process against board_emulator (on board time, so a starved emulator
+    cannot fall behind the host): after SIGINT the last frames the board applied are duty 0
+    with the bridge off, and the process says so."""
+    from underact_board_driver.harness import read_trace
     from underact_board_driver.protocol import CMD_DRIVE
-    link = str(tmp_path / "board")
-    emulator = EmulatorProcess(link, str(tmp_path / "emu.csv"), "--baud", 115200)
     run = RunConfig(scenario="board", desired_state=(1.0, 0.0, 0.0, 0.0), duration=0.0, control_rate=1000.0,
-                    physics_rate=1000.0, board_port=link, controller_arm="arm_prototype.yaml", clock_mode="realtime",
-                    controller_gains="gains_prototype.yaml", form="realtime")
+                    physics_rate=1000.0, board_port=str(tmp_path / "board"), emulate_board=True, clock_mode="lockstep",
+                    controller_arm="arm_prototype.yaml", controller_gains="gains_prototype.yaml", form="realtime")
+    specs = realtime_graph(run, str(tmp_path))
+    trace = str(tmp_path / "emulator.csv")
+    specs[0].args += ["--trace", trace]
     group = ProcessGroup(output=None)
-    try:
-        proc = group.start(realtime_graph(run, str(tmp_path))[0])
 
-        def enabled_drives():
-            return [a for a in read_trace(emulator.trace).applied if a.command == CMD_DRIVE and a.flags & 1 and a.duty]
-        assert wait_for(lambda: len(enabled_drives()) >= 300, 60), group.lines
+    def drives():
+        try:
+            return [a for a in read_trace(trace).applied if a.command == CMD_DRIVE]
+        except OSError:
+            return []
+    try:
+        for spec in specs:
+            group.start(spec)
+        proc = group.procs["control_loop"]
+        assert wait_for(lambda: len([a for a in drives() if a.flags & 1 and a.duty]) >= 300, 60), group.lines
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20)
-        time.sleep(0.2)
+        # the emulator applies what reached it; wait until it has taken the last frames
+        wait_for(lambda: drives() and drives()[-1].duty == 0 and not drives()[-1].flags & 1, 20)
     finally:
         group.stop()
-        emulator.stop()
     assert proc.returncode == 0, group.lines["control_loop"][-10:]
-    drives = [a for a in read_trace(emulator.trace).applied if a.command == CMD_DRIVE]
-    assert drives[-1].duty == 0 and not drives[-1].flags & 1, drives[-3:]
-    assert "bridge disabled" in emulator.summary()
+    last = drives()
+    assert last[-1].duty == 0 and not last[-1].flags & 1, last[-3:]
+    assert any("stopped: bridge disabled" in line for line in group.lines["board_emulator"]), group.lines["board_emulator"][-3:]
     assert "duty 0 sent and the bridge disabled" in "\n".join(group.lines["control_loop"])
 
 
