@@ -147,6 +147,13 @@ def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
     specs = realtime_graph(run, str(tmp_path))
     trace = str(tmp_path / "emulator.csv")
     specs[0].args += ["--trace", trace]
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import String
+    from underact_core.node_support import reliable_qos
+    collector = Collector({"diagnostics": DiagnosticArray})
+    statuses = []
+    collector.node.create_subscription(String, "board/status", lambda m: statuses.append(m.data),
+                                       reliable_qos(10, latched=True))    # latched, as the driver's
     group = ProcessGroup(output=None)
 
     def drives():
@@ -159,12 +166,18 @@ def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
             group.start(spec)
         proc = group.procs["control_loop"]
         assert wait_for(lambda: len([a for a in drives() if a.flags & 1 and a.duty]) >= 300, 60), group.lines
+        assert wait_for(lambda: "running" in statuses and any(
+            s.message == "running" for m in collector.messages["diagnostics"] for s in m.status), 30), statuses
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20)
         # the emulator applies what reached it; wait until it has taken the last frames
         wait_for(lambda: drives() and drives()[-1].duty == 0 and not drives()[-1].flags & 1, 20)
     finally:
         group.stop()
+        collector.close()
+    # the driver's status and diagnostics topics are there too, from the board_driver node
+    assert any(s.hardware_id == run.board_port and any(v.key == "drive_frames_sent" for v in s.values)
+               for m in collector.messages["diagnostics"] for s in m.status)
     assert proc.returncode == 0, group.lines["control_loop"][-10:]
     last = drives()
     assert last[-1].duty == 0 and not last[-1].flags & 1, last[-3:]

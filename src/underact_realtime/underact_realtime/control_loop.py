@@ -233,6 +233,38 @@ class BoardNode(Node):
         except OSError as exc:
             raise ParameterError(f"parameter trace_file: cannot write {trace}: {exc}") from None
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
+        # the driver's status and diagnostics topics, from the executor thread (never the loop)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from std_msgs.msg import String
+        from underact_board_driver.driver_node import DIAGNOSTICS_TOPIC, STATUS_TOPIC
+        self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos(depth=10))
+        self.status = None
+        self.create_timer(declare_float(self, "diagnostics_period", 1.0), self.publish_health)
+
+    def publish_health(self):
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from std_msgs.msg import String
+        from underact_board_driver.session import RUN
+        hw = self.hardware
+        session = hw.session
+        if session.state == RUN:
+            text = "fault: H-bridge fault, motor off until restart" if session.fault_latched else "running"
+        elif not hw.port.is_open:
+            text = f"disconnected: {hw.port.path} is not open"
+        else:
+            text = f"connecting: configuring the board on {hw.port.path}"
+        if text != self.status:
+            self.status = text
+            self.status_pub.publish(String(data=text))
+        status = DiagnosticStatus(name="board_driver: serial link (control_loop)", hardware_id=hw.port.path,
+                                  message=text)
+        status.level = (DiagnosticStatus.OK if text == "running" else
+                        DiagnosticStatus.WARN if text.startswith("connecting") else DiagnosticStatus.ERROR)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in hw.stats.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
 
 
 # ----------------------------------------------------------------------------- beside the loop
