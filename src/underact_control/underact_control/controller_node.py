@@ -31,6 +31,18 @@ from underact_core.node_support import accepted_state, declare_arm, declare_floa
 from .reference_input import ReferenceFollower
 
 
+def controller_model_from_parameters(node):
+    """The controller's model: arm.* and compensation_velocity_scale.  On the hardware path the
+    velocities are filtered encoder differences, never exactly at rest: the exact sign would
+    switch the compensation on their noise, so there the controllers keep the regularised law
+    (compensation_velocity_scale > 0).  Shared with the realtime control process."""
+    model = declare_arm(node)
+    scale = declare_float(node, "compensation_velocity_scale", 0.0)
+    if scale < 0:
+        raise ParameterError(f"parameter compensation_velocity_scale must be >= 0, got {scale!r}")
+    return replace(model, coulomb_velocity_scale=scale) if scale > 0 else model
+
+
 class ControllerNode(Node):
     def __init__(self, which: int):
         super().__init__(f"controller{which}")
@@ -43,16 +55,7 @@ class ControllerNode(Node):
         if rate <= 0:
             raise ParameterError(f"parameter control_rate must be positive, got {rate!r}")
         self.dt = 1.0 / rate
-        model = declare_arm(self)
-        # On the hardware path the velocities are filtered encoder differences, never exactly
-        # at rest: the exact sign would switch the compensation on their noise, so there the
-        # controllers keep the regularised law.
-        scale = declare_float(self, "compensation_velocity_scale", 0.0)
-        if scale < 0:
-            raise ParameterError(f"parameter compensation_velocity_scale must be >= 0, got {scale!r}")
-        if scale > 0:
-            model = replace(model, coulomb_velocity_scale=scale)
-        self.controller = PartlyStableController(which, model, gains)
+        self.controller = PartlyStableController(which, controller_model_from_parameters(self), gains)
         self.reference = ReferenceFollower(self)
         self.last_stamp = None
         self.last_torque = 0.0

@@ -1,5 +1,9 @@
 """Supervisor node: picks controller 1 or 2 from the joint error energies (eqs. 3.35-3.37).
 
+The switching rule and the pairing are underact_core's (switching.Supervisor and
+switched_controller.CommandPairing), the same objects the in-process loop and the realtime
+control process use through SwitchedController.
+
 Pairing rule.  A decision is made once per state sample, from that sample's energies, and
 the command sent to the plant is the chosen controller's output computed from that same
 sample: both are keyed by the JointState stamp (controllers copy the state's stamp into
@@ -28,65 +32,31 @@ from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_CO
                                       STATE_TOPIC, stamp_to_ns)
 from underact_core.model import ParameterError
 from underact_core.node_support import accepted_state, declare, declare_float, reliable_qos, spin_node
+from underact_core.switched_controller import CommandPairing  # noqa: F401  (the pairing lives in core)
 from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig
 
 from .reference_input import ReferenceFollower
 
-MAX_PENDING = 1000
+SWITCHING_FIELDS = tuple(f.name for f in fields(SwitchingConfig))
 
 
-class CommandPairing:
-    """Pairs decisions and controller outputs by stamp; pure, so it is tested without ROS."""
-
-    def __init__(self):
-        self.decisions = {}   # stamp -> active controller
-        self.outputs = {}     # (controller, stamp) -> torque
-        self.answered = set()
-        self.newest_answered = None
-
-    def add_decision(self, stamp, active):
-        """Returns the torque to send now, or None."""
-        if stamp in self.answered or stamp in self.decisions:
-            return None
-        self.decisions[stamp] = active
-        return self._try(stamp)
-
-    def add_output(self, which, stamp, torque):
-        if stamp in self.answered:
-            return None
-        self.outputs[(which, stamp)] = torque
-        if len(self.outputs) > 2 * MAX_PENDING:
-            for key in sorted(self.outputs, key=lambda k: k[1])[:MAX_PENDING]:
-                del self.outputs[key]
-        return self._try(stamp) if stamp in self.decisions else None
-
-    def _try(self, stamp):
-        key = (self.decisions[stamp], stamp)
-        if key not in self.outputs:
-            return None
-        torque = self.outputs[key]
-        self.answered.add(stamp)
-        self.newest_answered = stamp if self.newest_answered is None else max(stamp, self.newest_answered)
-        cutoff = self.newest_answered
-        self.decisions = {s: a for s, a in self.decisions.items() if s > cutoff}
-        self.outputs = {k: v for k, v in self.outputs.items() if k[1] > cutoff}
-        if len(self.answered) > MAX_PENDING:
-            self.answered = {s for s in self.answered if s >= cutoff}
-        return torque
+def switching_config_from_parameters(node) -> SwitchingConfig:
+    """switching_rule "thesis": eq. 3.37, with the optional brakes (SwitchingConfig's fields,
+    all 0 by default) as given.  "improved": the preset of underact_core.switching
+    (docs/friction.md); the individual fields are then not used.  The supervisor node and the
+    realtime control process's supervisor both read their rule here."""
+    rule = declare(node, "switching_rule", "thesis")
+    if rule not in SWITCHING_RULES:
+        raise ParameterError(f"parameter switching_rule must be one of {sorted(SWITCHING_RULES)}, got {rule!r}")
+    given = SwitchingConfig(**{name: declare_float(node, name, getattr(SwitchingConfig(), name))
+                               for name in SWITCHING_FIELDS})
+    return given if rule == "thesis" else SWITCHING_RULES[rule]
 
 
 class SupervisorNode(Node):
     def __init__(self):
         super().__init__("supervisor")
-        # switching_rule "thesis": eq. 3.37, with the optional brakes below as given (all 0 by
-        # default).  "improved": the preset of underact_core.switching (docs/friction.md); the
-        # individual fields are then not used.
-        rule = declare(self, "switching_rule", "thesis")
-        if rule not in SWITCHING_RULES:
-            raise ParameterError(f"parameter switching_rule must be one of {sorted(SWITCHING_RULES)}, got {rule!r}")
-        given = SwitchingConfig(**{f.name: declare_float(self, f.name, getattr(SwitchingConfig(), f.name))
-                                   for f in fields(SwitchingConfig)})
-        self.logic = Supervisor(given if rule == "thesis" else SWITCHING_RULES[rule])
+        self.logic = Supervisor(switching_config_from_parameters(self))
         self.reference = ReferenceFollower(self)
         self.pairing = CommandPairing()
         self.last_valid = 0.0

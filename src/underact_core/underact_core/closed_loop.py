@@ -12,9 +12,10 @@ import math
 from dataclasses import dataclass, field
 
 from .interfaces import sample_time_ns
-from .control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
+from .control_laws import OuterLoopGains
 from .model import ArmParameters, DCMotor, integrate, saturate, ParameterError
-from .switching import Supervisor, SwitchingConfig
+from .switched_controller import SwitchedController
+from .switching import SwitchingConfig
 
 STALL_TORQUE = 1.41  # N m at the gearbox output, Table 5.2 section 5.3
 
@@ -74,43 +75,36 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
     """Run the switched closed loop in one process and return the sampled trajectory.
 
     only_controller 1 or 2 forces that controller at every sample; None (or 0) lets the
-    supervisor choose.  motor: the DC motor of Table 5.2 between the (saturated) command and
-    the joint (model.integrate); None applies the command as torque.  The named condition
-    sets give these: simulate(..., **conditions.REALISTIC.simulate_kwargs()).
+    supervisor choose.  The control law of a sample is SwitchedController.step, the same
+    object the realtime control process runs.  motor: the DC motor of Table 5.2 between the
+    (saturated) command and the joint (model.integrate); None applies the command as torque.
+    The named condition sets give these: simulate(..., **conditions.REALISTIC.simulate_kwargs()).
     stiction_aware: the controllers' friction compensation for a joint at rest
     (control_laws); False is sgn(0) = 0.
     """
-    if only_controller not in (None, 0, COLLOCATED, NONCOLLOCATED) or isinstance(only_controller, (bool, str)):
-        raise ParameterError(
-            f"only_controller must be 1 (collocated), 2 (non-collocated) or None, got {only_controller!r}")
     model = controller_model if controller_model is not None else plant
-    c1 = PartlyStableController(COLLOCATED, model, gains1, stiction_aware)
-    c2 = PartlyStableController(NONCOLLOCATED, model, gains2, stiction_aware)
-    sup = Supervisor(switching)
+    control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
+                                 only_controller=only_controller, stiction_aware=stiction_aware)
     n = steps_for(duration, rates.control_rate)
-    dt_c, dt_p, sub = rates.control_dt, rates.physics_dt, rates.substeps
+    dt_p, sub = rates.physics_dt, rates.substeps
     x = tuple(float(v) for v in x0)
-    xd = tuple(float(v) for v in x_desired)
     out = Trajectory()
     for k in range(n):
-        t = sample_time_ns(k, rates.control_rate) * 1e-9
-        u1 = c1.torque(x, xd, dt_c)
-        u2 = c2.torque(x, xd, dt_c)
-        active = only_controller or sup.select(t, x, xd)
-        u = u1 if active == COLLOCATED else u2
-        tau = saturate(u, torque_limit)
+        stamp = sample_time_ns(k, rates.control_rate)
+        step = control.step(stamp, x)
+        tau = saturate(step.command, torque_limit)
         if motor is not None:   # the torque the motor gives at the sample (back-EMF, supply)
             tau_sample = motor.link_torque(motor.voltage_for_torque(tau, x[1]), x[1])
         else:
             tau_sample = tau
-        out.t.append(t)
+        out.t.append(stamp * 1e-9)
         out.x.append(x)
-        out.command.append(u)
+        out.command.append(step.command)
         out.applied.append(tau_sample)
-        out.active.append(active)
-        out.energies.append(sup.energies)
+        out.active.append(step.active)
+        out.energies.append(step.energies)
         x = integrate(plant, x, tau, dt_p, sub, motor)
     out.t.append(sample_time_ns(n, rates.control_rate) * 1e-9)
     out.x.append(x)
-    out.switches = sup.switches
+    out.switches = control.switches
     return out

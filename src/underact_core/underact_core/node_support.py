@@ -69,6 +69,16 @@ def state_of(msg) -> tuple:
     return stamp_to_ns(msg.header.stamp), state_from_arrays(msg.name, msg.position, msg.velocity)
 
 
+def declare_motor_in_loop(node):
+    """motor_in_loop (the `realistic` condition set, config/conditions_realistic.yaml): the
+    Table 5.2 motor between the command and the joint (model.integrate, eqs. 5.5-5.6), as a
+    DCMotor from motor.*, or None."""
+    value = declare(node, "motor_in_loop", False)
+    if not isinstance(value, bool):
+        raise ParameterError(f"parameter motor_in_loop must be true or false, got {value!r}")
+    return declare_motor(node) if value else None
+
+
 def accepted_state(node, msg, topic: str = "joint_states"):
     """(stamp_ns, x) of a JointState, or None after a warning that says what is wrong."""
     try:
@@ -179,6 +189,7 @@ def spin_node(make_node, args=None) -> int:
     return code
 
 
-__all__ = ["declare", "declare_float", "declare_vector", "declare_arm", "declare_motor", "joint_state",
+__all__ = ["declare", "declare_float", "declare_vector", "declare_arm", "declare_motor", "declare_motor_in_loop",
+           "joint_state",
            "state_of", "accepted_state", "reliable_qos", "make_executor", "run_until_done", "spin_node",
            "stop_on_signals", "MessageError", "ParameterError"]
