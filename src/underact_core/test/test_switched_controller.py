@@ -1,19 +1,49 @@
 """SwitchedController: the one control law of a sample, checked against the loop it replaced."""
-import json
 import math
-import os
 
 import pytest
 
-from underact_core.closed_loop import Rates, simulate
-from underact_core.control_laws import OuterLoopGains
-from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, ParameterError
+from underact_core.closed_loop import STALL_TORQUE, Rates, simulate, steps_for
+from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
+from underact_core.interfaces import sample_time_ns
+from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, ParameterError, integrate, saturate
 from underact_core.switched_controller import SwitchedController
-from underact_core.switching import SwitchingConfig
+from underact_core.switching import Supervisor, SwitchingConfig
 
-# simulate() as it was before it called SwitchedController (commit b576447), recorded with
-# full float precision: the refactor must not change a single bit.
-GOLDEN = os.path.join(os.path.dirname(__file__), "data", "simulate_before_switched_controller.json")
+# simulate() as it was before it called SwitchedController (commit b576447): both controllers,
+# then the supervisor, then the chosen output, written out here with the model of today.  The
+# refactor must not change a single bit.  (A recording of the old loop cannot serve: the
+# friction model has changed since, issue 9.)
+
+
+def old_loop(plant, x0, x_desired, duration, rates=Rates(), controller_model=None,
+             gains1=OuterLoopGains(49.0, 14.0), gains2=OuterLoopGains(225.0, 30.0),
+             switching=SwitchingConfig(), torque_limit=STALL_TORQUE, only_controller=None):
+    model = controller_model if controller_model is not None else plant
+    c1 = PartlyStableController(COLLOCATED, model, gains1)
+    c2 = PartlyStableController(NONCOLLOCATED, model, gains2)
+    sup = Supervisor(switching)
+    n = steps_for(duration, rates.control_rate)
+    x, xd = tuple(float(v) for v in x0), tuple(float(v) for v in x_desired)
+    out = {"x": [], "command": [], "applied": [], "active": [], "energies": []}
+    for k in range(n):
+        t = sample_time_ns(k, rates.control_rate) * 1e-9
+        u1 = c1.torque(x, xd, rates.control_dt)
+        u2 = c2.torque(x, xd, rates.control_dt)
+        active = only_controller or sup.select(t, x, xd)
+        u = u1 if active == COLLOCATED else u2
+        tau = saturate(u, torque_limit)
+        out["x"].append(list(x))
+        out["command"].append(u)
+        out["applied"].append(tau)
+        out["active"].append(active)
+        out["energies"].append(sup.energies)
+        x = integrate(plant, x, tau, rates.physics_dt, rates.substeps)
+    out["x"].append(list(x))
+    out["switches"] = sup.switches
+    return out
+
+
 CASES = {
     "x3_pd": dict(plant=SIMULATION_ARM, x0=(2, 0, 2, 0), x_desired=(0, 0, 0, 0), duration=3.0),
     "x2_pid_hysteresis_dwell_model_error": dict(
@@ -34,8 +64,7 @@ def same(a, b):
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_simulate_through_switched_controller_is_bit_identical_to_the_old_loop(case):
-    with open(GOLDEN) as f:
-        before = json.load(f)[case]
+    before = old_loop(**CASES[case])
     now = simulate(**CASES[case])
     assert [list(x) for x in now.x] == before["x"]
     assert now.command == before["command"]
