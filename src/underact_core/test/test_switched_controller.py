@@ -11,7 +11,8 @@ from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, ParameterError
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import SwitchingConfig
 
-# simulate() as it was before it called SwitchedController (commit b576447), recorded with
+# simulate() as it was before it called SwitchedController (re-recorded from main at 7537dd4,
+# the stick-slip physics, just before the merge that brought SwitchedController), recorded with
 # full float precision: the refactor must not change a single bit.
 GOLDEN = os.path.join(os.path.dirname(__file__), "data", "simulate_before_switched_controller.json")
 CASES = {
