@@ -212,6 +212,7 @@ def test_board_that_zeroes_itself_midrun_is_rezeroed_not_followed(rig):
     r.wait_running(torque=0.1)
     start["k"] = board.k
     assert wait_until(lambda: probe.states and abs(probe.states[-1][1][0] - 6800 * RAD_PER_COUNT) < 0.01, 10.0)
+    r.wait_diag(lambda d: "board_resets" in d)                   # a diagnostics message has come
     resets_before = int(r.probe.last_diag()["board_resets"])
     time.sleep(0.3)
     t_reset = time.monotonic()
@@ -314,7 +315,7 @@ def test_commands_beyond_max_command_are_refused_and_within_it_clamped(rig):
     efforts = [s[3][0] for s in probe.states_since(time.monotonic() - 0.2)]
     assert efforts and max(efforts) < 2.68 + 0.01, max(efforts)
     assert sum(1 for e in efforts if abs(e - 2.68) < 0.01) > len(efforts) / 2, efforts[:10]
-    assert int(probe.last_diag()["commands_clamped"]) >= 1
+    r.wait_diag(lambda d: int(d.get("commands_clamped", 0)) >= 1)
 
 
 # ---------------------------------------------------------------------------------- 6
