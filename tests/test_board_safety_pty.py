@@ -236,6 +236,7 @@ def test_board_that_restarts_and_keeps_streaming_is_noticed_and_rezeroed(rig):
     r = rig()
     board, probe = r.board, r.probe
     r.wait_running(torque=0.1)
+    r.wait_diag(lambda d: bool(d))      # diagnostics are flowing to the probe before the fault
     n_diag = len(probe.diagnostics)
     board.play("restart")
     board.restart_keep_streaming()

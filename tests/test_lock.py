@@ -41,8 +41,11 @@ def test_make_stops_in_one_line_when_requirements_txt_changed_since_the_lock(tmp
     shutil.copy(os.path.join(WS, "tools", "lockcheck.py"), tmp_path / "tools" / "lockcheck.py")
     with open(tmp_path / "requirements.txt", "a") as f:
         f.write("some-new-package\n")
+    # a user's top-level make: not the sub-make it would be under `make test` (MAKELEVEL and
+    # MAKEFLAGS would make its error lines read "make[1]: ...")
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKELEVEL", "MAKEFLAGS", "MFLAGS", "MAKEOVERRIDES")}
     out = subprocess.run(["make", "--no-print-directory", "setup"], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=60)
+                         timeout=60, env=env)
     assert out.returncode != 0
     errors = [line for line in out.stderr.splitlines() if not line.startswith("make: ***")]
     assert errors == ["make: requirements.txt has changed since requirements.lock was made from it: run 'make lock'"]

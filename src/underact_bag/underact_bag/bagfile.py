@@ -49,6 +49,27 @@ RUN_RECORD_PREFIX = "underact."       # underact.<section> records from the run_
 RECORDER_RECORD = "underact.recorder"  # the recorder's own parameters
 
 
+
+METADATA_RESERVE_FILE = ".metadata.yaml.reserve"
+METADATA_RESERVE_BYTES = 64 * 1024    # metadata.yaml of a bag with a few dozen topics is ~10 KiB
+
+
+def reserve_metadata_space(directory: str):
+    """Set room aside in a new bag directory for its final metadata.yaml, so that a recorder
+    stopped by a full disk can still write it (release_metadata_space frees it first)."""
+    try:
+        with open(os.path.join(directory, METADATA_RESERVE_FILE), "wb", buffering=0) as f:
+            f.write(bytes(METADATA_RESERVE_BYTES))
+    except OSError:
+        release_metadata_space(directory)    # no room even for that: go on without it
+
+
+def release_metadata_space(directory: str):
+    try:
+        os.unlink(os.path.join(directory, METADATA_RESERVE_FILE))
+    except OSError:
+        pass
+
 class BagError(RuntimeError):
     """A bag that cannot be written or read; the text says which file and why."""
 
@@ -198,6 +219,8 @@ class BagWriter:
             if not self.bare_file:
                 os.rmdir(self.path)
             raise BagError(problem)
+        if not self.bare_file:
+            reserve_metadata_space(self.path)
 
     # --- files -----------------------------------------------------------------
     @property
@@ -293,7 +316,7 @@ class BagWriter:
                 pass
         if not self.bare_file:
             try:
-                self._write_metadata_yaml()
+                self._write_metadata_yaml(final=True)
             except OSError as exc:
                 self.failed += f"; {METADATA_FILE} not written ({exc.strerror}): run bag_recover on the bag"
 
@@ -435,9 +458,11 @@ class BagWriter:
                   for t, (type_name, qos, h) in self._topics.items()]
         return bag_metadata(files, topics)
 
-    def _write_metadata_yaml(self):
+    def _write_metadata_yaml(self, final: bool = False):
         if self.bare_file:
             return
+        if final:     # the room set aside at the start: metadata.yaml fits even on a full disk
+            release_metadata_space(self.path)
         target = os.path.join(self.path, METADATA_FILE)
         text = dump_metadata_yaml(self.metadata())
         temporary = target + ".tmp"
@@ -457,7 +482,7 @@ class BagWriter:
             self._abandon()
             raise BagError(self.failed + " (run bag_recover on it)")
         try:
-            self._write_metadata_yaml()
+            self._write_metadata_yaml(final=True)
         except OSError as exc:
             self.failed = (f"writing {os.path.join(self.path, METADATA_FILE)} failed: {exc.strerror or exc}; "
                            "the MCAP files are complete (bag_recover writes it)")

@@ -128,6 +128,8 @@ def _tally_complete_files(files) -> _Tally:
 
 
 def write_metadata_yaml(directory: str, metadata: dict) -> str:
+    from .bagfile import release_metadata_space
+    release_metadata_space(directory)     # the room a killed recorder set aside for it
     target = os.path.join(directory, METADATA_FILE)
     with open(target + ".tmp", "w") as f:
         f.write(dump_metadata_yaml(metadata))
