@@ -58,8 +58,11 @@ class Probe:
 
     def on_state(self, msg):
         with self.lock:
+            # last: the driver's stamp on the monotonic clock (this process may take a message
+            # late when its threads are starved; the stamp says when the driver published it)
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - (time.time() - time.monotonic())
             self.states.append((time.monotonic(), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort),
-                                tuple(msg.name)))
+                                tuple(msg.name), stamp))
 
     def on_status(self, msg):
         with self.lock:
@@ -329,10 +332,10 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     assert any(s.startswith("disconnected") for s in statuses), statuses
     # (a board watchdog trip on a starved machine shows as "degraded" for a second)
     assert wait_until(lambda: probe.status[-1][1] == "running", 5.0), statuses
-    # nothing while unplugged: frames the board sent before the cut may still sit in the pty
-    # and be read (and stamped) late on a loaded machine, so allow twice the driver's
-    # link_timeout (0.25 s, after which it declares the gap) to drain them
-    assert not [s for s in probe.states_since(t_cut + 0.5) if s[0] < t_back]
+    # nothing while unplugged, by the driver's stamps (this process may take messages late
+    # while its threads are starved): frames the board sent before the cut may still sit in
+    # the pty and be read late by a starved driver, so allow 0.5 s to drain them
+    assert not [s for s in list(probe.states) if t_cut + 0.5 < s[5] < t_back]
     # the count continued across the gap: the driver still agrees with the arm.  The arm may be
     # spinning fast here, and the probe's receive time is late by however long the driver or
     # the probe were starved: compare with the true samples within +-50 ms, to 0.2 rad (a lost
