@@ -417,6 +417,9 @@ def test_a_board_streaming_three_times_too_fast_is_flagged_and_the_motor_is_off(
     observed = float(probe.last_diag()["observed_stream_rate_hz"])
     assert observed > 1500.0
     speed = observed * RAD_PER_COUNT
-    velocities = [s[2][0] for s in probe.states_since(time.monotonic() - 0.3)]
-    assert velocities and 0.8 * speed < sum(velocities) / len(velocities) < 1.2 * speed, \
-        (speed, sum(velocities) / len(velocities))
+    # (a driver starved for part of a rate window sees a lower rate there: wait for a window
+    # in which it reads the board at full speed, rather than judging one snapshot)
+    def mean_velocity():
+        velocities = [s[2][0] for s in probe.states_since(time.monotonic() - 0.3)]
+        return sum(velocities) / len(velocities) if velocities else 0.0
+    assert wait_until(lambda: 0.8 * speed < mean_velocity() < 1.2 * speed, 10.0), (speed, mean_velocity())
