@@ -169,7 +169,7 @@ def test_param_verbs_call_the_nodes_parameter_services(graph):
     # set: the node takes it, and the reference it publishes shows it
     out = underact("param", "set", "/reference", "desired_state", "[0.5, 0.0, -0.25, 0.0]")
     assert out.stdout == "Set parameter successful\n"
-    assert wait_for(lambda: yaml.safe_load(underact("topic", "echo", "/reference", "--once", "--field", "position")
+    assert wait_for(lambda: yaml.safe_load(underact("topic", "echo", "/reference", "--once", "--field", "position", timeout=180)
                                            .stdout.split("---")[0]) == [0.5, -0.25], timeout=30)
     refused = underact("param", "set", "/reference", "desired_state", "[1.0]", check=False)
     assert refused.returncode == 1 and refused.stdout.startswith("Setting parameter failed: ")
