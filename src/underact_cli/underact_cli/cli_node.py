@@ -61,7 +61,9 @@ def spin_for(node, seconds: float, until=None):
 
 def graph_signature(node):
     nodes = tuple(sorted(node.get_node_names_and_namespaces()))
-    topics = tuple(sorted((name, tuple(types)) for name, types in node.get_topic_names_and_types()))
+    # endpoint counts too: a topic appears with its first endpoint, the others trickle in after
+    topics = tuple(sorted((name, tuple(types), node.count_publishers(name), node.count_subscribers(name))
+                          for name, types in node.get_topic_names_and_types()))
     return nodes, topics
 
 

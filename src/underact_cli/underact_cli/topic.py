@@ -144,7 +144,10 @@ def cmd_echo(args):
             sys.stdout.flush()
             received.append(1)
 
-        spin_for(node, 0.1)   # publishers' QoS, for a subscription that matches them all
+        # the publishers' QoS, for a subscription that matches them all: a latched topic's
+        # sample is only had with transient_local, so wait (a little) for a publisher to be known
+        spin_for(node, 5.0, until=lambda: node.count_publishers(topic) > 0)
+        spin_for(node, 0.1)
         node.create_subscription(cls, topic, on_message, _qos(node, topic, args))
         deadline = time.monotonic() + args.timeout if args.timeout else None
         import rclpy
