@@ -302,14 +302,8 @@ class BoardEmulator:
             self.rx.append((start + (end + 1) * self.byte_time, frame))
 
     def deliver(self, t: float, frame):
-        fw = self.firmware
         self.plant.advance(t)
-        if fw.apply(frame, t, self.counts()):
-            self.trace.write(f"C,{t:.6f},{frame.seq},{frame.command},{frame.flags},{frame.arg0},{frame.arg1}")
-            if frame.command == CMD_CONFIGURE and fw.stream_rate != self.stream_rate:
-                self.stream_rate = fw.stream_rate
-                self.stream_start, self.stream_k = t, 0
-            self.apply_outputs()
+        self.deliver_at(t, frame)
 
     def sample(self, t: float):
         self.plant.advance(t)
@@ -540,6 +534,11 @@ class BoardEmulator:
             now = t_next
             return self.send_sample(now)
 
+        def period_without_answer():
+            """The host's answer was lost: hold the duty, and go on until a sample reaches it."""
+            while not next_sample(None):
+                pass
+
         def answer_frames(frames):
             """Apply host frames; returns True when a sample is out that the host will answer."""
             nonlocal now
@@ -584,15 +583,11 @@ class BoardEmulator:
                         elif self.stream_rate <= 0.0:
                             waiting_since = None
                     elif damaged and waiting_since is not None:
-                        intact = next_sample(None)
-                        while not intact:
-                            intact = next_sample(None)
+                        period_without_answer()
                         waiting_since = wall()
                 elif waiting_since is not None and wall() - waiting_since > wall_timeout:
                     self.lockstep_timeouts += 1
-                    intact = next_sample(None)
-                    while not intact:
-                        intact = next_sample(None)
+                    period_without_answer()
                     waiting_since = wall()
                 self.trace.maybe_flush(wall())
         finally:
