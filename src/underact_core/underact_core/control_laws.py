@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import arraymath as am
 from .model import ArmParameters, bias_torques, mass_matrix, ParameterError
 
 COLLOCATED = 1      # controller 1: linearizes the actuated shoulder q1
@@ -27,7 +28,8 @@ DEFAULT_INTEGRAL_LIMIT = 0.05
 
 
 def _sign(v: float) -> float:
-    return float((v > 0.0) - (v < 0.0))
+    s = am.sign(v)
+    return s if am.is_array(s) else float(s)
 
 
 def collocated_pfl_torque(p: ArmParameters, x, v1: float, stiction_aware: bool = True) -> float:
@@ -109,10 +111,10 @@ class PartlyStableController:
         e, de = joint_error(self.which, x, x_desired)
         g = self.gains
         v = ddq_desired + g.kv * de + g.kp * e
-        if g.ki > 0.0:
-            v += g.ki * self.integral
+        if am.any_true(g.ki > 0.0):    # per-arm gains (batch): an arm with ki 0 adds 0 * integral
+            v = v + g.ki * self.integral
             lim = g.integral_limit
-            self.integral = max(-lim, min(lim, self.integral + e * dt))
+            self.integral = am.clip(self.integral + e * dt, -lim, lim)
         return v
 
     def torque(self, x, x_desired, dt: float, ddq_desired: float = 0.0) -> float:

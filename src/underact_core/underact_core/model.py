@@ -10,8 +10,10 @@ of eqs. 2.7, 2.14, 2.15 and 2.21 corrected by deriving again from the Lagrangian
     theta2 = m2 r2^2 + I2
     theta3 = m2 l1 r2
 
-Everything here is plain floats so that one control step costs microseconds; numpy is not
-needed for 2x2 algebra.  Coulomb friction is the exact stick-slip law by default
+Everything here runs on plain floats, so that one control step costs microseconds, and the
+same definitions run on numpy arrays of N arms at once (`arraymath`: the scalar code is the
+batch code with N = 1, the same operations in the same order; `integrate_batch` is the
+per-arm-masked driver of the same steps, used by underact_core.batch).  Coulomb friction is the exact stick-slip law by default
 (coulomb_velocity_scale = 0): `integrate` locates the friction events inside each step
 (`stick_slip_step`, docs/friction.md).  coulomb_velocity_scale = eps > 0 selects the
 regularised sign fs * tanh(dq / eps) with plain RK4 steps instead.  `joint_friction` and
@@ -22,6 +24,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from . import arraymath as am
 
 State = tuple  # (q1, dq1, q2, dq2)
 
@@ -93,7 +99,7 @@ PROTOTYPE_ARM = ArmParameters(r2=0.075, I1=0.0003167)
 
 def mass_matrix(p: ArmParameters, q2: float) -> tuple:
     """Entries (m11, m12, m22) of the symmetric inertia matrix M(q)."""
-    c2 = math.cos(q2)
+    c2 = am.cos(q2)
     t2 = p.theta2
     t3c = p.theta3 * c2
     return (p.theta1 + t2 + 2.0 * t3c, t2 + t3c, t2)
@@ -101,15 +107,15 @@ def mass_matrix(p: ArmParameters, q2: float) -> tuple:
 
 def coriolis_centripetal(p: ArmParameters, q2: float, dq1: float, dq2: float) -> tuple:
     """H(q, dq): the Coriolis and centripetal torques (h1, h2)."""
-    t3s = p.theta3 * math.sin(q2)
+    t3s = p.theta3 * am.sin(q2)
     return (-t3s * (2.0 * dq1 * dq2 + dq2 * dq2), t3s * dq1 * dq1)
 
 
 def smooth_sign(v: float, scale: float) -> float:
     """sgn(v) regularised as tanh(v / scale); scale 0 is the exact sign (0 at 0)."""
     if scale > 0.0:
-        return math.tanh(v / scale)
-    return (v > 0.0) - (v < 0.0)
+        return am.tanh(v / scale)
+    return am.sign(v)
 
 
 def joint_friction(p: ArmParameters, dq1: float, dq2: float, rest_signs: tuple = (0.0, 0.0)) -> tuple:
@@ -121,8 +127,11 @@ def joint_friction(p: ArmParameters, dq1: float, dq2: float, rest_signs: tuple =
     meets once it slips that way (see control_laws).
     """
     eps = p.coulomb_velocity_scale
-    s1 = smooth_sign(dq1, eps) if (dq1 != 0.0 or eps > 0.0) else rest_signs[0]
-    s2 = smooth_sign(dq2, eps) if (dq2 != 0.0 or eps > 0.0) else rest_signs[1]
+    if eps > 0.0:
+        s1, s2 = smooth_sign(dq1, eps), smooth_sign(dq2, eps)
+    else:
+        s1 = am.select(dq1 != 0.0, am.sign(dq1), rest_signs[0])
+        s2 = am.select(dq2 != 0.0, am.sign(dq2), rest_signs[1])
     return (p.fv1 * dq1 + p.fs1 * s1, p.fv2 * dq2 + p.fs2 * s2)
 
 
@@ -268,7 +277,7 @@ def _rk4_mode(p: ArmParameters, x: State, drive: tuple, coulomb: tuple, stuck: t
     s1, s2 = stuck
     t1, t2, t3 = p.theta1, p.theta2, p.theta3
     fv1, fv2 = p.fv1, p.fv2
-    cos, sin = math.cos, math.sin
+    cos, sin = am.trig_for(x[2])
 
     def f(q2, dq1, dq2):
         cq, sq = cos(q2), sin(q2)
@@ -340,14 +349,14 @@ def _event_margin(p: ArmParameters, y: State, drive: tuple, coulomb: tuple, stuc
     fs = (p.fs1, p.fs2)
     need = None
     for i, v in ((0, y[1]), (1, y[3])):
-        if fs[i] <= 0.0:
-            continue
-        if stuck[i]:
+        if stuck[i]:            # a stuck joint has fs > 0
             if need is None:
                 need = _mode_accelerations(p, y, drive, coulomb, stuck)[2:]
-            g = min(g, (fs[i] - abs(need[i])) / fs[i])
-        else:
-            g = min(g, v * (1.0 if coulomb[i] > 0.0 else -1.0))
+            g = am.minimum(g, (fs[i] - abs(need[i])) / fs[i])
+        elif am.is_array(fs[i]):   # per-arm friction: a joint without dry friction has no event
+            g = np.where(fs[i] > 0.0, am.minimum(g, v * am.select(coulomb[i] > 0.0, 1.0, -1.0)), g)
+        elif fs[i] > 0.0:
+            g = am.minimum(g, v * am.select(coulomb[i] > 0.0, 1.0, -1.0))
     return g
 
 
@@ -396,6 +405,236 @@ def stick_slip_step(p: ArmParameters, x: State, drive: tuple, dt: float) -> Stat
     return _rk4_mode(p, x, drive, coulomb, stuck, remaining)
 
 
+# ----------------------------------------------------------------------------------------
+# N arms at once: the same steps, with the per-arm decisions as masks
+# ----------------------------------------------------------------------------------------
+#
+# A batch state is a tuple of four arrays (q1, dq1, q2, dq2), each of shape (N,), so that
+# x[1] is the shoulder speed of every arm, as it is of the one arm of a tuple of floats.
+# The physics above (_mode_accelerations, _rk4_mode, _event_margin, rk4_step, the motor)
+# runs on such tuples unchanged.  What differs per arm is control flow: the stick-slip mode,
+# whether a step holds an event, how many regula falsi iterations locate it.  The driver
+# below follows stick_slip_step's control flow arm by arm with index sets: arms that share a
+# mode are integrated together by the same _rk4_mode call (the mode stays a Python bool
+# there, as in the scalar step), and each arm takes exactly the scalar step's sequence of
+# operations, so its result is the scalar result to the bit.
+
+
+class BatchArm:
+    """Plant parameters of N arms (arrays of shape (N,)), for a batch whose arms differ.
+
+    Built from N ArmParameters; theta1..theta3 are each arm's own scalar property values,
+    so a batch of one repeated arm gives exactly that arm's numbers.  The Coulomb law
+    (coulomb_velocity_scale) must be the same for every arm of a batch.
+    """
+
+    FIELDS = ("m1", "m2", "l1", "l2", "r1", "r2", "I1", "I2", "fv1", "fv2", "fs1", "fs2")
+
+    def __init__(self, arms):
+        arms = list(arms)
+        if not arms:
+            raise ParameterError("a batch needs at least one arm")
+        eps = {a.coulomb_velocity_scale for a in arms}
+        if len(eps) != 1:
+            raise ParameterError("arm parameter coulomb_velocity_scale must be the same for every arm of a batch")
+        self.coulomb_velocity_scale = eps.pop()
+        for name in self.FIELDS:
+            setattr(self, name, np.array([getattr(a, name) for a in arms], dtype=np.float64))
+        for name in ("theta1", "theta2", "theta3"):
+            setattr(self, name, np.array([getattr(a, name) for a in arms], dtype=np.float64))
+        self.n = len(arms)
+
+    def take(self, index) -> "BatchArm":
+        sub = object.__new__(BatchArm)
+        sub.coulomb_velocity_scale = self.coulomb_velocity_scale
+        for name in self.FIELDS + ("theta1", "theta2", "theta3"):
+            setattr(sub, name, getattr(self, name)[index])
+        sub.n = len(sub.theta1)
+        return sub
+
+
+def _take(values, index):
+    """The arms `index` of a tuple of per-arm arrays (floats are shared by all arms)."""
+    return tuple(v[index] if isinstance(v, np.ndarray) else v for v in values)
+
+
+def _take_arm(p, index):
+    return p.take(index) if isinstance(p, BatchArm) else p
+
+
+def _by_mode(fn, p, x, drive, coulomb, stuck, *rest):
+    """fn(p, x, drive, coulomb, (s1, s2), *rest) with a Python-bool mode, called once per group
+    of arms that share the mode (stuck: two bool arrays); the results as arrays of shape (N,)."""
+    s1, s2 = stuck
+    n = len(s1)
+    code = s1.astype(np.int8) * 2 + s2.astype(np.int8)
+    counts = np.bincount(code, minlength=4)
+    groups = [m for m in range(4) if counts[m]]
+    if len(groups) == 1:
+        m = groups[0]
+        res = fn(p, x, drive, coulomb, (bool(m & 2), bool(m & 1)), *rest)
+        return tuple(r if isinstance(r, np.ndarray) and r.shape == (n,) else np.full(n, r, dtype=np.float64)
+                     for r in res)
+    out = None
+    for m in groups:
+        idx = np.flatnonzero(code == m)
+        res = fn(_take_arm(p, idx), _take(x, idx), _take(drive, idx), _take(coulomb, idx),
+                 (bool(m & 2), bool(m & 1)), *_take(rest, idx))
+        if out is None:
+            out = tuple(np.empty(n, dtype=np.float64) for _ in res)
+        for o, r in zip(out, res):
+            o[idx] = r
+    return out
+
+
+def _margin_by_mode(p, y, drive, coulomb, stuck):
+    return _by_mode(lambda *a: (_event_margin(*a),), p, y, drive, coulomb, stuck)[0]
+
+
+def _stick_slip_mode_batch(p, x, drive):
+    """stick_slip_mode for every arm: (stuck, coulomb), each a pair of arrays."""
+    n = len(x[0])
+    fs = (np.broadcast_to(np.asarray(p.fs1, dtype=np.float64), (n,)),
+          np.broadcast_to(np.asarray(p.fs2, dtype=np.float64), (n,)))
+    vel = (x[1], x[3])
+    stuck = [(fs[i] > 0.0) & (vel[i] == 0.0) for i in (0, 1)]
+    coulomb = [fs[i] * am.sign(vel[i]) for i in (0, 1)]
+    looping = stuck[0] | stuck[1]
+    with np.errstate(all="ignore"):
+        for _ in range(2):           # each pass releases one joint or ends the arm's loop
+            idx = np.flatnonzero(looping)
+            if idx.size == 0:
+                break
+            st = (stuck[0][idx], stuck[1][idx])
+            _, _, f1, f2 = _by_mode(_mode_accelerations, _take_arm(p, idx), _take(x, idx), _take(drive, idx),
+                                    (coulomb[0][idx], coulomb[1][idx]), st)
+            need = (f1, f2)
+            excess = [np.where(st[i], np.abs(need[i]) / fs[i][idx], 0.0) for i in (0, 1)]
+            first = excess[0] >= excess[1]
+            worst = np.where(first, excess[0], excess[1])
+            release = ~(worst <= 1.0)
+            for i, which in ((0, first), (1, ~first)):
+                r = release & which
+                ri = idx[r]
+                stuck[i][ri] = False
+                coulomb[i][ri] = np.copysign(fs[i][ri], need[i][r])
+            looping[idx] = release & (stuck[0][idx] | stuck[1][idx])
+    return (stuck[0], stuck[1]), (coulomb[0], coulomb[1])
+
+
+def _stick_slip_step_batch(p, x, drive, dt: float):
+    """stick_slip_step for every arm of the batch state x (arrays), masked per arm."""
+    n = len(x[0])
+    out = tuple(np.empty(n, dtype=np.float64) for _ in range(4))
+    x = tuple(np.array(v, dtype=np.float64) for v in x)
+    drive = tuple(np.broadcast_to(np.asarray(d, dtype=np.float64), (n,)) if isinstance(d, np.ndarray) else d
+                  for d in drive)
+    pending = np.arange(n)
+    remaining = np.full(n, float(dt))
+    fs = (np.broadcast_to(np.asarray(p.fs1, dtype=np.float64), (n,)),
+          np.broadcast_to(np.asarray(p.fs2, dtype=np.float64), (n,)))
+    with np.errstate(all="ignore"):
+        for _ in range(MAX_EVENTS_PER_STEP):
+            if pending.size == 0:
+                return out
+            P, X, D, R = _take_arm(p, pending), _take(x, pending), _take(drive, pending), remaining[pending]
+            stuck, coulomb = _stick_slip_mode_batch(P, X, D)
+            Y = _by_mode(_rk4_mode, P, X, D, coulomb, stuck, R)
+            g_y = _margin_by_mode(P, Y, D, coulomb, stuck)
+            done = g_y >= 0.0
+            if done.any():
+                for o, y in zip(out, Y):
+                    o[pending[done]] = y[done]
+            ev = np.flatnonzero(~done)
+            if ev.size == 0:
+                return out
+            # the arms with an event: locate it by regula falsi (Illinois), as stick_slip_step
+            arms = pending[ev]
+            P, X, D = _take_arm(P, ev), _take(X, ev), _take(D, ev)
+            stuck, coulomb = _take(stuck, ev), _take(coulomb, ev)
+            lo = np.zeros(ev.size)
+            g_lo = _margin_by_mode(P, X, D, coulomb, stuck)
+            hi, g_hi, y_hi = R[ev].copy(), g_y[ev].copy(), [y[ev].copy() for y in Y]
+            g_lo = np.where(g_lo < 0.0, 0.0, g_lo)
+            side = np.zeros(ev.size, dtype=np.int8)
+            iterating = hi - lo > EVENT_TIME_TOL
+            while iterating.any():
+                a = np.flatnonzero(iterating)
+                la, ha, gla, gha = lo[a], hi[a], g_lo[a], g_hi[a]
+                t = np.where(gha != gla, ha - gha * (ha - la) / (gha - gla), 0.5 * (la + ha))
+                t = np.where((la < t) & (t < ha), t, 0.5 * (la + ha))
+                sa = _take(stuck, a)
+                yt = _by_mode(_rk4_mode, _take_arm(P, a), _take(X, a), _take(D, a), _take(coulomb, a), sa, t)
+                gt = _margin_by_mode(_take_arm(P, a), yt, _take(D, a), _take(coulomb, a), sa)
+                neg = gt < 0.0
+                an, ap = a[neg], a[~neg]
+                hi[an], g_hi[an] = t[neg], gt[neg]
+                for yh, yv in zip(y_hi, yt):
+                    yh[an] = yv[neg]
+                g_lo[an[side[an] == -1]] *= 0.5
+                side[an] = -1
+                lo[ap], g_lo[ap] = t[~neg], gt[~neg]
+                g_hi[ap[side[ap] == 1]] *= 0.5
+                side[ap] = 1
+                iterating[a] = hi[a] - lo[a] > EVENT_TIME_TOL
+            # the event's far side: a sliding joint whose velocity crossed zero rests exactly
+            for i, k in ((0, 1), (1, 3)):
+                rest = (fs[i][arms] > 0.0) & ~stuck[i] & (y_hi[k] * coulomb[i] <= 0.0)
+                y_hi[k][rest] = 0.0
+            left = R[ev] - hi
+            for v, y in zip(x, y_hi):
+                v[arms] = y
+            remaining[arms] = left
+            over = left <= 0.0
+            if over.any():
+                for o, y in zip(out, y_hi):
+                    o[arms[over]] = y[over]
+            pending = arms[~over]
+        if pending.size:
+            P, X, D, R = _take_arm(p, pending), _take(x, pending), _take(drive, pending), remaining[pending]
+            stuck, coulomb = _stick_slip_mode_batch(P, X, D)
+            Y = _by_mode(_rk4_mode, P, X, D, coulomb, stuck, R)
+            for o, y in zip(out, Y):
+                o[pending] = y
+    return out
+
+
+def integrate_batch(p, x, tau1, dt: float, substeps: int, motor: "DCMotor | None" = None) -> tuple:
+    """integrate() for N arms: x a tuple of four arrays of shape (N,), tau1 one array (or a
+    float for all); p an ArmParameters (all arms alike) or a BatchArm.  Each arm's result is
+    integrate()'s for that arm to the bit.  An arm whose state is not finite (diverged) is
+    all NaN, as integrate() says it, and is not integrated further."""
+    x = tuple(np.asarray(v, dtype=np.float64) for v in x)
+    n = len(x[0])
+    tau1 = np.broadcast_to(np.asarray(tau1, dtype=np.float64), (n,))
+    finite = np.isfinite(x[0]) & np.isfinite(x[1]) & np.isfinite(x[2]) & np.isfinite(x[3])
+    if not finite.all():
+        idx = np.flatnonzero(finite)
+        out = tuple(np.full(n, np.nan) for _ in range(4))
+        if idx.size:
+            sub = integrate_batch(_take_arm(p, idx), _take(x, idx), tau1[idx], dt, substeps, motor)
+            for o, s in zip(out, sub):
+                o[idx] = s
+        return out
+    with np.errstate(all="ignore"):
+        if motor is None:
+            drive = (tau1, 0.0)
+        else:
+            n_kt_ra = motor.gear_ratio * motor.kt / motor.Ra
+            drive = (n_kt_ra * motor.voltage_for_torque(tau1, x[1]), n_kt_ra * motor.ke * motor.gear_ratio)
+        if p.coulomb_velocity_scale > 0.0:
+            for _ in range(substeps):
+                x = rk4_step(p, x, tau1, dt) if motor is None else _rk4_smooth_drive(p, x, drive, dt)
+        else:
+            for _ in range(substeps):
+                x = _stick_slip_step_batch(p, x, drive, dt)
+        x = tuple(np.asarray(v, dtype=np.float64) for v in x)
+        bad = ~(np.isfinite(x[0]) & np.isfinite(x[1]) & np.isfinite(x[2]) & np.isfinite(x[3]))
+        if bad.any():
+            x = tuple(np.where(bad, np.nan, v) for v in x)
+    return x
+
+
 def kinetic_energy(p: ArmParameters, x: State) -> float:
     """K = 1/2 dq^T M(q) dq (eq. 2.9); the whole energy, since the plane is horizontal."""
     _, dq1, q2, dq2 = x
@@ -406,7 +645,7 @@ def kinetic_energy(p: ArmParameters, x: State) -> float:
 def saturate(value: float, limit: float) -> float:
     """Clip to [-limit, limit]; a non-positive or infinite limit means no saturation."""
     if limit > 0.0 and math.isfinite(limit):
-        return max(-limit, min(limit, value))
+        return am.clip(value, -limit, limit)
     return value
 
 
@@ -446,7 +685,7 @@ class DCMotor:
         """The armature voltage that gives tau1 at the link at speed dq1, clipped to the supply."""
         n = self.gear_ratio
         v = tau1 * self.Ra / (n * self.kt) + self.ke * n * dq1
-        return max(-self.supply_voltage, min(self.supply_voltage, v))
+        return am.clip(v, -self.supply_voltage, self.supply_voltage)
 
     def as_dict(self) -> dict:
         return asdict(self)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import arraymath as am
 from .control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
 from .model import ArmParameters, ParameterError
 from .switching import Supervisor, SwitchingConfig
@@ -100,10 +101,9 @@ class SwitchedController:
         u1 = self.controllers[COLLOCATED].torque(x, xd, self.dt)
         u2 = self.controllers[NONCOLLOCATED].torque(x, xd, self.dt)
         active = self.only_controller or self.supervisor.select(stamp * 1e-9, x, xd)
-        u = u1 if active == COLLOCATED else u2
-        replaced = not math.isfinite(u)
-        if replaced:
-            u = self.last_valid
+        u = am.select(active == COLLOCATED, u1, u2)
+        replaced = am.logical_not(am.isfinite(u))
+        u = am.select(replaced, self.last_valid, u)
         self.last_valid = u
         self.last = ControlOutput(stamp, u1, u2, active, u,
                                   self.supervisor.energies if not self.only_controller else (math.nan, math.nan),

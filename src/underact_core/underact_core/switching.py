@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import arraymath as am
 from .control_laws import COLLOCATED, NONCOLLOCATED
 from .model import ParameterError
 
@@ -37,7 +38,7 @@ def error_energies(x, x_desired, velocity_weights: tuple = (1.0, 1.0)) -> tuple:
 
 def thesis_rule(e1: float, e2: float) -> int:
     """Eq. 3.37: controller 1 if E1 > E2, else controller 2."""
-    return COLLOCATED if e1 > e2 else NONCOLLOCATED
+    return am.select(e1 > e2, COLLOCATED, NONCOLLOCATED)
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,13 @@ SWITCHING_RULES = {"thesis": SwitchingConfig(), "improved": IMPROVED_SWITCHING}
 
 
 class Supervisor:
-    """Stateful switching index: call `select(t, x, x_desired)` once per state sample."""
+    """Stateful switching index: call `select(t, x, x_desired)` once per state sample.
+
+    One definition for one arm and for N arms: x may be a tuple of four arrays of shape (N,)
+    (underact_core.batch), and then active, switches, terminal and last_switch_time are
+    per-arm arrays; the per-arm decisions below are masks (`arraymath.select`).  For one arm
+    they are the plain conditionals of eq. 3.37 and its brakes.
+    """
 
     def __init__(self, config: SwitchingConfig = SwitchingConfig()):
         self.config = config
@@ -83,7 +90,7 @@ class Supervisor:
         self.energies = (math.nan, math.nan)
         self.terminal = False       # inside the terminal phase
 
-    def select(self, t: float, x, x_desired) -> int:
+    def select(self, t: float, x, x_desired):
         c = self.config
         e1, e2 = error_energies(x, x_desired, (c.velocity_weight1, c.velocity_weight2))
         self.energies = (e1, e2)
@@ -91,30 +98,27 @@ class Supervisor:
             self.active = thesis_rule(e1, e2)
             self.last_switch_time = t
             return self.active
+        active = self.active
+        decided = False             # the terminal phase or the dwell keeps the choice below
         if c.terminal_radius > 0.0:
             r2 = c.terminal_radius
             r1 = c.terminal_shoulder_radius or r2
             a1, a2 = abs(x_desired[0] - x[0]), abs(x_desired[2] - x[2])
-            if self.terminal:
-                k = c.terminal_exit_ratio
-                self.terminal = a1 <= k * r1 and a2 <= k * r2
-            else:
-                self.terminal = a1 < r1 and a2 < r2
-            if self.terminal:
-                if self.active != COLLOCATED:
-                    self.active = COLLOCATED
-                    self.last_switch_time = t
-                    self.switches += 1
-                return self.active
-        if c.min_dwell > 0.0 and t - self.last_switch_time < c.min_dwell:
-            return self.active
+            k = c.terminal_exit_ratio
+            self.terminal = am.select(self.terminal, (a1 <= k * r1) & (a2 <= k * r2), (a1 < r1) & (a2 < r2))
+            to_collocated = self.terminal & (active != COLLOCATED)
+            self.last_switch_time = am.select(to_collocated, t, self.last_switch_time)
+            self.switches = self.switches + to_collocated
+            active = am.select(self.terminal, COLLOCATED, active)
+            decided = self.terminal
+        if c.min_dwell > 0.0:
+            decided = decided | (t - self.last_switch_time < c.min_dwell)
         k = 1.0 + c.hysteresis_ratio
-        if self.active == NONCOLLOCATED:
-            wanted = COLLOCATED if e1 > k * e2 + c.hysteresis_band else NONCOLLOCATED
-        else:
-            wanted = NONCOLLOCATED if e2 >= k * e1 + c.hysteresis_band else COLLOCATED
-        if wanted != self.active:
-            self.active = wanted
-            self.last_switch_time = t
-            self.switches += 1
+        wanted = am.select(active == NONCOLLOCATED,
+                           am.select(e1 > k * e2 + c.hysteresis_band, COLLOCATED, NONCOLLOCATED),
+                           am.select(e2 >= k * e1 + c.hysteresis_band, NONCOLLOCATED, COLLOCATED))
+        change = am.logical_not(decided) & (wanted != active)
+        self.last_switch_time = am.select(change, t, self.last_switch_time)
+        self.switches = self.switches + change
+        self.active = am.select(change, wanted, active)
         return self.active

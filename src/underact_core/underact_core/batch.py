@@ -1,0 +1,150 @@
+"""N arms at once: the closed loop of `closed_loop.simulate()` on numpy arrays.
+
+Nothing here is physics or a control law.  Each control sample runs the one definition the
+scalar loop runs, on arrays of shape (N,):
+  - `SwitchedController.step` (both PFL laws, their PD/PID outer loops, the switching rule:
+    control_laws.py and switching.py are written on `arraymath`, so a float is an arm and an
+    array is N arms),
+  - `model.saturate`, the motor's sample torque,
+  - `model.integrate_batch`: model.integrate's RK4 / stick-slip steps with each arm's events
+    (stick, slip) handled by masks.
+So every arm of a batch equals `simulate()` for that arm to the bit (test_batch.py), and a
+change to the model or to a rule reaches both paths at once.
+
+What a batch may vary per arm: the initial state, the plant's parameters (a `BatchArm`,
+for robustness studies; the controllers keep their model) and the outer-loop gains
+(`BatchGains`, for gains studies).  Shared by all arms: the reference, the rates, the
+switching rule, the torque limit, the motor and the controllers' model.
+
+Rather than the whole trajectory (N x samples x 4 floats), a run keeps per-arm figures as it
+goes (final error, settling time, peak torque, switches); `record=True` also keeps the
+sampled states, for tests and for small batches.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .closed_loop import STALL_TORQUE, Rates, steps_for
+from .control_laws import OuterLoopGains
+from .interfaces import sample_time_ns
+from .metrics import DEFAULT_BAND
+from .model import ArmParameters, BatchArm, DCMotor, ParameterError, integrate_batch, saturate
+from .switched_controller import SwitchedController
+from .switching import SwitchingConfig
+
+
+class BatchGains:
+    """Outer-loop gains of N arms: kp, kv, ki, integral_limit as arrays of shape (N,)
+    (or floats shared by all), read by PartlyStableController as OuterLoopGains is."""
+
+    def __init__(self, kp, kv, ki=0.0, integral_limit=OuterLoopGains(0.0, 0.0).integral_limit):
+        values = {"kp": kp, "kv": kv, "ki": ki, "integral_limit": integral_limit}
+        for name, v in values.items():
+            a = np.asarray(v, dtype=np.float64)
+            if not np.all(np.isfinite(a)):
+                raise ParameterError(f"gain {name} must be finite numbers")
+            if np.any(a < 0.0):
+                raise ParameterError(f"gain {name} must not be negative")
+            setattr(self, name, a if a.ndim else float(a))
+
+    @classmethod
+    def of(cls, gains: list) -> "BatchGains":
+        """From one OuterLoopGains per arm."""
+        return cls(*(np.array([getattr(g, f) for g in gains]) for f in ("kp", "kv", "ki", "integral_limit")))
+
+
+@dataclass
+class BatchResult:
+    """Per-arm figures of a batch run (arrays of shape (N,)), and the states if recorded."""
+    t_end: float
+    final_state: np.ndarray          # (N, 4)
+    final_error: np.ndarray          # max over both joints of |q_d - q| at the last sample, rad
+    settling_time: np.ndarray        # earliest t after which both |e| stay within band; NaN: never
+    peak_torque: np.ndarray          # largest |saturated command| held, N m
+    switches: np.ndarray             # int
+    diverged: np.ndarray             # bool: the state stopped being finite
+    band: float
+    states: np.ndarray | None = None  # (N, samples + 1, 4) when record=True
+
+    def converged(self, tolerance: float) -> np.ndarray:
+        return ~self.diverged & (self.final_error <= tolerance)
+
+
+def _check_states(x0) -> np.ndarray:
+    try:
+        x0 = np.asarray(x0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError("initial states must be numbers, shape (N, 4)") from None
+    if x0.ndim == 1:
+        x0 = x0[None, :]
+    if x0.ndim != 2 or x0.shape[1] != 4 or x0.shape[0] == 0:
+        raise ParameterError(f"initial states must have shape (N, 4), got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise ParameterError("initial states must be finite")
+    return x0
+
+
+def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates(),
+                   controller_model: ArmParameters | None = None,
+                   gains1=OuterLoopGains(49.0, 14.0), gains2=OuterLoopGains(225.0, 30.0),
+                   switching: SwitchingConfig = SwitchingConfig(), torque_limit: float = STALL_TORQUE,
+                   only_controller: int | None = None, motor: DCMotor | None = None,
+                   stiction_aware: bool = True, band: float = DEFAULT_BAND, record: bool = False) -> BatchResult:
+    """simulate() for N arms at once; x0 has shape (N, 4).
+
+    plant: one ArmParameters for all arms, or a BatchArm (one per arm); the controllers use
+    controller_model (default: the plant; with a BatchArm plant it must be given).
+    gains1, gains2: OuterLoopGains shared by all arms, or BatchGains.
+    """
+    x0 = _check_states(x0)
+    n = x0.shape[0]
+    if isinstance(plant, BatchArm):
+        if plant.n != n:
+            raise ParameterError(f"the batch has {n} initial states but {plant.n} plant parameter sets")
+        if controller_model is None:
+            raise ParameterError("a batch of different plants needs the controllers' model (controller_model)")
+    for g in (gains1, gains2):
+        if isinstance(g, BatchGains):
+            for name in ("kp", "kv", "ki", "integral_limit"):
+                v = getattr(g, name)
+                if isinstance(v, np.ndarray) and v.shape != (n,):
+                    raise ParameterError(f"gain {name} has {v.shape[0]} values for {n} arms")
+    model = controller_model if controller_model is not None else plant
+    control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
+                                 only_controller=only_controller, stiction_aware=stiction_aware)
+    xd = control.reference
+    steps = steps_for(duration, rates.control_rate)
+    dt_p, sub = rates.physics_dt, rates.substeps
+    x = tuple(x0[:, i].copy() for i in range(4))
+    peak = np.zeros(n)
+    last_out = np.full(n, -1, dtype=np.int64)     # the last sample index with |e| > band
+    states = np.empty((n, steps + 1, 4)) if record else None
+
+    def note(k, x):
+        out = (np.abs(x[0] - xd[0]) > band) | (np.abs(x[2] - xd[2]) > band) | ~np.isfinite(x[0] + x[2])
+        last_out[out] = k
+        if record:
+            for i in range(4):
+                states[:, k, i] = x[i]
+
+    with np.errstate(all="ignore"):
+        for k in range(steps):
+            note(k, x)
+            out = control.step(sample_time_ns(k, rates.control_rate), x)
+            tau = np.broadcast_to(np.asarray(saturate(out.command, torque_limit), dtype=np.float64), (n,))
+            peak = np.fmax(peak, np.abs(tau))
+            x = integrate_batch(plant, x, tau, dt_p, sub, motor)
+        note(steps, x)
+    t = np.array([sample_time_ns(k, rates.control_rate) * 1e-9 for k in range(steps + 1)])
+    settle = np.where(last_out < 0, t[0], np.where(last_out >= steps, np.nan, t[np.minimum(last_out + 1, steps)]))
+    final = np.maximum(np.abs(x[0] - xd[0]), np.abs(x[2] - xd[2]))
+    diverged = ~np.isfinite(final)
+    switches = np.broadcast_to(np.asarray(control.switches), (n,)).astype(np.int64)
+    return BatchResult(t_end=float(t[-1]), final_state=np.stack(x, axis=1), final_error=np.where(diverged, np.inf, final),
+                       settling_time=settle, peak_torque=peak, switches=switches, diverged=diverged, band=band,
+                       states=states)
+
+
+__all__ = ["BatchArm", "BatchGains", "BatchResult", "simulate_batch"]
