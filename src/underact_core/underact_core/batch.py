@@ -22,6 +22,7 @@ sampled states, for tests and for small batches.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,10 +50,40 @@ class BatchGains:
                 raise ParameterError(f"gain {name} must not be negative")
             setattr(self, name, a if a.ndim else float(a))
 
+    def take(self, index) -> "BatchGains":
+        """The gains of the arms `index` (shared floats stay shared)."""
+        return BatchGains(*(v[index] if isinstance(v, np.ndarray) else v
+                            for v in (self.kp, self.kv, self.ki, self.integral_limit)))
+
     @classmethod
     def of(cls, gains: list) -> "BatchGains":
         """From one OuterLoopGains per arm."""
         return cls(*(np.array([getattr(g, f) for g in gains]) for f in ("kp", "kv", "ki", "integral_limit")))
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """What the controllers see instead of the exact state (the board path, simplified).
+
+    Angles are quantised like an incremental encoder (floor of angle / radians_per_count,
+    as underact_board_driver.encoders counts edges); velocities are the difference quotient
+    of successive quantised angles over the control period (0 at the first sample); with
+    delay_samples 1 the controllers at sample k get the measurement of sample k - 1 (the
+    first sample's at k = 0).  radians_per_count 0 leaves a joint unquantised.
+    """
+    radians_per_count: tuple = (0.0, 0.0)
+    delay_samples: int = 0
+
+    def __post_init__(self):
+        if len(self.radians_per_count) != 2 or not all(
+                isinstance(r, (int, float)) and math.isfinite(r) and r >= 0 for r in self.radians_per_count):
+            raise ParameterError("sensor radians_per_count must be two numbers >= 0 (shoulder, elbow)")
+        if self.delay_samples not in (0, 1):
+            raise ParameterError(f"sensor delay_samples must be 0 or 1, got {self.delay_samples!r}")
+
+    def quantise(self, q, joint: int):
+        r = self.radians_per_count[joint]
+        return q if r == 0.0 else np.floor(q / r + 1e-9) * r
 
 
 @dataclass
@@ -91,12 +122,15 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
                    gains1=OuterLoopGains(49.0, 14.0), gains2=OuterLoopGains(225.0, 30.0),
                    switching: SwitchingConfig = SwitchingConfig(), torque_limit: float = STALL_TORQUE,
                    only_controller: int | None = None, motor: DCMotor | None = None,
-                   stiction_aware: bool = True, band: float = DEFAULT_BAND, record: bool = False) -> BatchResult:
+                   stiction_aware: bool = True, band: float = DEFAULT_BAND, record: bool = False,
+                   sensor: Sensor | None = None) -> BatchResult:
     """simulate() for N arms at once; x0 has shape (N, 4).
 
     plant: one ArmParameters for all arms, or a BatchArm (one per arm); the controllers use
     controller_model (default: the plant; with a BatchArm plant it must be given).
     gains1, gains2: OuterLoopGains shared by all arms, or BatchGains.
+    sensor: None gives the controllers the exact state (as simulate()); a Sensor quantises
+    and delays what they see (the plant and the figures keep the exact state).
     """
     x0 = _check_states(x0)
     n = x0.shape[0]
@@ -129,10 +163,28 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
             for i in range(4):
                 states[:, k, i] = x[i]
 
+    previous_angles, delayed = None, None
+    dt_c = rates.control_dt
+
+    def measured(x):
+        nonlocal previous_angles, delayed
+        if sensor is None:
+            return x
+        angles = (sensor.quantise(x[0], 0), sensor.quantise(x[2], 1))
+        if previous_angles is None:
+            speeds = (np.zeros(n), np.zeros(n))
+        else:
+            speeds = ((angles[0] - previous_angles[0]) / dt_c, (angles[1] - previous_angles[1]) / dt_c)
+        previous_angles = angles
+        y = (angles[0], speeds[0], angles[1], speeds[1])
+        if sensor.delay_samples:
+            y, delayed = (delayed if delayed is not None else y), y
+        return y
+
     with np.errstate(all="ignore"):
         for k in range(steps):
             note(k, x)
-            out = control.step(sample_time_ns(k, rates.control_rate), x)
+            out = control.step(sample_time_ns(k, rates.control_rate), measured(x))
             tau = np.broadcast_to(np.asarray(saturate(out.command, torque_limit), dtype=np.float64), (n,))
             peak = np.fmax(peak, np.abs(tau))
             x = integrate_batch(plant, x, tau, dt_p, sub, motor)
@@ -147,4 +199,4 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
                        states=states)
 
 
-__all__ = ["BatchArm", "BatchGains", "BatchResult", "simulate_batch"]
+__all__ = ["BatchArm", "BatchGains", "BatchResult", "Sensor", "simulate_batch"]

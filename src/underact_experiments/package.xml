@@ -1,0 +1,17 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>underact_experiments</name>
+  <version>0.1.0</version>
+  <description>Studies over many runs of the switched controller: region of attraction, robustness, gains (batch simulator, optionally on a Dask cluster)</description>
+  <maintainer email="maintainers@underact.invalid">underact maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>underact_core</exec_depend>
+  <exec_depend>underact_board_driver</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
