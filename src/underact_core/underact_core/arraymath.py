@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-_ndarray = np.ndarray
+_ndarray = ndarray = np.ndarray
 _math_tanh = np.frompyfunc(math.tanh, 1, 1)
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from . import arraymath as am
 from .model import ArmParameters, bias_torques, mass_matrix, ParameterError
 
@@ -27,9 +29,13 @@ THESIS_GAINS = {COLLOCATED: (49.0, 14.0), NONCOLLOCATED: (225.0, 30.0)}
 DEFAULT_INTEGRAL_LIMIT = 0.05
 
 
+_ndarray = np.ndarray
+
+
 def _sign(v: float) -> float:
-    s = am.sign(v)
-    return s if am.is_array(s) else float(s)
+    if isinstance(v, _ndarray):
+        return am.sign(v)
+    return float((v > 0.0) - (v < 0.0))
 
 
 def collocated_pfl_torque(p: ArmParameters, x, v1: float, stiction_aware: bool = True) -> float:
@@ -111,8 +117,9 @@ class PartlyStableController:
         e, de = joint_error(self.which, x, x_desired)
         g = self.gains
         v = ddq_desired + g.kv * de + g.kp * e
-        if am.any_true(g.ki > 0.0):    # per-arm gains (batch): an arm with ki 0 adds 0 * integral
-            v = v + g.ki * self.integral
+        ki = g.ki
+        if ki.any() if isinstance(ki, _ndarray) else ki > 0.0:   # per-arm gains: ki 0 adds 0 * integral
+            v += ki * self.integral
             lim = g.integral_limit
             self.integral = am.clip(self.integral + e * dt, -lim, lim)
         return v

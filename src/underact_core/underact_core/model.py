@@ -29,6 +29,8 @@ import numpy as np
 
 from . import arraymath as am
 
+_ndarray = np.ndarray   # one global lookup in the scalar hot path's type checks
+
 State = tuple  # (q1, dq1, q2, dq2)
 
 
@@ -99,7 +101,7 @@ PROTOTYPE_ARM = ArmParameters(r2=0.075, I1=0.0003167)
 
 def mass_matrix(p: ArmParameters, q2: float) -> tuple:
     """Entries (m11, m12, m22) of the symmetric inertia matrix M(q)."""
-    c2 = am.cos(q2)
+    c2 = np.cos(q2) if isinstance(q2, _ndarray) else math.cos(q2)
     t2 = p.theta2
     t3c = p.theta3 * c2
     return (p.theta1 + t2 + 2.0 * t3c, t2 + t3c, t2)
@@ -107,15 +109,17 @@ def mass_matrix(p: ArmParameters, q2: float) -> tuple:
 
 def coriolis_centripetal(p: ArmParameters, q2: float, dq1: float, dq2: float) -> tuple:
     """H(q, dq): the Coriolis and centripetal torques (h1, h2)."""
-    t3s = p.theta3 * am.sin(q2)
+    t3s = p.theta3 * (np.sin(q2) if isinstance(q2, _ndarray) else math.sin(q2))
     return (-t3s * (2.0 * dq1 * dq2 + dq2 * dq2), t3s * dq1 * dq1)
 
 
 def smooth_sign(v: float, scale: float) -> float:
     """sgn(v) regularised as tanh(v / scale); scale 0 is the exact sign (0 at 0)."""
+    if isinstance(v, _ndarray):
+        return am.tanh(v / scale) if scale > 0.0 else am.sign(v)
     if scale > 0.0:
-        return am.tanh(v / scale)
-    return am.sign(v)
+        return math.tanh(v / scale)
+    return (v > 0.0) - (v < 0.0)
 
 
 def joint_friction(p: ArmParameters, dq1: float, dq2: float, rest_signs: tuple = (0.0, 0.0)) -> tuple:
@@ -127,11 +131,12 @@ def joint_friction(p: ArmParameters, dq1: float, dq2: float, rest_signs: tuple =
     meets once it slips that way (see control_laws).
     """
     eps = p.coulomb_velocity_scale
-    if eps > 0.0:
-        s1, s2 = smooth_sign(dq1, eps), smooth_sign(dq2, eps)
+    if isinstance(dq1, _ndarray):   # N arms: the same choice per arm
+        s1 = smooth_sign(dq1, eps) if eps > 0.0 else np.where(dq1 != 0.0, am.sign(dq1), rest_signs[0])
+        s2 = smooth_sign(dq2, eps) if eps > 0.0 else np.where(dq2 != 0.0, am.sign(dq2), rest_signs[1])
     else:
-        s1 = am.select(dq1 != 0.0, am.sign(dq1), rest_signs[0])
-        s2 = am.select(dq2 != 0.0, am.sign(dq2), rest_signs[1])
+        s1 = smooth_sign(dq1, eps) if (dq1 != 0.0 or eps > 0.0) else rest_signs[0]
+        s2 = smooth_sign(dq2, eps) if (dq2 != 0.0 or eps > 0.0) else rest_signs[1]
     return (p.fv1 * dq1 + p.fs1 * s1, p.fv2 * dq2 + p.fs2 * s2)
 
 
@@ -277,7 +282,10 @@ def _rk4_mode(p: ArmParameters, x: State, drive: tuple, coulomb: tuple, stuck: t
     s1, s2 = stuck
     t1, t2, t3 = p.theta1, p.theta2, p.theta3
     fv1, fv2 = p.fv1, p.fv2
-    cos, sin = am.trig_for(x[2])
+    if isinstance(x[2], _ndarray):
+        cos, sin = np.cos, np.sin
+    else:
+        cos, sin = math.cos, math.sin
 
     def f(q2, dq1, dq2):
         cq, sq = cos(q2), sin(q2)
@@ -348,15 +356,20 @@ def _event_margin(p: ArmParameters, y: State, drive: tuple, coulomb: tuple, stuc
     g = math.inf
     fs = (p.fs1, p.fs2)
     need = None
+    batch = isinstance(y[1], _ndarray)
     for i, v in ((0, y[1]), (1, y[3])):
+        if not batch and fs[i] <= 0.0:
+            continue
         if stuck[i]:            # a stuck joint has fs > 0
             if need is None:
                 need = _mode_accelerations(p, y, drive, coulomb, stuck)[2:]
-            g = am.minimum(g, (fs[i] - abs(need[i])) / fs[i])
-        elif am.is_array(fs[i]):   # per-arm friction: a joint without dry friction has no event
-            g = np.where(fs[i] > 0.0, am.minimum(g, v * am.select(coulomb[i] > 0.0, 1.0, -1.0)), g)
-        elif fs[i] > 0.0:
-            g = am.minimum(g, v * am.select(coulomb[i] > 0.0, 1.0, -1.0))
+            gi = (fs[i] - abs(need[i])) / fs[i]
+        else:                   # a sliding joint: its velocity along its sliding direction
+            gi = v * (1.0 if coulomb[i] > 0.0 else -1.0) if not batch else v * np.where(coulomb[i] > 0.0, 1.0, -1.0)
+        if batch:               # per arm: a joint without dry friction has no event
+            g = np.where(fs[i] > 0.0, np.minimum(g, gi), g)
+        else:
+            g = min(g, gi)
     return g
 
 

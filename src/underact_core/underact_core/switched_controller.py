@@ -101,9 +101,15 @@ class SwitchedController:
         u1 = self.controllers[COLLOCATED].torque(x, xd, self.dt)
         u2 = self.controllers[NONCOLLOCATED].torque(x, xd, self.dt)
         active = self.only_controller or self.supervisor.select(stamp * 1e-9, x, xd)
-        u = am.select(active == COLLOCATED, u1, u2)
-        replaced = am.logical_not(am.isfinite(u))
-        u = am.select(replaced, self.last_valid, u)
+        if isinstance(u1, am.ndarray) or isinstance(active, am.ndarray):   # N arms: the same, per arm
+            u = am.select(active == COLLOCATED, u1, u2)
+            replaced = ~am.isfinite(u)
+            u = am.select(replaced, self.last_valid, u)
+        else:
+            u = u1 if active == COLLOCATED else u2
+            replaced = not math.isfinite(u)
+            if replaced:
+                u = self.last_valid
         self.last_valid = u
         self.last = ControlOutput(stamp, u1, u2, active, u,
                                   self.supervisor.energies if not self.only_controller else (math.nan, math.nan),

@@ -38,7 +38,7 @@ def error_energies(x, x_desired, velocity_weights: tuple = (1.0, 1.0)) -> tuple:
 
 def thesis_rule(e1: float, e2: float) -> int:
     """Eq. 3.37: controller 1 if E1 > E2, else controller 2."""
-    return am.select(e1 > e2, COLLOCATED, NONCOLLOCATED)
+    return NONCOLLOCATED - (e1 > e2)     # 1 where E1 > E2, else 2 (bools count 1 and 0)
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,10 @@ class Supervisor:
         self.terminal = False       # inside the terminal phase
 
     def select(self, t: float, x, x_desired):
+        # One definition for a float arm and for arrays of arms, written with operators so
+        # that one arm runs at plain-Python speed: a comparison gives a bool (or a bool
+        # array), `b ^ True` is its negation (`~` is not, on a Python bool), and an int
+        # choice between 1 and 2 is arithmetic on bools (True counts 1).
         c = self.config
         e1, e2 = error_energies(x, x_desired, (c.velocity_weight1, c.velocity_weight2))
         self.energies = (e1, e2)
@@ -99,26 +103,30 @@ class Supervisor:
             self.last_switch_time = t
             return self.active
         active = self.active
-        decided = False             # the terminal phase or the dwell keeps the choice below
+        hold = False                # the terminal phase or the dwell keeps the choice below
         if c.terminal_radius > 0.0:
             r2 = c.terminal_radius
             r1 = c.terminal_shoulder_radius or r2
             a1, a2 = abs(x_desired[0] - x[0]), abs(x_desired[2] - x[2])
             k = c.terminal_exit_ratio
-            self.terminal = am.select(self.terminal, (a1 <= k * r1) & (a2 <= k * r2), (a1 < r1) & (a2 < r2))
+            was = self.terminal     # inside: stay within k radii; outside: enter within the radii
+            self.terminal = (was & (a1 <= k * r1) & (a2 <= k * r2)) | ((was ^ True) & (a1 < r1) & (a2 < r2))
             to_collocated = self.terminal & (active != COLLOCATED)
-            self.last_switch_time = am.select(to_collocated, t, self.last_switch_time)
-            self.switches = self.switches + to_collocated
-            active = am.select(self.terminal, COLLOCATED, active)
-            decided = self.terminal
+            if to_collocated is not False:
+                self.last_switch_time = am.select(to_collocated, t, self.last_switch_time)
+                self.switches = self.switches + to_collocated
+                active = active - to_collocated          # 2 -> 1 where it enters the phase
+            hold = self.terminal
         if c.min_dwell > 0.0:
-            decided = decided | (t - self.last_switch_time < c.min_dwell)
+            hold = hold | (t - self.last_switch_time < c.min_dwell)
         k = 1.0 + c.hysteresis_ratio
-        wanted = am.select(active == NONCOLLOCATED,
-                           am.select(e1 > k * e2 + c.hysteresis_band, COLLOCATED, NONCOLLOCATED),
-                           am.select(e2 >= k * e1 + c.hysteresis_band, NONCOLLOCATED, COLLOCATED))
-        change = am.logical_not(decided) & (wanted != active)
-        self.last_switch_time = am.select(change, t, self.last_switch_time)
-        self.switches = self.switches + change
-        self.active = am.select(change, wanted, active)
-        return self.active
+        from_2 = active == NONCOLLOCATED
+        # from 2: go to 1 if E1 > k E2 + band; from 1: go to 2 if E2 >= k E1 + band
+        leave = (from_2 & (e1 > k * e2 + c.hysteresis_band)) | ((from_2 ^ True) & (e2 >= k * e1 + c.hysteresis_band))
+        change = leave & (hold ^ True)
+        if change is not False:
+            self.last_switch_time = am.select(change, t, self.last_switch_time)
+            self.switches = self.switches + change
+            active = active + change * (3 - 2 * active)  # 1 <-> 2 where it changes
+        self.active = active
+        return active
