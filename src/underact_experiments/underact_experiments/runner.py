@@ -81,8 +81,10 @@ class Runner:
     """Where a study's chunks run; a context manager that starts (and stops) a LocalCluster,
     or connects to --scheduler, once for all of a study's batches."""
 
-    def __init__(self, scheduler: str | None = None, workers: int | None = None, progress: bool = True):
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, progress: bool = True,
+                 connect_timeout: float = 20.0):
         self.scheduler, self.workers, self.progress = scheduler, workers, progress
+        self.connect_timeout = connect_timeout
         self.client, self.cluster = None, None
 
     def __enter__(self):
@@ -95,7 +97,7 @@ class Runner:
         logging.getLogger("distributed").setLevel(logging.ERROR)
         if self.scheduler:
             try:
-                self.client = Client(self.scheduler, timeout="20s")
+                self.client = Client(self.scheduler, timeout=f"{self.connect_timeout}s")
             except (OSError, TimeoutError, ValueError) as e:
                 raise StudyError(f"cannot reach the Dask scheduler at {self.scheduler}: {e}") from None
         else:
@@ -135,4 +137,4 @@ class Runner:
 
 
 def runner_for(args) -> Runner:
-    return Runner(args.scheduler, args.workers, not args.no_progress)
+    return Runner(args.scheduler, args.workers, not args.no_progress, args.connect_timeout)

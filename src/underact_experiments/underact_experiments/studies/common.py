@@ -28,6 +28,7 @@ def add_common_arguments(p, duration=30.0):
     p.add_argument("--chunk-size", type=int, default=None, help="arms per Dask task")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                    help="run on this Dask cluster (default: a local cluster, one worker per core)")
+    p.add_argument("--connect-timeout", type=float, default=20.0, help="s to wait for --scheduler (default 20)")
     p.add_argument("--workers", type=int, default=None, help="local workers (default: all cores; 0: no Dask)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
