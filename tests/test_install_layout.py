@@ -55,7 +55,7 @@ def test_workspace_config_is_installed_with_the_bringup():
 
 
 @pytest.mark.parametrize("package,executable", [("underact_cli", "underact"), ("underact_description", "make_urdf"),
-                                                ("underact_foxglove", "make_layout")])
+                                                ("underact_foxglove", "make_layout"), ("underact_experiments", "study")])
 def test_tools_of_the_new_packages_are_where_ros2_run_looks(package, executable):
     path = executable_path(package, executable)
     assert path == os.path.join(get_package_prefix(package), "lib", package, executable)
