@@ -61,7 +61,7 @@ def run(a) -> dict:
                      "dq1": a.velocity[0], "dq2": a.velocity[1], "layout": "rows q2 ascending, columns q1 ascending"},
             "arm": a.arm, "conditions": cond.name, "control_rate": kw["rates"].control_rate,
             "physics_rate": kw["rates"].physics_rate, "duration": a.duration, "target": ORIGIN,
-            "tolerance": a.tolerance, "band": a.band, "chunk_size": chunk, "rules": {}}
+            "tolerance": a.tolerance, "band": a.band, "chunk_size": chunk, "rule_order": list(rules), "rules": {}}
     results = {}
     with runner_for(a) as runner:
         for name, sw in rules.items():
@@ -96,18 +96,22 @@ def _at(r, q1, q2, x):
 def plot(data, q1, q2, path):
     plt = pyplot()
     from matplotlib.colors import LogNorm
-    rules = list(data["rules"])
+    rules = data.get("rule_order") or list(data["rules"])
     fig, axes = plt.subplots(2, len(rules), figsize=(4.2 * len(rules), 7.2), squeeze=False)
     extent = (q1[0], q1[-1], q2[0], q2[-1])
     tol = data["tolerance"]
+    finite = [v for name in rules for v in np.ravel(np.asarray(data["rules"][name]["final_error"], dtype=float))
+              if np.isfinite(v) and v > 0]
+    lo = max(1e-6, min(finite, default=tol) * 0.9)      # one colour scale for every rule, spanning the data
+    hi = max(2.0 * tol, max(finite, default=tol) * 1.1)
     for c, name in enumerate(rules):
         d = data["rules"][name]
         err = np.asarray(d["final_error"], dtype=float)
         settle = np.asarray(d["settling_time"], dtype=float)
-        shown = np.clip(np.where(np.isfinite(err), err, 10.0), 1e-4, 10.0)
+        shown = np.clip(np.where(np.isfinite(err), err, hi), lo, hi)
         im = axes[0, c].imshow(shown, origin="lower", extent=extent, aspect="auto", cmap="viridis",
-                               norm=LogNorm(1e-4, 10.0), interpolation="nearest")
-        fig.colorbar(im, ax=axes[0, c], label="final error (rad)")
+                               norm=LogNorm(lo, hi), interpolation="nearest")
+        fig.colorbar(im, ax=axes[0, c], label="final error, worse joint (rad; diverged: top)")
         axes[0, c].set_title(f"{name}: {100 * d['converged_share']:.1f} % within {tol:g} rad", fontsize=9)
         im = axes[1, c].imshow(np.ma.masked_invalid(settle), origin="lower", extent=extent, aspect="auto",
                                cmap="magma", vmin=0.0, vmax=data["duration"], interpolation="nearest")
