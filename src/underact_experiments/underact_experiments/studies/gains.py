@@ -56,6 +56,7 @@ def run(a) -> dict:
     unknown = [c for c in a.cases if c not in THESIS_CASES]
     if unknown:
         raise StudyError(f"unknown case {unknown[0]!r} (one of {', '.join(sorted(THESIS_CASES))})")
+    software = software_version()          # before the run: the code that computed it
     sets = list(itertools.product(a.wn1, a.zeta1, a.wn2, a.zeta2))
     n_sets, n_cases = len(sets), len(a.cases)
     g = np.array(sets)
@@ -90,7 +91,7 @@ def run(a) -> dict:
               "kp2": kp2[i], "kv2": kv2[i], "settling_time": settle[i], "peak_torque": peak[i],
               "switches": int(switches[i]), "converged": bool(converged[i]), "final_error": err[i]}
              for i, s in enumerate(sets)]
-    data = {"study": "gains", "seed": a.seed, "software": software_version(), "arm": a.arm, "rule": a.rule,
+    data = {"study": "gains", "seed": a.seed, "software": software, "arm": a.arm, "rule": a.rule,
             "conditions": cond.name, "control_rate": kw["rates"].control_rate,
             "physics_rate": kw["rates"].physics_rate, "duration": a.duration, "cases": a.cases,
             "tolerance": a.tolerance, "band": a.band, "torque_budget": a.torque_budget,

@@ -116,6 +116,7 @@ def run(a) -> dict:
         raise StudyError(f"unknown case {unknown[0]!r} (one of {', '.join(sorted(THESIS_CASES))})")
     if a.worst < 0:
         raise StudyError(f"--worst must be 0 or more, got {a.worst}")
+    software = software_version()          # before the run: the code that computed it
     nominal = ARMS[a.arm]
     dist = distribution(a, nominal)
     plants, x0, case_index, values = draw(a, nominal, dist)
@@ -148,7 +149,7 @@ def run(a) -> dict:
                                  f"--conditions {cond.name} --duration {a.duration:g}"})
     finite = err[np.isfinite(err)]
     q = {f"p{p}": float(np.percentile(finite, p)) if finite.size else None for p in (50, 90, 99)}
-    data = {"study": "robustness", "seed": a.seed, "software": software_version(), "draws": a.draws,
+    data = {"study": "robustness", "seed": a.seed, "software": software, "draws": a.draws,
             "distribution": {k: list(v) for k, v in dist.items()}, "cases": a.cases, "arm": a.arm,
             "rule": a.rule, "conditions": cond.name, "control_rate": kw["rates"].control_rate,
             "physics_rate": kw["rates"].physics_rate, "duration": a.duration, "tolerance": a.tolerance,
