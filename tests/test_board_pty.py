@@ -326,8 +326,14 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     trace = rig.trace()
     outage = [s for s in trace.samples if t_cut + 0.1 + PERIOD < s.t < t_back]
     assert outage and all(s.duty == 0 for s in outage)             # the board watchdog stopped the motor
-    trips = [w for w in trace.watchdog if w > first_enabled_drive(trace)]
-    assert trips and t_cut < trips[0] <= t_cut + 0.1 + PERIOD
+    # the board's watchdog (0.1 s) tripped after the last DRIVE it took before the cut, on the
+    # board's clock; that DRIVE is the driver's last one before the cut when the driver kept up,
+    # or an earlier one when a starved driver had already fallen silent (the watchdog then
+    # tripped before the cut, and the motor was off already)
+    last = max(a.t for a in trace.applied if a.command == CMD_DRIVE and a.t <= t_cut)
+    trips = [w for w in trace.watchdog if last < w]
+    assert trips and trips[0] <= last + 0.1 + PERIOD, (last, trips[:3], t_cut)
+    assert last >= first_enabled_drive(trace)
     statuses = [text for t, text in probe.status]
     assert any(s.startswith("disconnected") for s in statuses), statuses
     # (a board watchdog trip on a starved machine shows as "degraded" for a second)

@@ -81,6 +81,27 @@ def read_trace(path: str) -> TraceData:
     return out
 
 
+def last_sample_time(path: str, tail: int = 4096):
+    """The time of the newest sample in an emulator trace, from its last few KiB only (a
+    whole read of a 20 s trace costs the machine more than the loop being waited for)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - tail))
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines[1:] if size > tail else lines):   # the first may be cut
+        parts = line.split(",")
+        if parts[0] == "S" and len(parts) == 11:
+            try:
+                return float(parts[1])
+            except ValueError:
+                continue
+    return None
+
+
 def read_drive_log(path: str) -> list:
     """The driver's trace_file: (host seq, command time or None, send time, board seq or None)
     per DRIVE frame."""
@@ -253,8 +274,8 @@ class ClosedLoop:
         def covered():
             if self.clock != "lockstep":
                 return time.monotonic() >= self.t0 + seconds + 0.05
-            samples = self.trace().samples
-            return bool(samples) and samples[-1].t >= self.t0 + seconds
+            t = last_sample_time(self.trace_path)
+            return t is not None and t >= self.t0 + seconds
         end = time.monotonic() + wall_timeout
         while not covered():
             dead = [label for label, p in self.group.procs.items() if p.poll() is not None]

@@ -59,7 +59,16 @@ class SerialPort:
         if not data:
             return
         try:
-            self.serial.write(data)
+            # The port is non-blocking (pyserial opens it so): one os.write takes a frame whole
+            # unless the output buffer is full.  pyserial's write would add a select() and its
+            # timeout bookkeeping to every frame (tens of microseconds at 2048 Hz); it is kept
+            # for the rest of a frame the kernel did not take at once, with the write timeout.
+            try:
+                n = os.write(self.serial.fileno(), data)
+            except BlockingIOError:
+                n = 0
+            if n < len(data):
+                self.serial.write(data[n:])
         except serial.SerialTimeoutException:
             self.write_timeouts += 1     # the line is congested: the frame is lost, the board watchdog covers it
         except (serial.SerialException, OSError, TypeError, ValueError) as exc:

@@ -840,7 +840,11 @@ class BoardSession:
             self.pending_send = True
 
     def _send_if_due(self, now: float) -> bytes:
-        if self.last_drive_sent is None or now - self.last_drive_sent >= self.config.host_frame_time - 1e-9:
+        # On the wall clock, at most one DRIVE per host frame time (the wire holds no more).
+        # In lockstep the board's clock is virtual and it models the wire itself: the frame
+        # goes at once, or the loop would run no faster than one frame time per period.
+        if (self.config.lockstep or self.last_drive_sent is None
+                or now - self.last_drive_sent >= self.config.host_frame_time - 1e-9):
             return self._drive_frame(now)
         return b""
 
@@ -916,7 +920,7 @@ class BoardSession:
         if self.state != RUN:
             return t
         if c.lockstep:
-            return max(now, min(t, (self.last_drive_sent or now) + c.host_frame_time)) if self.pending_send else t
+            return now if self.pending_send else t
         if self.pending_configure:
             return now
         d = self.watchdog.deadline()
