@@ -538,8 +538,8 @@ def _stick_slip_mode_batch(p, x, drive):
 def _stick_slip_step_batch(p, x, drive, dt: float):
     """stick_slip_step for every arm of the batch state x (arrays), masked per arm."""
     n = len(x[0])
-    out = tuple(np.empty(n, dtype=np.float64) for _ in range(4))
-    x = tuple(np.array(v, dtype=np.float64) for v in x)
+    x = tuple(np.asarray(v, dtype=np.float64) for v in x)
+    out = None
     drive = tuple(np.broadcast_to(np.asarray(d, dtype=np.float64), (n,)) if isinstance(d, np.ndarray) else d
                   for d in drive)
     pending = np.arange(n)
@@ -547,14 +547,22 @@ def _stick_slip_step_batch(p, x, drive, dt: float):
     fs = (np.broadcast_to(np.asarray(p.fs1, dtype=np.float64), (n,)),
           np.broadcast_to(np.asarray(p.fs2, dtype=np.float64), (n,)))
     with np.errstate(all="ignore"):
-        for _ in range(MAX_EVENTS_PER_STEP):
+        for first in [True] + [False] * (MAX_EVENTS_PER_STEP - 1):
             if pending.size == 0:
                 return out
-            P, X, D, R = _take_arm(p, pending), _take(x, pending), _take(drive, pending), remaining[pending]
+            if first:               # every arm, none moved yet: no copies
+                P, X, D, R = p, x, drive, remaining
+            else:
+                P, X, D, R = _take_arm(p, pending), _take(x, pending), _take(drive, pending), remaining[pending]
             stuck, coulomb = _stick_slip_mode_batch(P, X, D)
             Y = _by_mode(_rk4_mode, P, X, D, coulomb, stuck, R)
             g_y = _margin_by_mode(P, Y, D, coulomb, stuck)
             done = g_y >= 0.0
+            if first:
+                if done.all():      # the common step: no event in any arm
+                    return Y
+                out = tuple(np.empty(n, dtype=np.float64) for _ in range(4))
+                x = tuple(v.copy() for v in x)      # the arms with events are updated in place
             if done.any():
                 for o, y in zip(out, Y):
                     o[pending[done]] = y[done]
