@@ -53,7 +53,7 @@ def run(a) -> dict:
     rules = {name: rule(name) for name in a.rules}
     q1, q2, x0 = grid_states(a)
     out = results_dir(a.out or os.path.join("results", "roa"))
-    chunk = a.chunk_size or 512
+    chunk = a.chunk_size or 2048   # large batches run fastest (bench_batch); results do not depend on it
     shape = (len(q2), len(q1))
     plant = ARMS[a.arm]
     data = {"study": "roa", "seed": a.seed, "software": software_version(),

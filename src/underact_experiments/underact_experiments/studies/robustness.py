@@ -127,7 +127,7 @@ def run(a) -> dict:
         sensor = Sensor(res, a.delay)
     batch_arm = BatchArm(plants)
     out = results_dir(a.out or os.path.join("results", "robustness"))
-    chunk = a.chunk_size or 512
+    chunk = a.chunk_size or 2048   # large batches run fastest (bench_batch); results do not depend on it
     jobs = jobs_for(x0, chunk, dict(x_desired=ORIGIN, duration=a.duration, switching=rule(a.rule), band=a.band,
                                     controller_model=nominal, sensor=sensor, **kw),
                     per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e))})
