@@ -3,7 +3,10 @@ the switching rule run on one arm (Python floats) and on N arms at once (numpy a
 shape (N,)), with the same floating-point operations in the same order.
 
 - On floats they are the plain `math` calls and Python conditionals the scalar code always
-  used, so the scalar path (the nodes, the realtime process, `simulate()`) keeps its speed.
+  used.  The hot scalar functions do not even call these: they test `isinstance(v,
+  numpy.ndarray)` inline or use operators that mean the same on bools and bool arrays
+  (switching.py), so the scalar path (the nodes, the realtime process, `simulate()`) keeps
+  its speed (bench/bench_scalar_path.py).
 - On arrays they are the elementwise numpy equivalents.  numpy's float64 `+ - * /`, `cos`
   and `sin` give the same bits as Python's `math` here (IEEE arithmetic; checked by
   test_batch.py against math.cos / math.sin); numpy's `tanh` does not, so `tanh` of an
@@ -19,18 +22,6 @@ import numpy as np
 
 _ndarray = ndarray = np.ndarray
 _math_tanh = np.frompyfunc(math.tanh, 1, 1)
-
-
-def is_array(v) -> bool:
-    return isinstance(v, _ndarray)
-
-
-def cos(v):
-    return np.cos(v) if isinstance(v, _ndarray) else math.cos(v)
-
-
-def sin(v):
-    return np.sin(v) if isinstance(v, _ndarray) else math.sin(v)
 
 
 def tanh(v):
@@ -60,38 +51,7 @@ def clip(v, lo, hi):
     return max(lo, min(hi, v))
 
 
-def minimum(a, b):
-    if isinstance(a, _ndarray) or isinstance(b, _ndarray):
-        return np.minimum(a, b)
-    return min(a, b)
-
-
-def logical_not(b):
-    if isinstance(b, _ndarray):
-        return ~b
-    return not b
-
-
-def any_true(b) -> bool:
-    if isinstance(b, _ndarray):
-        return bool(b.any())
-    return bool(b)
-
-
 def isfinite(v):
     if isinstance(v, _ndarray):
         return np.isfinite(v)
     return math.isfinite(v)
-
-
-def copysign(a, b):
-    if isinstance(a, _ndarray) or isinstance(b, _ndarray):
-        return np.copysign(a, b)
-    return math.copysign(a, b)
-
-
-def trig_for(v) -> tuple:
-    """(cos, sin) for values like v: numpy's for an array, math's for a float."""
-    if isinstance(v, _ndarray):
-        return np.cos, np.sin
-    return math.cos, math.sin
