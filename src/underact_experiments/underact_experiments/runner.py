@@ -11,7 +11,7 @@ process, from the seed.  So neither the chunk size, nor the number of workers, n
 cluster changes a single number of a study's results.
 
 - `scheduler=None`: a LocalCluster of one single-threaded worker process per core, on
-  127.0.0.1, no dashboard.
+  127.0.0.1 (the scheduler's HTTP server on a free loopback port, not 8787).
 - `scheduler="tcp://HOST:8786"`: that cluster; its workers need this workspace installed
   (the same underact_core and underact_experiments).
 - `workers=0`: no Dask at all, the chunks run one after the other in this process.
@@ -103,7 +103,7 @@ class Runner:
         else:
             n = self.workers if self.workers else (os.cpu_count() or 1)
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+                                        dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         return self
 
