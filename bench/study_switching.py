@@ -5,20 +5,29 @@
 Cases: x1..x3 (Table 4.1, 30 s, 100 Hz control) and x_d1..x_d4 (Table 5.1, from rest at 0, 20 s,
 1 kHz and 2048 Hz control, the prototype gains of config/gains_prototype.yaml: the thesis gains
 do not settle the Table 5.1 arm, README), under both condition sets (underact_core.conditions),
-with the stick-slip plant at its default 1 kHz physics (2048 Hz: one step per period), and once
-more with model error (the controllers use the other table than the plant).
+with the stick-slip plant at its default 1 kHz physics (2048 Hz: one step per period), once
+more with model error (the controllers use the other table than the plant), and once more with
+model error on x1..x3 with an integral on controller 2's elbow error (the outer loop's PID
+option: ki 225, clamp 0.2 rad s; MODEL_ERROR_GAINS2).
 Per run: final |e| of q1 / q2 (rad), switches, settling time (+-0.05 rad, both joints, s).
 Last line: JSON {case: {"thesis": {"final": [q1, q2], "switches": n, "settling": s},
 "improved": {...}}} for the seven cases under `realistic` (x_d cases at 1 kHz).
+
+    nice -n 10 python bench/study_switching.py --variants
+
+prints instead the rule variants we measured on the way to the improved rule (x1 and x_d1,
+`realistic`, the cases whose elbow starts on target), one line each; no JSON.
 """
+import argparse
 import json
+from dataclasses import replace
 
 from underact_core.closed_loop import simulate
 from underact_core.conditions import CONDITION_SETS, REALISTIC
 from underact_core.control_laws import OuterLoopGains
 from underact_core.metrics import DEFAULT_BAND
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM
-from underact_core.switching import SWITCHING_RULES
+from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, SwitchingConfig
 
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
 REST = ORIGIN
@@ -47,10 +56,34 @@ def settling_time(tr, xd, band=DEFAULT_BAND):
     return None if last_out >= tr.t[-1] else last_out
 
 
-def run(case, conditions, rule, control_rate, model_error=False):
+# Model error on x1..x3 (Table 5.1 controllers, Table 4.1 arm): controller 2 with an integral on the
+# elbow error, so that its torque grows until the stuck elbow breaks loose (docs/friction.md section 6).
+MODEL_ERROR_GAINS2 = OuterLoopGains(225.0, 30.0, ki=225.0, integral_limit=0.2)
+
+# --variants: the rules measured on the way (name: SwitchingConfig).
+VARIANTS = {
+    "eq. 3.37": SwitchingConfig(),
+    "improved before (ratio 2 both ways)": replace(IMPROVED_SWITCHING, hysteresis_scale_to_noncollocated=1.0),
+    "improved (ratio 2 out of C2, 0.5 into C2)": IMPROVED_SWITCHING,
+    "ratio 0 into C2": replace(IMPROVED_SWITCHING, hysteresis_scale_to_noncollocated=0.0),
+    "ratio 1 both ways": replace(IMPROVED_SWITCHING, hysteresis_ratio=1.0, hysteresis_scale_to_noncollocated=1.0),
+    "ratio 0.5 both ways": replace(IMPROVED_SWITCHING, hysteresis_ratio=0.5, hysteresis_scale_to_noncollocated=1.0),
+    "improved, weights 1/196 1/2500 (prototype Kp)": replace(IMPROVED_SWITCHING, velocity_weight1=1 / 196,
+                                                             velocity_weight2=1 / 2500),
+    "improved, weight1 1/196": replace(IMPROVED_SWITCHING, velocity_weight1=1 / 196),
+    "eq. 3.37 energies, terminal phase, dwell 10 ms": SwitchingConfig(min_dwell=0.01, terminal_radius=0.004,
+                                                                      terminal_shoulder_radius=0.1),
+}
+VARIANT_CASES = (("x1", 100.0), ("xd1", 1000.0), ("xd1", 2048.0), ("xd3", 1000.0))
+
+
+def run(case, conditions, rule, control_rate, model_error=False, gains2=None):
     plant, other, x0, xd, duration, _, gains = CASES[case]
+    config = rule if isinstance(rule, SwitchingConfig) else SWITCHING_RULES[rule]
+    if gains2 is not None:
+        gains = {**gains, "gains2": gains2}
     tr = simulate(plant, x0, xd, duration, controller_model=other if model_error else None,
-                  switching=SWITCHING_RULES[rule], **gains, **conditions.simulate_kwargs(control_rate))
+                  switching=config, **gains, **conditions.simulate_kwargs(control_rate))
     final = [abs(tr.x[-1][0] - xd[0]), abs(tr.x[-1][2] - xd[2])]
     return {"final": [round(v, 5) for v in final], "switches": tr.switches,
             "settling": None if settling_time(tr, xd) is None else round(settling_time(tr, xd), 3)}
@@ -68,17 +101,33 @@ def fmt(r):
     return f"{r['final'][0]:.4f} / {r['final'][1]:.4f}  {r['switches']:5d}  {s:>6}"
 
 
+def variants():
+    """One line per rule variant: x1 and x_d1 (and x_d3, the case that diverged) under `realistic`."""
+    print(f"{'variant':<50}" + "".join(f"{c + ' ' + format(r, 'g') + ' Hz':<30}" for c, r in VARIANT_CASES))
+    for name, config in VARIANTS.items():
+        cells = [fmt(run(case, REALISTIC, config, rate)) for case, rate in VARIANT_CASES]
+        print(f"{name:<50}" + "".join(f"{c:<30}" for c in cells), flush=True)
+
+
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--variants", action="store_true", help="the rule variants measured on the way; no JSON")
+    if parser.parse_args().variants:
+        variants()
+        return
     summary = {}
     print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'thesis: final q1 / q2, switches, settling':<42}"
           f"{'improved: final q1 / q2, switches, settling':<42}verdict")
-    for model_error in (False, True):
+    for model_error, gains2 in ((False, None), (True, None), (True, MODEL_ERROR_GAINS2)):
+        label = "exact" if not model_error else ("error" if gains2 is None else "err+I2")
         for cname, cond in CONDITION_SETS.items():
             for case, spec in CASES.items():
+                if gains2 is not None and case.startswith("xd"):
+                    continue
                 for rate in spec[5]:
-                    th = run(case, cond, "thesis", rate, model_error)
-                    im = run(case, cond, "improved", rate, model_error)
-                    print(f"{cname:<10}{'error' if model_error else 'exact':<8}{case:<6}{rate:>8g}  {fmt(th):<42}{fmt(im):<42}"
+                    th = run(case, cond, "thesis", rate, model_error, gains2)
+                    im = run(case, cond, "improved", rate, model_error, gains2)
+                    print(f"{cname:<10}{label:<8}{case:<6}{rate:>8g}  {fmt(th):<42}{fmt(im):<42}"
                           f"{verdict(th, im)}", flush=True)
                     if cond is REALISTIC and not model_error and rate == spec[5][0]:
                         summary[case] = {"thesis": th, "improved": im}

@@ -8,9 +8,10 @@ import yaml
 
 from underact_core.closed_loop import simulate
 from underact_core.conditions import CONDITION_SETS, REALISTIC, THESIS, condition_set
-from underact_core.control_laws import OuterLoopGains
+from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains
+from underact_core.metrics import settling_time
 from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM, ParameterError
-from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, SwitchingConfig
+from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, Supervisor, SwitchingConfig
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "..", "..", "config")
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
@@ -57,7 +58,8 @@ def test_thesis_rule_is_the_default_and_the_improved_rule_one_parameter_away():
     assert SWITCHING_RULES["improved"] is IMPROVED_SWITCHING != SwitchingConfig()
 
 
-@pytest.mark.parametrize("name", ["terminal_radius", "terminal_shoulder_radius", "velocity_weight1", "velocity_weight2"])
+@pytest.mark.parametrize("name", ["terminal_radius", "terminal_shoulder_radius", "velocity_weight1", "velocity_weight2",
+                                  "hysteresis_scale_to_noncollocated"])
 def test_new_switching_fields_reject_negative_values(name):
     with pytest.raises(ParameterError) as excinfo:
         SwitchingConfig(**{name: -1.0})
@@ -68,6 +70,41 @@ def test_terminal_exit_ratio_below_one_is_rejected():
     with pytest.raises(ParameterError) as excinfo:
         SwitchingConfig(terminal_exit_ratio=0.5)
     assert "terminal_exit_ratio" in str(excinfo.value)
+
+
+def _supervisor_on(active, config):
+    sup = Supervisor(config)
+    sup.active, sup.last_switch_time = active, 0.0
+    return sup
+
+
+def test_asymmetric_hysteresis_enters_controller_2_at_the_smaller_ratio_and_leaves_it_at_the_larger():
+    """Ratio 2, scale 0.25: leave 1 for 2 once E2 >= 1.5 E1, leave 2 for 1 only once E1 > 3 E2."""
+    config = SwitchingConfig(hysteresis_ratio=2.0, hysteresis_scale_to_noncollocated=0.25)
+    xd = (0.0, 0.0, 0.0, 0.0)
+    e2_is_1_6_e1 = (0.1, 0.0, 0.016 ** 0.5, 0.0)     # E1 = 0.01, E2 = 0.016
+    e2_is_1_4_e1 = (0.1, 0.0, 0.014 ** 0.5, 0.0)
+    e1_is_1_6_e2 = (0.016 ** 0.5, 0.0, 0.1, 0.0)
+    e1_is_3_2_e2 = (0.032 ** 0.5, 0.0, 0.1, 0.0)
+    assert _supervisor_on(COLLOCATED, config).select(0.01, e2_is_1_6_e1, xd) == NONCOLLOCATED
+    assert _supervisor_on(COLLOCATED, config).select(0.01, e2_is_1_4_e1, xd) == COLLOCATED
+    assert _supervisor_on(NONCOLLOCATED, config).select(0.01, e1_is_1_6_e2, xd) == NONCOLLOCATED
+    assert _supervisor_on(NONCOLLOCATED, config).select(0.01, e1_is_3_2_e2, xd) == COLLOCATED
+    # symmetric ratio 2 (the previous improved rule) keeps controller 1 at E2 = 1.6 E1
+    assert _supervisor_on(COLLOCATED, SwitchingConfig(hysteresis_ratio=2.0)).select(0.01, e2_is_1_6_e1, xd) == COLLOCATED
+
+
+def test_the_scale_leaves_eq_3_37_unchanged_without_hysteresis():
+    thesis, scaled = Supervisor(SwitchingConfig()), Supervisor(SwitchingConfig(hysteresis_scale_to_noncollocated=0.25))
+    xd = (0.0, 0.0, 0.0, 0.0)
+    states = [(0.1 * k, 0.01 * k, 0.3 - 0.05 * k, 0.0) for k in range(8)]
+    assert [thesis.select(0.01 * i, x, xd) for i, x in enumerate(states)] == \
+           [scaled.select(0.01 * i, x, xd) for i, x in enumerate(states)]
+
+
+def _both_joints_settled(tr, xd):
+    times = [settling_time(tr.t, [xd[i] - x[i] for x in tr.x]) for i in (0, 2)]
+    return None if None in times else max(times)
 
 
 # The improved rule under `realistic`, on the thesis cases and the prototype cases at 1 kHz.
@@ -88,6 +125,27 @@ def test_improved_rule_under_realistic_ends_within_5_mrad_with_5x_fewer_switches
                            **REALISTIC.simulate_kwargs(rate)) for rule in ("thesis", "improved")}
     im = runs["improved"]
     final = max(abs(im.x[-1][0] - xd[0]), abs(im.x[-1][2] - xd[2]))
-    print(f"{case}: improved {final:.4f} rad, {im.switches} switches; thesis rule {runs['thesis'].switches}")
+    settled = {rule: _both_joints_settled(tr, xd) for rule, tr in runs.items()}
+    print(f"{case}: improved {final:.4f} rad, {im.switches} switches, settled {settled['improved']} s; "
+          f"thesis rule {runs['thesis'].switches} switches, settled {settled['thesis']} s")
     assert final <= 0.005
     assert 5 * im.switches <= runs["thesis"].switches
+    # settling (+-0.05 rad, both joints) no slower than eq. 3.37 (x_d1 at 1 kHz is the case it misses,
+    # docs/friction.md section 6, and is not in CASES)
+    assert settled["improved"] is not None and (settled["thesis"] is None or settled["improved"] <= settled["thesis"])
+
+
+def test_model_error_x1_sticks_without_and_converges_with_an_integral_on_controller_2():
+    """Table 4.1 arm, controllers on Table 5.1, x1 under `realistic`, improved rule: with PD the elbow
+    stays stuck outside 0.05 rad; with an integral on controller 2's elbow error (ki 225, clamp
+    0.2 rad s) both joints end within 5 mrad (docs/friction.md section 6)."""
+    x0 = (2.0, 0.0, 0.0, 0.0)
+    runs = {}
+    for name, gains2 in (("pd", OuterLoopGains(225.0, 30.0)),
+                         ("pid", OuterLoopGains(225.0, 30.0, ki=225.0, integral_limit=0.2))):
+        tr = simulate(SIMULATION_ARM, x0, ORIGIN, 30.0, controller_model=PROTOTYPE_ARM, switching=IMPROVED_SWITCHING,
+                      gains2=gains2, **REALISTIC.simulate_kwargs(100.0))
+        runs[name] = max(abs(tr.x[-1][0]), abs(tr.x[-1][2]))
+    print(f"model error x1: PD {runs['pd']:.4f} rad, integral on controller 2 {runs['pid']:.4f} rad")
+    assert runs["pd"] > 0.05
+    assert runs["pid"] <= 0.005

@@ -5,7 +5,13 @@ controller 1 if E1 > E2, else controller 2.  Beyond the thesis (its future work 
 fewer switches) two optional brakes on switching:
 
 - hysteresis: leave controller 2 for 1 only if E1 > (1 + ratio) E2 + band, and leave 1 for 2
-  only if E2 >= (1 + ratio) E1 + band; in between the active controller stays.
+  only if E2 >= (1 + ratio * scale12) E1 + band; in between the active controller stays.
+  scale12 (`hysteresis_scale_to_noncollocated`, default 1: the same ratio both ways) makes the
+  hysteresis asymmetric.  The improved rule uses 0.25 (ratio 0.5 into controller 2, 2 out of
+  it): with ratio 2 both ways, controller 2 came in only once E2 >= 3 E1, after the elbow had
+  been dragged off its target and stuck, and x1 / x_d1 settled later than eq. 3.37
+  (docs/friction.md section 6).  It is a config field, not state: Supervisor's state is
+  unchanged (active, last_switch_time, switches, energies, terminal).
 - dwell: after a switch, stay at least `min_dwell` seconds before the next.
 
 - terminal phase: once both joints' position errors are within `terminal_radius` (rad), hold
@@ -15,7 +21,7 @@ fewer switches) two optional brakes on switching:
   (the coupling torque controller 1 puts on it near the target is below fs2).
 
 With ratio = band = min_dwell = terminal_radius = 0 (the defaults) the rule is exactly
-eq. 3.37 at every sample.
+eq. 3.37 at every sample, whatever hysteresis_scale_to_noncollocated is.
 """
 from __future__ import annotations
 
@@ -50,6 +56,7 @@ class SwitchingConfig:
     terminal_shoulder_radius: float = 0.0  # rad; the shoulder's entry radius (0: terminal_radius)
     velocity_weight1: float = 1.0      # E1 = e1^2 + w1 de1^2 (1: eq. 3.36)
     velocity_weight2: float = 1.0      # E2 = e2^2 + w2 de2^2
+    hysteresis_scale_to_noncollocated: float = 1.0  # leave 1 for 2 at ratio * this (1: symmetric)
 
     def __post_init__(self):
         if not (isinstance(self.terminal_exit_ratio, (int, float)) and not isinstance(self.terminal_exit_ratio, bool)
@@ -57,17 +64,20 @@ class SwitchingConfig:
             raise ParameterError(f"supervisor parameter terminal_exit_ratio must be a finite number >= 1, "
                                  f"got {self.terminal_exit_ratio!r}")
         for name in ("hysteresis_ratio", "hysteresis_band", "min_dwell", "terminal_radius",
-                     "terminal_shoulder_radius", "velocity_weight1", "velocity_weight2"):
+                     "terminal_shoulder_radius", "velocity_weight1", "velocity_weight2",
+                     "hysteresis_scale_to_noncollocated"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0.0:
                 raise ParameterError(f"supervisor parameter {name} must be a finite number >= 0, got {value!r}")
 
 
 # The improved rule (bench/study_switching.py): energies normalised by the thesis gains
-# (E_i = e_i^2 + de_i^2 / Kp_i, a position-equivalent error), hysteresis ratio 2, and a terminal
-# phase that holds controller 1 once the elbow is within 4 mrad and the shoulder within 0.1 rad.
+# (E_i = e_i^2 + de_i^2 / Kp_i, a position-equivalent error), asymmetric hysteresis (leave
+# controller 2 for 1 at ratio 2, leave 1 for 2 at ratio 0.5), and a terminal phase that holds
+# controller 1 once the elbow is within 4 mrad and the shoulder within 0.1 rad.
 # The thesis rule stays the default: SwitchingConfig() is eq. 3.37.
-IMPROVED_SWITCHING = SwitchingConfig(hysteresis_ratio=2.0, terminal_radius=0.004, terminal_shoulder_radius=0.1,
+IMPROVED_SWITCHING = SwitchingConfig(hysteresis_ratio=2.0, hysteresis_scale_to_noncollocated=0.25,
+                                     terminal_radius=0.004, terminal_shoulder_radius=0.1,
                                      velocity_weight1=1.0 / 49.0, velocity_weight2=1.0 / 225.0)
 SWITCHING_RULES = {"thesis": SwitchingConfig(), "improved": IMPROVED_SWITCHING}
 
@@ -108,10 +118,11 @@ class Supervisor:
                 return self.active
         if c.min_dwell > 0.0 and t - self.last_switch_time < c.min_dwell:
             return self.active
-        k = 1.0 + c.hysteresis_ratio
         if self.active == NONCOLLOCATED:
+            k = 1.0 + c.hysteresis_ratio
             wanted = COLLOCATED if e1 > k * e2 + c.hysteresis_band else NONCOLLOCATED
         else:
+            k = 1.0 + c.hysteresis_ratio * c.hysteresis_scale_to_noncollocated
             wanted = NONCOLLOCATED if e2 >= k * e1 + c.hysteresis_band else COLLOCATED
         if wanted != self.active:
             self.active = wanted
