@@ -101,12 +101,37 @@ def fmt(r):
     return f"{r['final'][0]:.4f} / {r['final'][1]:.4f}  {r['switches']:5d}  {s:>6}"
 
 
+def controller2_blocks(case, conditions, rule, control_rate):
+    """Before settling: the switches, and the longest controller-2 block (start s, length s, and the
+    elbow's error and velocity at its start); what the x_d1 paragraph of docs/friction.md quotes."""
+    plant, _, x0, xd, duration, _, gains = CASES[case]
+    tr = simulate(plant, x0, xd, duration, switching=rule, **gains, **conditions.simulate_kwargs(control_rate))
+    settle = settling_time(tr, xd)
+    end = len(tr.active) if settle is None else sum(1 for t in tr.t[:-1] if t <= settle)
+    switches = sum(1 for k in range(1, end) if tr.active[k] != tr.active[k - 1])
+    best, start = (0, 0), None
+    for k in range(end + 1):
+        if k < end and tr.active[k] == 2:
+            start = k if start is None else start
+        elif start is not None:
+            best = max(best, (k - start, start))
+            start = None
+    length, k0 = best
+    return switches, tr.t[k0], length / control_rate, xd[2] - tr.x[k0][2], -tr.x[k0][3]
+
+
 def variants():
     """One line per rule variant: x1 and x_d1 (and x_d3, the case that diverged) under `realistic`."""
-    print(f"{'variant':<50}" + "".join(f"{c + ' ' + format(r, 'g') + ' Hz':<30}" for c, r in VARIANT_CASES))
+    print(f"{'variant':<50}" + "".join(f"{c + ' ' + format(r, 'g') + ' Hz':<34}" for c, r in VARIANT_CASES))
     for name, config in VARIANTS.items():
         cells = [fmt(run(case, REALISTIC, config, rate)) for case, rate in VARIANT_CASES]
-        print(f"{name:<50}" + "".join(f"{c:<30}" for c in cells), flush=True)
+        print(f"{name:<50}" + "".join(f"{c:<34}" for c in cells), flush=True)
+    print("before settling, `realistic`: switches; longest controller-2 block: start, length, elbow e2 and de2 at its start")
+    for name in ("eq. 3.37", "improved before (ratio 2 both ways)", "improved (ratio 2 out of C2, 0.5 into C2)"):
+        for case, rate in VARIANT_CASES[:3]:
+            n, t0, length, e2, de2 = controller2_blocks(case, REALISTIC, VARIANTS[name], rate)
+            print(f"  {name:<44}{case:<5}{rate:>6g} Hz: {n:4d} switches; block at {t0:.3f} s for {length * 1e3:.0f} ms, "
+                  f"e2 {e2:+.3f} rad, de2 {de2:+.2f} rad/s", flush=True)
 
 
 def main():
