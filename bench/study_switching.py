@@ -126,12 +126,13 @@ def variants():
     for name, config in VARIANTS.items():
         cells = [fmt(run(case, REALISTIC, config, rate)) for case, rate in VARIANT_CASES]
         print(f"{name:<50}" + "".join(f"{c:<34}" for c in cells), flush=True)
-    print("before settling, `realistic`: switches; longest controller-2 block: start, length, elbow e2 and de2 at its start")
+    print("before settling, `realistic`: switches; longest controller-2 block: start, length, "
+          "elbow e2 and de2 at its start")
     for name in ("eq. 3.37", "improved before (ratio 2 both ways)", "improved (ratio 2 out of C2, 0.5 into C2)"):
         for case, rate in VARIANT_CASES[:3]:
             n, t0, length, e2, de2 = controller2_blocks(case, REALISTIC, VARIANTS[name], rate)
-            print(f"  {name:<44}{case:<5}{rate:>6g} Hz: {n:4d} switches; block at {t0:.3f} s for {length * 1e3:.0f} ms, "
-                  f"e2 {e2:+.3f} rad, de2 {de2:+.2f} rad/s", flush=True)
+            print(f"  {name:<44}{case:<5}{rate:>6g} Hz: {n:4d} switches; block at {t0:.3f} s "
+                  f"for {length * 1e3:.0f} ms, e2 {e2:+.3f} rad, de2 {de2:+.2f} rad/s", flush=True)
 
 
 def main():

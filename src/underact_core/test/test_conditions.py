@@ -91,7 +91,8 @@ def test_asymmetric_hysteresis_enters_controller_2_at_the_smaller_ratio_and_leav
     assert _supervisor_on(NONCOLLOCATED, config).select(0.01, e1_is_1_6_e2, xd) == NONCOLLOCATED
     assert _supervisor_on(NONCOLLOCATED, config).select(0.01, e1_is_3_2_e2, xd) == COLLOCATED
     # symmetric ratio 2 (the previous improved rule) keeps controller 1 at E2 = 1.6 E1
-    assert _supervisor_on(COLLOCATED, SwitchingConfig(hysteresis_ratio=2.0)).select(0.01, e2_is_1_6_e1, xd) == COLLOCATED
+    symmetric = SwitchingConfig(hysteresis_ratio=2.0)
+    assert _supervisor_on(COLLOCATED, symmetric).select(0.01, e2_is_1_6_e1, xd) == COLLOCATED
 
 
 def test_the_scale_leaves_eq_3_37_unchanged_without_hysteresis():
