@@ -17,7 +17,7 @@ a ROS domain of its own (not 0), and prints for each run:
     board rejected, board watchdog trips, and the final error.
 Times come from the emulator's and the driver's traces, both on time.monotonic().  When the
 emulator itself was starved of CPU ("stalls") it dates the host bytes it then finds early
-(emulator.STALL), which can make a few latencies read short, even negative.
+(emulator.board.STALL), which can make a few latencies read short, even negative.
 """
 import argparse
 import os

@@ -22,7 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'board_driver = underact_board_driver.driver_node:main',
-            'board_emulator = underact_board_driver.emulator:main'
+            'board_emulator = underact_board_driver.emulator.cli:main'
         ],
     },
 )

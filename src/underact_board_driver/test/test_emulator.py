@@ -10,7 +10,8 @@ import time
 import pytest
 
 from underact_board_driver import protocol as p
-from underact_board_driver.emulator import ArmPlant, LinkFaults
+from underact_board_driver.emulator.link import LinkFaults
+from underact_board_driver.emulator.plant import ArmPlant
 from underact_core.model import PROTOTYPE_MOTOR
 
 

@@ -508,7 +508,9 @@ def test_compact_mode_streams_5_byte_frames_at_up_to_twice_the_rate(lib):
 @pytest.mark.parametrize("firmware", ["python", "c"])
 def test_the_emulator_times_compact_frames_on_the_line_by_their_length(lib, firmware):
     """A compact board frame takes 5 byte times on the wire, so 2048 Hz fits 115200 baud."""
-    from underact_board_driver.emulator import BoardEmulator, LinkFaults, Trace
+    from underact_board_driver.emulator.board import BoardEmulator
+    from underact_board_driver.emulator.link import LinkFaults
+    from underact_board_driver.emulator.trace import Trace
     from underact_board_driver.encoders import EncoderGeometry
     emu = BoardEmulator(None, 115200, 8192.0, EncoderGeometry(1072, 4), EncoderGeometry(1024, 4), LinkFaults(),
                         LinkFaults(), trace=Trace(None), firmware=firmware)
@@ -517,5 +519,5 @@ def test_the_emulator_times_compact_frames_on_the_line_by_their_length(lib, firm
     assert emu.stream_rate == 2048
     for k in range(2048):                       # one second of samples
         emu.sample(k / 2048)
-    assert all(len(frame) == 5 for _, frame in emu.tx)
-    assert emu.tx[-1][0] == pytest.approx(2047 / 2048 + 50 / 115200)   # never queued behind the line
+    assert all(len(frame) == 5 for _, frame in emu.line.tx)
+    assert emu.line.tx[-1][0] == pytest.approx(2047 / 2048 + 50 / 115200)   # never queued behind the line

@@ -6,7 +6,7 @@ import pytest
 
 from underact_board_driver import protocol as p
 from underact_board_driver.drive import CommandError
-from underact_board_driver.emulator import ArmPlant
+from underact_board_driver.emulator.plant import ArmPlant
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER
 from underact_board_driver.firmware import BoardFirmware
 from underact_board_driver.session import CONFIGURE, RUN, BoardSession, SessionConfig
