@@ -44,7 +44,8 @@ import yaml
 
 from underact_board_driver.harness import EmulatorProcess, match_commands, read_drive_log, read_trace
 from underact_board_driver.protocol import BOARD_FRAME_BYTES, CMD_DRIVE, HOST_FRAME_BYTES, frame_time
-from underact_bringup.graph import PROTOTYPE_CASES, THESIS_CASES, RunConfig, realtime_graph, sim_graph
+from underact_bringup.graph import RunConfig, realtime_graph, sim_graph
+from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_bringup.processes import ProcessGroup, isolate_this_run
 
 BOARD_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller")

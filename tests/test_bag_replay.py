@@ -7,7 +7,8 @@ import time
 
 from underact_bag.reader import bag_info, iter_decoded
 from underact_bringup.bringup import run_graph
-from underact_bringup.graph import THESIS_CASES, RunConfig, sim_graph
+from underact_bringup.graph import RunConfig, sim_graph
+from underact_core.cases import THESIS_CASES
 from underact_bringup.processes import NodeSpec, ProcessGroup
 
 OUTPUTS = ["torque_command", "supervisor/active_controller", "controller1/command", "controller2/command"]

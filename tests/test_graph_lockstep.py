@@ -6,7 +6,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from graph_harness import run_specs
-from underact_bringup.graph import THESIS_CASES, RunConfig, sim_graph
+from underact_bringup.graph import RunConfig, sim_graph
+from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import Rates, simulate
 from underact_core.control_laws import OuterLoopGains
 from underact_core.model import SIMULATION_ARM

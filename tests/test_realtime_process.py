@@ -15,7 +15,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from graph_harness import Collector, wait_for
-from underact_bringup.graph import THESIS_CASES, RunConfig, realtime_graph
+from underact_bringup.graph import RunConfig, realtime_graph
+from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_bringup.processes import ProcessGroup
 from underact_core.closed_loop import Rates, simulate
 from underact_core.control_laws import COLLOCATED, OuterLoopGains, PartlyStableController
@@ -191,7 +192,7 @@ def test_on_board_time_the_realtime_form_drives_the_board_exactly_as_the_graph_d
     (hardware:=board) and the graph (board_driver + controller nodes + supervisor) give the
     same arm, sample for sample, over 2 s of board time at 1 kHz."""
     from underact_board_driver.harness import read_trace
-    from underact_bringup.graph import PROTOTYPE_CASES, sim_graph
+    from underact_bringup.graph import sim_graph
     arms = {}
     for form in ("realtime", "graph"):
         run = RunConfig(scenario="board", desired_state=PROTOTYPE_CASES["xd1"], duration=2.0, control_rate=1000.0,

@@ -34,7 +34,7 @@ import socket
 import sys
 import time
 
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.node_support import declare, declare_float
 
 from .bagfile import RECORDER_RECORD, RUN_RECORD_PREFIX, BagError, BagWriter, default_bag_name

@@ -32,6 +32,7 @@ import os
 import sys
 import time
 
+from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_core.metrics import DEFAULT_BAND, DEFAULT_STEADY_WINDOW
 
 from .analysis import analyze
@@ -57,14 +58,13 @@ CONDITION_SET_NAMES = ("thesis", "realistic")
 
 def sim_case_specs(case: str, outer_loop: str, duration: float, bag_path: str, control_rate: float = 100.0,
                    conditions: str = "thesis"):
-    from underact_bringup.graph import THESIS_CASES, RunConfig, sim_graph
+    from underact_bringup.graph import RunConfig, sim_graph
     run = RunConfig(scenario=f"thesis_{case}_{outer_loop}_{conditions}", initial_state=THESIS_CASES[case],
                     duration=duration, outer_loop=outer_loop, control_rate=control_rate, record=bag_path,
                     conditions=conditions)
     return sim_graph(run)
 
 
-PROTOTYPE_CASES = ("xd1", "xd2", "xd3", "xd4")
 PROTOTYPE_GAINS = {"thesis": "", "prototype": "gains_prototype.yaml"}
 PROTOTYPE_TOPICS = ("joint_states", "reference", "supervisor/active_controller", "torque_command")
 
@@ -76,9 +76,9 @@ def _without_mcap(path: str) -> str:
 def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, control_rate: float = 1000.0,
                          conditions: str = ""):
     """The board graph with the emulator behind a pty link next to the bag."""
-    from underact_bringup.graph import PROTOTYPE_CASES as DESIRED, RunConfig, sim_graph
+    from underact_bringup.graph import RunConfig, sim_graph
     run = RunConfig(scenario=f"prototype_{case}_{gains}", initial_state=(0.0, 0.0, 0.0, 0.0),
-                    desired_state=DESIRED[case], duration=duration, control_rate=control_rate,
+                    desired_state=PROTOTYPE_CASES[case], duration=duration, control_rate=control_rate,
                     physics_rate=control_rate, controller_arm="arm_prototype.yaml",
                     controller_gains=PROTOTYPE_GAINS[gains], board_port=_without_mcap(bag_path) + ".board",
                     emulate_board=True, record=bag_path, record_topics=PROTOTYPE_TOPICS)
@@ -165,7 +165,7 @@ def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: 
     error), from simulate() under the same conditions (the graph equals it to 1e-9,
     tests/test_graph_lockstep.py).  None of them reaches the thesis's 350 % on x3; the
     closest is the sum of the joints' peak errors (docs/friction.md)."""
-    from underact_bringup.graph import PID_INTEGRAL_GAINS, THESIS_CASES
+    from underact_bringup.graph import PID_INTEGRAL_GAINS
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
     from underact_core.control_laws import OuterLoopGains
@@ -263,7 +263,7 @@ def in_process_figures(case: str, outer_loop: str, duration: float, conditions: 
     The same metrics (underact_core.metrics.run_figures) on the same signals: sample times,
     angles, the torque applied after each sample, the controller chosen for each sample.  The
     lockstep graph equals simulate() to 1e-9 rad (tests/test_graph_lockstep.py)."""
-    from underact_bringup.graph import PID_INTEGRAL_GAINS, THESIS_CASES
+    from underact_bringup.graph import PID_INTEGRAL_GAINS
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
     from underact_core.control_laws import OuterLoopGains
@@ -333,7 +333,7 @@ def prototype_report_markdown(results: list, band: float, steady_window: float, 
     return "\n".join(lines)
 
 
-def reproduce_prototype(cases=PROTOTYPE_CASES, gains=tuple(PROTOTYPE_GAINS), duration: float = 20.0,
+def reproduce_prototype(cases=tuple(PROTOTYPE_CASES), gains=tuple(PROTOTYPE_GAINS), duration: float = 20.0,
                         out_dir: str | None = None, band: float = DEFAULT_BAND,
                         steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True, log=print) -> dict:
     out_dir = os.path.abspath(out_dir or default_bag_dir())
@@ -355,7 +355,7 @@ def reproduce_prototype(cases=PROTOTYPE_CASES, gains=tuple(PROTOTYPE_GAINS), dur
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="reproduce_thesis", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--cases", nargs="+", choices=SIM_CASES + PROTOTYPE_CASES, default=None,
+    parser.add_argument("--cases", nargs="+", choices=SIM_CASES + tuple(PROTOTYPE_CASES), default=None,
                         help="default: x1 x2 x3, or xd1..xd4 with --prototype")
     parser.add_argument("--outer-loops", nargs="+", choices=OUTER_LOOPS, default=list(OUTER_LOOPS))
     parser.add_argument("--duration", type=float, default=None, help="s per run (thesis: 30, prototype: 20)")
@@ -373,7 +373,7 @@ def main(argv=None) -> int:
     parser.add_argument("--prototype", action="store_true",
                         help="the prototype cases of chapter V through the board driver and the emulator")
     args = parser.parse_args(argv)
-    allowed = PROTOTYPE_CASES if args.prototype else SIM_CASES
+    allowed = tuple(PROTOTYPE_CASES) if args.prototype else SIM_CASES
     cases = args.cases or list(allowed)
     wrong = [c for c in cases if c not in allowed]
     if wrong:

@@ -6,7 +6,7 @@ import pytest
 
 from underact_board_driver.encoders import (ELBOW_ENCODER, SHOULDER_ENCODER, CounterUnwrapper, EncoderGeometry,
                                             JointChannel, VelocityFilter, signed_delta)
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
 
 def test_signed_delta_across_the_wrap():

@@ -10,7 +10,7 @@ from underact_board_driver.emulator.plant import ArmPlant
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER
 from underact_board_driver.firmware import BoardFirmware
 from underact_board_driver.session import CONFIGURE, RUN, BoardSession, SessionConfig
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
 TICK = 1e-4
 

@@ -11,7 +11,7 @@ from underact_board_driver import protocol as p
 from underact_board_driver.drive import CommandError, duty_for_torque
 from underact_board_driver.firmware import BoardFirmware
 from underact_board_driver.session import CONFIGURE, RUN, ZERO, BoardSession, SessionConfig
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
 CFG = SessionConfig()
 RPC1 = CFG.shoulder.radians_per_count

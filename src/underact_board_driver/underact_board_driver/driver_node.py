@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.node_support import (declare, declare_float, declare_motor, declare_vector, joint_state,
                                         make_executor, reliable_qos, run_until_done, spin_node)  # noqa: F401
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
 COUNTER_BITS = 16
 COUNTER_MODULUS = 1 << COUNTER_BITS

@@ -1,6 +1,6 @@
 """Helpers for tests and benchmarks that run the driver against the emulator as processes.
 
-Not used by the nodes themselves.  The emulator's --trace CSV (see emulator.Trace) is the
+Not used by the nodes themselves.  The emulator's --trace CSV (see emulator/trace.py) is the
 ground truth: the arm's true state at every sample, and every host frame the board applied,
 with time.monotonic() stamps, which every process on the machine shares.
 """
@@ -105,7 +105,7 @@ def match_commands(drive_log: list, trace: "TraceData", window: float = 0.05) ->
     Host and board sequence numbers wrap at 256 (every 0.1-0.3 s here), so a DRIVE frame is
     matched to the applied frame with its sequence number nearest its send time, within
     `window`; likewise the sample.  (After a CPU stall of its own the emulator dates the
-    bytes it finds early, see emulator.STALL, so an applied time can precede the send time.)"""
+    bytes it finds early, see emulator.board.STALL, so an applied time can precede the send time.)"""
     import bisect
     from .protocol import CMD_DRIVE
     applied = [a for a in trace.applied if a.command == CMD_DRIVE]

@@ -60,7 +60,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from underact_core.model import DCMotor, ParameterError
+from underact_core.model import DCMotor
+from underact_core.errors import ParameterError
 
 from .drive import CommandError, CommandWatchdog, duty_for_torque, torque_for_duty
 from .encoders import ELBOW_ENCODER, SHOULDER_ENCODER, EncoderGeometry, JointChannel, signed_delta

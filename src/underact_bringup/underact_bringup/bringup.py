@@ -17,9 +17,11 @@ import signal
 import sys
 import time
 
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
-from .graph import PROTOTYPE_CASES, THESIS_CASES, RunConfig, graph_for
+from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
+
+from .graph import RunConfig, graph_for
 
 BOARD_GAINS = "gains_prototype.yaml"
 from .processes import LaunchError, ProcessGroup

@@ -13,10 +13,12 @@ import os
 import sys
 
 from underact_core.metrics import DEFAULT_BAND, format_figures
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
 from .bringup import run_graph
-from .graph import THESIS_CASES, RunConfig, sim_graph
+from underact_core.cases import THESIS_CASES
+
+from .graph import RunConfig, sim_graph
 from .processes import LaunchError
 
 

@@ -10,25 +10,13 @@ import os
 import subprocess
 from dataclasses import asdict, dataclass, field
 
+from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import Rates
 from underact_core.control_laws import THESIS_GAINS
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
 from .processes import NodeSpec
 
-# Thesis simulation cases (chapter IV): initial states, target the origin.
-THESIS_CASES = {
-    "x1": (2.0, 0.0, 0.0, 0.0),
-    "x2": (0.0, 0.0, 2.0, 0.0),
-    "x3": (2.0, 0.0, 2.0, 0.0),
-}
-# Thesis prototype cases (chapter V): start at rest at 0, desired states.
-PROTOTYPE_CASES = {
-    "xd1": (2.0, 0.0, 0.0, 0.0),
-    "xd2": (0.0, 0.0, 1.5, 0.0),
-    "xd3": (1.0, 0.0, -1.0, 0.0),
-    "xd4": (1.0, 0.0, 1.0, 0.0),
-}
 # PID option: the thesis gives no integral gains; ours keep the PD gains and add
 # ki = kp * 1 s^-1 (integral time 1 s), which keeps s^3 + kv s^2 + kp s + ki stable.
 PID_INTEGRAL_GAINS = {1: THESIS_GAINS[1][0], 2: THESIS_GAINS[2][0]}

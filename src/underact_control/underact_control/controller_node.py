@@ -25,7 +25,7 @@ from std_msgs.msg import Float64
 from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains,
                                         PartlyStableController)
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.node_support import accepted_state, declare_arm, declare_float, reliable_qos, spin_node
 
 from .reference_input import ReferenceFollower

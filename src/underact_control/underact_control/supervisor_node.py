@@ -30,7 +30,7 @@ from std_msgs.msg import Float64
 
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       STATE_TOPIC, stamp_to_ns)
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.node_support import accepted_state, declare, declare_float, reliable_qos, spin_node
 from underact_core.switched_controller import CommandPairing  # noqa: F401  (the pairing lives in core)
 from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig

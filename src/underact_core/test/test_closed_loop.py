@@ -4,10 +4,12 @@ import re
 
 import pytest
 
+from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import STALL_TORQUE, Rates, simulate, steps_for
 from underact_core.control_laws import COLLOCATED, NONCOLLOCATED
 from underact_core.metrics import switching_figures
-from underact_core.model import PROTOTYPE_MOTOR, SIMULATION_ARM, ParameterError, saturate
+from underact_core.model import PROTOTYPE_MOTOR, SIMULATION_ARM, saturate
+from underact_core.errors import ParameterError
 from underact_core.switching import error_energies, thesis_rule
 
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
@@ -71,7 +73,6 @@ def test_trajectory_layout():
 # The thesis test cases (chapter IV): 30 s, 100 Hz control, 1 kHz physics, target origin
 # ----------------------------------------------------------------------------------------
 
-THESIS_CASES = {"x1": (2.0, 0.0, 0.0, 0.0), "x2": (0.0, 0.0, 2.0, 0.0), "x3": (2.0, 0.0, 2.0, 0.0)}
 
 
 @pytest.fixture(scope="module")

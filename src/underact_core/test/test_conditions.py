@@ -9,7 +9,8 @@ import yaml
 from underact_core.closed_loop import simulate
 from underact_core.conditions import CONDITION_SETS, REALISTIC, THESIS, condition_set
 from underact_core.control_laws import OuterLoopGains
-from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM, ParameterError
+from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM
+from underact_core.errors import ParameterError
 from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, SwitchingConfig
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "..", "..", "config")

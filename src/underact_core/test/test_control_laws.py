@@ -8,7 +8,8 @@ import pytest
 from underact_core.control_laws import (
     COLLOCATED, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains, PartlyStableController,
     collocated_pfl_torque, joint_error, noncollocated_pfl_torque, pfl_torque)
-from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, ArmParameters, ParameterError, joint_accelerations
+from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, ArmParameters, joint_accelerations
+from underact_core.errors import ParameterError
 
 # Friction on both joints, including the shoulder, so the h terms are fully exercised.
 FRICTION_ARM = ArmParameters(fv1=0.011, fv2=0.006, fs1=0.017, fs2=0.004, coulomb_velocity_scale=0.05)

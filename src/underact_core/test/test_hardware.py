@@ -5,7 +5,8 @@ import pytest
 
 from underact_core.closed_loop import Rates, simulate
 from underact_core.hardware import HardwareError, SimulatedHardware
-from underact_core.model import SIMULATION_ARM, ParameterError, integrate
+from underact_core.model import SIMULATION_ARM, integrate
+from underact_core.errors import ParameterError
 from underact_core.switched_controller import SwitchedController
 
 

@@ -6,7 +6,8 @@ import pytest
 from underact_core.closed_loop import STALL_TORQUE, Rates, simulate, steps_for
 from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
 from underact_core.interfaces import sample_time_ns
-from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, ParameterError, integrate, saturate
+from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, integrate, saturate
+from underact_core.errors import ParameterError
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import Supervisor, SwitchingConfig
 

@@ -6,7 +6,7 @@ import re
 import pytest
 
 from underact_core.control_laws import COLLOCATED, NONCOLLOCATED
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.switching import Supervisor, SwitchingConfig, error_energies, thesis_rule
 
 ORIGIN = (0.0, 0.0, 0.0, 0.0)

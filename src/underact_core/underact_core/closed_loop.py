@@ -12,8 +12,9 @@ import math
 from dataclasses import dataclass, field
 
 from .interfaces import sample_time_ns
-from .control_laws import OuterLoopGains
-from .model import ArmParameters, DCMotor, integrate, saturate, ParameterError
+from .control_laws import COLLOCATED, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains
+from .model import ArmParameters, DCMotor, integrate, saturate
+from .errors import ParameterError
 from .switched_controller import SwitchedController
 from .switching import SwitchingConfig
 
@@ -67,8 +68,8 @@ class Trajectory:
 
 def simulate(plant: ArmParameters, x0, x_desired, duration: float,
              rates: Rates = Rates(), controller_model: ArmParameters | None = None,
-             gains1: OuterLoopGains = OuterLoopGains(49.0, 14.0),
-             gains2: OuterLoopGains = OuterLoopGains(225.0, 30.0),
+             gains1: OuterLoopGains = OuterLoopGains(*THESIS_GAINS[COLLOCATED]),
+             gains2: OuterLoopGains = OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED]),
              switching: SwitchingConfig = SwitchingConfig(),
              torque_limit: float = STALL_TORQUE, only_controller: int | None = None,
              motor: DCMotor | None = None, stiction_aware: bool = True) -> Trajectory:

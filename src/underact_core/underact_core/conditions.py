@@ -17,7 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .model import PROTOTYPE_MOTOR, DCMotor, ParameterError
+from .model import PROTOTYPE_MOTOR, DCMotor
+from .errors import ParameterError
 
 STALL_TORQUE = 1.41   # N m at the gearbox output (Table 5.2 section)
 NO_LIMIT = 0.0        # saturate(): a non-positive limit means none

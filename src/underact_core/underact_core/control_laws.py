@@ -11,7 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .model import ArmParameters, bias_torques, mass_matrix, ParameterError
+from .model import ArmParameters, bias_torques, mass_matrix
+from .errors import ParameterError
 
 COLLOCATED = 1      # controller 1: linearizes the actuated shoulder q1
 NONCOLLOCATED = 2   # controller 2: linearizes the passive elbow q2

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 
 from .closed_loop import STALL_TORQUE, Rates
 from .interfaces import sample_time_ns
-from .model import ArmParameters, ParameterError, integrate, saturate
+from .model import ArmParameters, integrate, saturate
+from .errors import ParameterError
 
 
 @dataclass(frozen=True)

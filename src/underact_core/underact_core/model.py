@@ -23,11 +23,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+from .errors import ParameterError
+
 State = tuple  # (q1, dq1, q2, dq2)
-
-
-class ParameterError(ValueError):
-    """A parameter value that makes the model meaningless (one line, names the parameter)."""
 
 
 @dataclass(frozen=True)

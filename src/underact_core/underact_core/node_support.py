@@ -8,7 +8,8 @@ import math
 import sys
 
 from .interfaces import JOINT_NAMES, MessageError, stamp_to_ns, state_from_arrays
-from .model import ArmParameters, DCMotor, ParameterError
+from .model import ArmParameters, DCMotor
+from .errors import ParameterError
 
 
 def declare(node, name, default):

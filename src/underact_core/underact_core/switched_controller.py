@@ -22,7 +22,8 @@ import math
 from dataclasses import dataclass
 
 from .control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
-from .model import ArmParameters, ParameterError
+from .model import ArmParameters
+from .errors import ParameterError
 from .switching import Supervisor, SwitchingConfig
 
 MAX_PENDING = 1000

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 from .control_laws import COLLOCATED, NONCOLLOCATED
-from .model import ParameterError
+from .errors import ParameterError
 
 
 def error_energies(x, x_desired, velocity_weights: tuple = (1.0, 1.0)) -> tuple:

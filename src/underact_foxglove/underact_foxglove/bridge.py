@@ -27,7 +27,7 @@ import signal
 import sys
 import time
 
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.node_support import declare
 
 URDF_TOPIC = "/robot_description"

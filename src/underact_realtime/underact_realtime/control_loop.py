@@ -56,7 +56,7 @@ from underact_core.hardware import SimulatedHardware
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC,
                                       JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC, MessageError,
                                       reference_from_arrays)
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.node_support import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector,
                                         make_executor, reliable_qos, stop_on_signals)
 from underact_control.controller_node import controller_model_from_parameters

@@ -38,7 +38,7 @@ from std_msgs.msg import Float64
 from underact_core.closed_loop import Rates, STALL_TORQUE, steps_for
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
 from underact_core.hardware import HardwareError, SimulatedHardware
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 from underact_core.node_support import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector,
                                         joint_state, reliable_qos, spin_node)
 
