@@ -1,14 +1,15 @@
 """Workspace-wide pytest set-up: every test run gets its own ROS domain, loopback only.
 
 A run takes the first free domain id in 1..100 by holding an exclusive lock for its whole
-life (underact_bringup.processes.claim_ros_domain), so parallel runs (two checkouts, CI
-beside a developer) never discover each other's nodes.
+life (underact_testing.domain.claim_ros_domain, pure Python), so parallel runs (two
+checkouts, CI beside a developer) never discover each other's nodes.  Nothing here needs ROS
+or the bringup: the model's unit tests run with underact_core and underact_testing alone.
 """
 import os
 
 
 def pytest_configure(config):
-    from underact_bringup.processes import isolate_this_run
+    from underact_testing.domain import isolate_this_run
     isolate_this_run()
 
 

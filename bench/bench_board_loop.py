@@ -26,9 +26,9 @@ import statistics
 import sys
 import tempfile
 
-from underact_board_driver.harness import ClosedLoop, match_commands, read_drive_log
+from underact_testing.board import ClosedLoop, match_commands, read_drive_log
 from underact_board_driver.protocol import CMD_DRIVE, link_budget
-from underact_bringup.processes import isolate_this_run
+from underact_testing.domain import isolate_this_run
 
 WORKSPACE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -42,11 +42,13 @@ import time
 
 import yaml
 
-from underact_board_driver.harness import EmulatorProcess, match_commands, read_drive_log, read_trace
+from underact_board_driver.emulator.trace import read_trace
+from underact_testing.board import EmulatorProcess, match_commands, read_drive_log
 from underact_board_driver.protocol import BOARD_FRAME_BYTES, CMD_DRIVE, HOST_FRAME_BYTES, frame_time
 from underact_bringup.graph import RunConfig, realtime_graph, sim_graph
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
-from underact_bringup.processes import ProcessGroup, isolate_this_run
+from underact_bringup.processes import ProcessGroup
+from underact_testing.domain import isolate_this_run
 
 BOARD_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller")
 CLK_TCK = os.sysconf("SC_CLK_TCK")

@@ -7,7 +7,7 @@ import tempfile
 
 from underact_bringup.bringup import run_graph
 from underact_bringup.graph import RunConfig, sim_graph
-from underact_bringup.processes import isolate_this_run
+from underact_testing.domain import isolate_this_run
 
 
 def timed_run(**run_options) -> dict:

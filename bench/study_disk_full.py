@@ -17,7 +17,8 @@ import tempfile
 from mcap.records import Message
 
 from underact_bag.reader import scan_records
-from underact_bringup.processes import executable_path, isolate_this_run
+from underact_bringup.processes import executable_path
+from underact_testing.domain import isolate_this_run
 
 
 def one_run(work):

@@ -32,7 +32,7 @@ KEYS = ("frames", "implausible_frames", "rezeroes_running", "commands_refused", 
 
 
 def run(case: str, seconds: float, clock: str, driver_params=None) -> dict:
-    from underact_board_driver.harness import ClosedLoop
+    from underact_testing.board import ClosedLoop
     with tempfile.TemporaryDirectory() as tmp:
         loop = ClosedLoop(str(ROOT), tmp, CASES[case], controller_params_files=[str(ROOT / "config" /
                                                                                     "gains_prototype.yaml")],

@@ -9,10 +9,12 @@ import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import Collector, wait_for
+from underact_testing.collector import Collector
+from underact_testing.waiting import wait_for
 from underact_bringup.processes import NodeSpec, ProcessGroup, graph_environment
 from underact_core.model import SIMULATION_ARM, integrate
-from underact_core.node_support import joint_state, reliable_qos
+from underact_ros.messages import joint_state
+from underact_ros.qos import reliable_qos
 
 
 def start_alone(package, executable, params, timeout=20):

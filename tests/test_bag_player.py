@@ -2,17 +2,14 @@
 /clock carrying the bag's time, --loop until stopped."""
 import signal
 import subprocess
-import threading
 import time
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
 from underact_bag.bagfile import BagWriter
 from underact_bringup.processes import executable_path
-from underact_core.node_support import reliable_qos
+from underact_testing.collector import Collector
 
 BASE = 1_700_000_000 * 10**9
 PERIOD_NS = 10_000_000   # 100 Hz
@@ -29,32 +26,26 @@ def write_bag(path, n=100, **writer_options):
 
 
 class Listener:
+    """The values, arrival times and /clock stamps a Collector saw on one played topic."""
+
     def __init__(self, topic):
-        if not rclpy.ok():
-            rclpy.init()
-        self.node = rclpy.create_node("player_test_listener")
-        self.values, self.arrivals, self.clock = [], [], []
-        self.node.create_subscription(Float64, topic, self._on, reliable_qos(1000))
-        self.node.create_subscription(Clock, "/clock", lambda m: self.clock.append(
-            m.clock.sec * 10**9 + m.clock.nanosec), reliable_qos(1000))
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.running = True
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.topic = topic
+        self.collector = Collector({topic: Float64, "/clock": Clock}, name="player_test_listener", depth=1000)
 
-    def _on(self, msg):
-        self.values.append(msg.data)
-        self.arrivals.append(time.monotonic())
+    @property
+    def values(self):
+        return [m.data for m in self.collector.received(self.topic)]
 
-    def _spin(self):
-        while self.running:
-            self.executor.spin_once(timeout_sec=0.02)
+    @property
+    def arrivals(self):
+        return [t for t, _ in self.collector.timed(self.topic)]
+
+    @property
+    def clock(self):
+        return [m.clock.sec * 10**9 + m.clock.nanosec for m in self.collector.received("/clock")]
 
     def close(self):
-        self.running = False
-        self.thread.join(2)
-        self.node.destroy_node()
+        self.collector.close()
 
 
 def player(*args):

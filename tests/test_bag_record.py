@@ -168,7 +168,7 @@ def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_boun
 @pytest.mark.parametrize("params, words", [
     ({"output": "/proc/self/forbidden.mcap"}, "cannot write bag"),
     ({"output_dir": "/proc/no_such/dir"}, "cannot create bag directory"),
-    ({"chunk_interval": 2.0}, "chunk_interval must be at most 1 s"),
+    ({"chunk_interval": 2.0}, "chunk_interval must be a finite number > 0 and <= 1, got 2.0"),
     ({"run_metadata": "{broken"}, "run_metadata is not valid JSON"),
     ({"min_free_mb": 1e12}, "KiB free"),
 ])

@@ -27,7 +27,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from underact_board_driver.harness import ClosedLoop      # noqa: E402
+from underact_testing.board import ClosedLoop      # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOTYPE_GAINS = ROOT / "config" / "gains_prototype.yaml"

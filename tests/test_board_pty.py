@@ -19,9 +19,12 @@ from std_msgs.msg import Float64, String                     # noqa: E402
 from sensor_msgs.msg import JointState                       # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray              # noqa: E402
 
-from underact_core.node_support import reliable_qos          # noqa: E402
+from underact_ros.qos import reliable_qos          # noqa: E402
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER  # noqa: E402
-from underact_board_driver.harness import EmulatorProcess, read_drive_log, read_trace, wait_until  # noqa: E402
+from underact_board_driver.emulator.trace import read_trace
+from underact_testing.board import EmulatorProcess, read_drive_log
+from underact_testing.collector import Collector
+from underact_testing.waiting import wait_for  # noqa: E402
 from underact_board_driver.protocol import CMD_DRIVE          # noqa: E402
 from underact_bringup.processes import NodeSpec, ProcessGroup  # noqa: E402
 
@@ -32,45 +35,46 @@ PERIOD = 1e-3
 
 
 class Probe:
-    """Publishes torque_command; records joint_states, board/status and diagnostics."""
+    """Publishes torque_command; a Collector keeps joint_states, board/status and diagnostics,
+    which this reads as tuples (converted once each, as they come)."""
 
     def __init__(self):
-        self.node = rclpy.create_node("board_test_probe")
-        self.pub = self.node.create_publisher(Float64, "torque_command", reliable_qos())
+        self.collector = Collector(
+            {"joint_states": JointState, "board/status": String, "diagnostics": DiagnosticArray},
+            name="board_test_probe", states_last=False,
+            qos={"joint_states": reliable_qos(), "board/status": reliable_qos(depth=10, latched=True),
+                 "diagnostics": reliable_qos(depth=10)})
+        self.pub = self.collector.publisher("torque_command", Float64)
         self.lock = threading.Lock()
-        self.states = []        # (monotonic receive time, position, velocity, effort)
-        self.status = []
-        self.diagnostics = None
-        self.node.create_subscription(JointState, "joint_states", self.on_state, reliable_qos())
-        self.node.create_subscription(String, "board/status", self.on_status, reliable_qos(depth=10, latched=True))
-        self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, reliable_qos(depth=10))
-        self.executor = rclpy.executors.SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.spin, daemon=True)
-        self.running = True
-        self.thread.start()
-        self.publishing = None
+        self._states, self._status = [], []
         self.last_publish = None
 
-    def spin(self):
-        while self.running:
-            self.executor.spin_once(timeout_sec=0.05)
+    @staticmethod
+    def _state(arrival, msg):
+        # last: the driver's stamp on the monotonic clock (this process may take a message
+        # late when its threads are starved; the stamp says when the driver published it)
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - (time.time() - time.monotonic())
+        return (arrival, tuple(msg.position), tuple(msg.velocity), tuple(msg.effort), tuple(msg.name), stamp)
 
-    def on_state(self, msg):
+    def _converted(self, done, topic, convert):
         with self.lock:
-            # last: the driver's stamp on the monotonic clock (this process may take a message
-            # late when its threads are starved; the stamp says when the driver published it)
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - (time.time() - time.monotonic())
-            self.states.append((time.monotonic(), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort),
-                                tuple(msg.name), stamp))
+            new = self.collector.timed(topic)[len(done):]
+            done.extend(convert(t, m) for t, m in new)
+            return done
 
-    def on_status(self, msg):
-        with self.lock:
-            self.status.append((time.monotonic(), msg.data))
+    @property
+    def states(self):
+        """(monotonic receive time, position, velocity, effort, names, driver stamp) per joint_states."""
+        return self._converted(self._states, "joint_states", self._state)
 
-    def on_diag(self, msg):
-        with self.lock:
-            self.diagnostics = {kv.key: kv.value for kv in msg.status[0].values}
+    @property
+    def status(self):
+        return self._converted(self._status, "board/status", lambda t, m: (t, m.data))
+
+    @property
+    def diagnostics(self):
+        received = self.collector.received("diagnostics")
+        return {kv.key: kv.value for kv in received[-1].status[0].values} if received else None
 
     def publish(self, torque):
         self.pub.publish(Float64(data=float(torque)))
@@ -101,17 +105,14 @@ class Probe:
         return True
 
     def latest(self):
-        with self.lock:
-            return self.states[-1] if self.states else None
+        states = self.states
+        return states[-1] if states else None
 
     def states_since(self, t):
-        with self.lock:
-            return [s for s in self.states if s[0] >= t]
+        return [s for s in self.states if s[0] >= t]
 
     def close(self):
-        self.running = False
-        self.thread.join(timeout=2)
-        self.node.destroy_node()
+        self.collector.close()
 
 
 @pytest.fixture(scope="module")
@@ -172,7 +173,7 @@ def rig_factory(tmp_path):
 
 
 def wait_for_states(probe, rig, timeout=15.0):
-    assert wait_until(lambda: len(probe.states) > 50, timeout), "no joint_states from the driver\n" + rig.log()
+    assert wait_for(lambda: len(probe.states) > 50, timeout), "no joint_states from the driver\n" + rig.log()
 
 
 def first_enabled_drive(trace) -> float:
@@ -185,7 +186,7 @@ def settle(probe, quiet=0.3, timeout=3.0):
     def still():
         latest = probe.latest()
         return latest is not None and max(abs(v) for v in latest[2]) < 0.05
-    assert wait_until(still, timeout)
+    assert wait_for(still, timeout)
     time.sleep(quiet)
 
 
@@ -242,7 +243,7 @@ def test_command_watchdog_sets_duty_zero_within_timeout_plus_one_frame(probe, ri
     # keep-alive frames: the board's own watchdog stays quiet while the driver drives (a trip
     # during a slow handshake, with the bridge still off, is the board doing its job)
     assert [w for w in trace.watchdog if w > first_enabled_drive(trace)] == []
-    assert wait_until(lambda: probe.diagnostics and int(probe.diagnostics["commands_rejected"]) >= 50, 3.0), \
+    assert wait_for(lambda: probe.diagnostics and int(probe.diagnostics["commands_rejected"]) >= 50, 3.0), \
         probe.diagnostics
     assert 800 < float(probe.diagnostics["frame_rate_hz"]) < 1200 and probe.diagnostics["bad_frames"] == "0"
 
@@ -312,11 +313,11 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     commander = threading.Thread(target=keep_commanding)
     commander.start()
     try:
-        assert wait_until(lambda: rig.trace().disconnects, 10.0)
+        assert wait_for(lambda: rig.trace().disconnects, 10.0)
         t_cut = rig.trace().disconnects[0]
-        assert wait_until(lambda: rig.trace().reconnects, 5.0)
+        assert wait_for(lambda: rig.trace().reconnects, 5.0)
         t_back = rig.trace().reconnects[0]
-        assert wait_until(lambda: probe.states_since(t_back + 0.2), 5.0), "no joint_states after reconnect\n" + \
+        assert wait_for(lambda: probe.states_since(t_back + 0.2), 5.0), "no joint_states after reconnect\n" + \
             rig.log()
         time.sleep(0.5)
     finally:
@@ -331,7 +332,7 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     statuses = [text for t, text in probe.status]
     assert any(s.startswith("disconnected") for s in statuses), statuses
     # (a board watchdog trip on a starved machine shows as "degraded" for a second)
-    assert wait_until(lambda: probe.status[-1][1] == "running", 5.0), statuses
+    assert wait_for(lambda: probe.status[-1][1] == "running", 5.0), statuses
     # nothing while unplugged, by the driver's stamps (this process may take messages late
     # while its threads are starved): frames the board sent before the cut may still sit in
     # the pty and be read late by a starved driver, so allow 0.5 s to drain them
@@ -342,10 +343,10 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     # or re-zeroed count would be off by the whole angle travelled, ~10 rad)
     stamp, angles = probe.latest()[:2]
     # the emulator's trace is read while it runs: wait until it covers the window
-    assert wait_until(lambda: rig.trace().samples[-1].t > stamp + 0.05, 3.0)
+    assert wait_for(lambda: rig.trace().samples[-1].t > stamp + 0.05, 3.0)
     near = [s for s in rig.trace().samples if abs(s.t - stamp) < 0.05]
     assert near and min(abs(angles[0] - s.x[0]) for s in near) < 0.2, (angles[0], [s.x[0] for s in near][:5])
-    assert wait_until(lambda: probe.diagnostics and probe.diagnostics.get("resumes") == "1", 3.0), probe.diagnostics
+    assert wait_for(lambda: probe.diagnostics and probe.diagnostics.get("resumes") == "1", 3.0), probe.diagnostics
     assert int(probe.diagnostics["gaps"]) >= 1 and probe.diagnostics["rezeroes"] == "0"
     resumed = [a for a in trace.applied if a.command == CMD_DRIVE and a.t > t_back]
     assert resumed and any(a.duty != 0 for a in resumed)       # commands flow again
@@ -376,14 +377,14 @@ def test_driver_waits_for_a_port_that_is_not_there_yet(probe, tmp_path):
     try:
         driver = group.start(NodeSpec("underact_board_driver", "board_driver", params_files=[DRIVER_CONFIG],
                                       params={"port": link, "reconnect_interval": 0.2}))
-        assert wait_until(lambda: any(t.startswith("disconnected: cannot open") for _, t in probe.status), 15.0), \
+        assert wait_for(lambda: any(t.startswith("disconnected: cannot open") for _, t in probe.status), 15.0), \
             probe.status
         time.sleep(1.0)
         assert driver.poll() is None and not probe.states
         emulator = EmulatorProcess(link, str(tmp_path / "emulator.csv"))
-        assert wait_until(lambda: len(probe.states) > 20, 10.0), probe.status
+        assert wait_for(lambda: len(probe.states) > 20, 10.0), probe.status
         # (a board watchdog trip on a starved machine shows as "degraded" for a second)
-        assert wait_until(lambda: probe.status[-1][1] == "running", 5.0), probe.status
+        assert wait_for(lambda: probe.status[-1][1] == "running", 5.0), probe.status
     finally:
         group.stop()
         if emulator:
@@ -395,7 +396,8 @@ class InProcessDriver:
 
     def __init__(self, link):
         from rclpy.parameter import Parameter
-        from underact_board_driver.driver_node import BoardDriverNode, make_executor, run_until_done
+        from underact_board_driver.driver_node import BoardDriverNode
+        from underact_ros.spin import make_executor, run_until_done
         self.node = BoardDriverNode(parameter_overrides=[Parameter("port", value=link)])
         self.executor = make_executor()
         self.executor.add_node(self.node)
@@ -423,7 +425,7 @@ def _break_and_check(probe, tmp_path, breaker):
     emulator = EmulatorProcess(link, trace_path)
     try:
         driver = InProcessDriver(link)
-        assert wait_until(lambda: len(probe.states) > 50, 15.0)
+        assert wait_for(lambda: len(probe.states) > 50, 15.0)
         t_end = time.monotonic() + 0.3
         while time.monotonic() < t_end:
             probe.publish(0.2)

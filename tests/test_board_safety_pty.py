@@ -20,11 +20,11 @@ from sensor_msgs.msg import JointState                       # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 
 from underact_core.model import DCMotor                      # noqa: E402
-from underact_core.node_support import reliable_qos          # noqa: E402
+from underact_ros.qos import reliable_qos          # noqa: E402
 from underact_board_driver import protocol as p              # noqa: E402
 from underact_board_driver.drive import duty_for_torque      # noqa: E402
 from underact_board_driver.encoders import SHOULDER_ENCODER  # noqa: E402
-from underact_board_driver.harness import wait_until          # noqa: E402
+from underact_testing.waiting import wait_for          # noqa: E402
 from underact_bringup.processes import NodeSpec, ProcessGroup  # noqa: E402
 
 from scripted_board import ScriptedBoard                     # noqa: E402
@@ -126,12 +126,12 @@ class Rig:
     def wait_running(self, torque=0.0, drives=20):
         """Until the driver runs and the board has applied `drives` DRIVE frames with ENABLE."""
         self.probe.torque = torque
-        ok = wait_until(lambda: len([r for r in self.board.records() if r.applied and r.frame.enable]) >= drives
+        ok = wait_for(lambda: len([r for r in self.board.records() if r.applied and r.frame.enable]) >= drives
                         and self.probe.status and self.probe.status[-1] == "running", 20.0)
         assert ok, f"the driver never ran: {self.probe.status}\n{self.log()}"
 
     def wait_diag(self, predicate, timeout=10.0):
-        ok = wait_until(lambda: predicate(self.probe.last_diag()), timeout)
+        ok = wait_for(lambda: predicate(self.probe.last_diag()), timeout)
         assert ok, f"diagnostics never showed it: {self.probe.last_diag()}\n{self.log()}"
 
     def stop(self):
@@ -162,7 +162,7 @@ def duty(torque, speed=0.0):
 def play_for(board, label, script, frames, **kwargs):
     """Play `script` for `frames` board frames, then normal frames again."""
     board.play(label, script, **kwargs)
-    assert wait_until(lambda: len(board.frames_sent(label)) >= frames, 20.0), f"the board did not play {label}"
+    assert wait_for(lambda: len(board.frames_sent(label)) >= frames, 20.0), f"the board did not play {label}"
     board.play(label + "/after")
 
 
@@ -186,7 +186,7 @@ def test_encoder_glitch_is_dropped_and_a_run_of_them_rezeroes_with_the_motor_off
         return [p.encode_board(**f)]
     play_for(board, "runaway", runaway, 300)
     r.wait_diag(lambda d: int(d.get("reference_losses", 0)) >= 1)
-    assert wait_until(lambda: probe.status[-1] == "running", 10.0), probe.status
+    assert wait_for(lambda: probe.status[-1] == "running", 10.0), probe.status
     time.sleep(0.3)
 
     after = [rec for rec in board.records() if rec.t >= t_start]
@@ -211,7 +211,7 @@ def test_board_that_zeroes_itself_midrun_is_rezeroed_not_followed(rig):
     board, probe = r.board, r.probe
     r.wait_running(torque=0.1)
     start["k"] = board.k
-    assert wait_until(lambda: probe.states and abs(probe.states[-1][1][0] - 6800 * RAD_PER_COUNT) < 0.01, 10.0)
+    assert wait_for(lambda: probe.states and abs(probe.states[-1][1][0] - 6800 * RAD_PER_COUNT) < 0.01, 10.0)
     r.wait_diag(lambda d: "board_resets" in d)                   # a diagnostics message has come
     resets_before = int(r.probe.last_diag()["board_resets"])
     time.sleep(0.3)
@@ -219,7 +219,7 @@ def test_board_that_zeroes_itself_midrun_is_rezeroed_not_followed(rig):
     board.play("reset")
     board.reset_counters_and_set_zeroed()
     r.wait_diag(lambda d: int(d.get("board_resets", 0)) > resets_before)
-    assert wait_until(lambda: probe.status[-1] == "running" and time.monotonic() - t_reset > 0.5, 10.0), probe.status
+    assert wait_for(lambda: probe.status[-1] == "running" and time.monotonic() - t_reset > 0.5, 10.0), probe.status
     time.sleep(0.3)
     expected = duty(0.1)
     drives = [rec for rec in board.records("reset")]
@@ -241,9 +241,9 @@ def test_board_that_restarts_and_keeps_streaming_is_noticed_and_rezeroed(rig):
     board.play("restart")
     board.restart_keep_streaming()
     r.wait_diag(lambda d: int(d.get("board_resets", 0)) >= 1)
-    assert wait_until(lambda: any(rec.frame.command == p.CMD_ZERO for rec in board.records("restart", False)), 10.0)
-    assert wait_until(lambda: probe.status[-1] == "running", 10.0), probe.status
-    assert wait_until(lambda: any(rec.applied and rec.frame.enable for rec in board.records("restart")), 10.0)
+    assert wait_for(lambda: any(rec.frame.command == p.CMD_ZERO for rec in board.records("restart", False)), 10.0)
+    assert wait_for(lambda: probe.status[-1] == "running", 10.0), probe.status
+    assert wait_for(lambda: any(rec.applied and rec.frame.enable for rec in board.records("restart")), 10.0)
     recs = board.records("restart", drives_only=False)
     first_off = next(i for i, rec in enumerate(recs) if rec.is_drive and not rec.frame.enable)
     zero = next(i for i, rec in enumerate(recs) if rec.frame.command == p.CMD_ZERO)
@@ -258,10 +258,10 @@ def test_first_drive_after_a_gap_is_duty_zero_not_the_duty_from_before(rig):
     r = rig()
     board, probe = r.board, r.probe
     r.wait_running(torque=0.3)
-    assert wait_until(lambda: any(rec.duty == duty(0.3) for rec in board.records()), 5.0)
+    assert wait_for(lambda: any(rec.duty == duty(0.3) for rec in board.records()), 5.0)
     probe.torque = 0.0
     play_for(board, "silent", lambda j, f: [], 500)         # 0.5 s without frames, 0 N m commanded
-    assert wait_until(lambda: len(board.records("silent/after")) >= 20, 10.0), r.log()
+    assert wait_for(lambda: len(board.records("silent/after")) >= 20, 10.0), r.log()
     back = board.records("silent/after")
     assert not back[0].frame.enable or back[0].duty == 0
     assert not [rec.duty for rec in back if rec.drives_motor]
@@ -305,7 +305,7 @@ def test_commands_beyond_max_command_are_refused_and_within_it_clamped(rig):
     assert not [rec for rec in huge if rec.frame.enable and rec.duty == p.DUTY_FULL_SCALE]
     board.play("ten")
     probe.torque = 10.0                # within max_command (13.4 N m), beyond torque_limit (2.68 N m)
-    assert wait_until(lambda: len(board.records("ten")) >= 50, 10.0)
+    assert wait_for(lambda: len(board.records("ten")) >= 50, 10.0)
     clamped = duty(2.68, speed)
     ten = [rec.duty for rec in board.records("ten")[10:] if rec.drives_motor]
     assert ten and all(abs(d - clamped) <= 3 for d in ten), (clamped, ten[:10])
@@ -331,11 +331,11 @@ def test_watchdog_stuck_while_driving_is_an_error(rig):
         return [p.encode_board(**f)]
     board.play("stuck", stuck)
     r.wait_diag(lambda d: int(d.get("host_link_failures", 0)) >= 1)
-    assert wait_until(lambda: probe.status[-1].startswith("fault: ") and "host->board" in probe.status[-1], 5.0), \
+    assert wait_for(lambda: probe.status[-1].startswith("fault: ") and "host->board" in probe.status[-1], 5.0), \
         probe.status
-    assert wait_until(lambda: probe.diagnostics[-1][0] == DiagnosticStatus.ERROR, 5.0)
+    assert wait_for(lambda: probe.diagnostics[-1][0] == DiagnosticStatus.ERROR, 5.0)
     board.play("cleared")
-    assert wait_until(lambda: probe.status[-1] == "running", 10.0), probe.status
+    assert wait_for(lambda: probe.status[-1] == "running", 10.0), probe.status
 
 
 def test_a_toggling_watchdog_is_logged_once_a_second_with_a_count(rig):
@@ -405,7 +405,7 @@ def test_a_board_streaming_three_times_too_fast_is_flagged_and_the_motor_is_off(
     r.wait_running(torque=0.2)
     board.play("fast", rate_factor=3.0)                          # 3000 frames/s: 3 counts per ms, 4.4 rad/s
     r.wait_diag(lambda d: int(d.get("rate_mismatches", 0)) >= 1)
-    assert wait_until(lambda: probe.status[-1].startswith("fault: board streams"), 5.0), probe.status
+    assert wait_for(lambda: probe.status[-1].startswith("fault: board streams"), 5.0), probe.status
     t_flag = time.monotonic()
     time.sleep(1.3)               # a whole rate window at 3x: the velocity's dt is the observed one
     late = [rec for rec in board.records("fast") if rec.t > t_flag]
@@ -422,4 +422,4 @@ def test_a_board_streaming_three_times_too_fast_is_flagged_and_the_motor_is_off(
     def mean_velocity():
         velocities = [s[2][0] for s in probe.states_since(time.monotonic() - 0.3)]
         return sum(velocities) / len(velocities) if velocities else 0.0
-    assert wait_until(lambda: 0.8 * speed < mean_velocity() < 1.2 * speed, 10.0), (speed, mean_velocity())
+    assert wait_for(lambda: 0.8 * speed < mean_velocity() < 1.2 * speed, 10.0), (speed, mean_velocity())

@@ -96,7 +96,7 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     run ends after --duration (board time: --emulate runs the emulator and the driver in
     lockstep by default) with every process stopped and the board at duty 0."""
     from sensor_msgs.msg import JointState
-    from graph_harness import Collector
+    from underact_testing.collector import Collector
     collector = Collector({"joint_states": JointState})
     link = tmp_path / "board"
     try:

@@ -19,10 +19,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import wait_for
+from underact_testing.waiting import wait_for
 from underact_bringup.graph import RunConfig, sim_graph
 from underact_bringup.processes import ProcessGroup, executable_path, graph_environment
-from underact_core.node_support import reliable_qos
+from underact_ros.qos import reliable_qos
 
 GRAPH_NODES = ["/controller1", "/controller2", "/plant_simulator", "/reference", "/supervisor"]
 GRAPH_TOPICS = {"/joint_states", "/torque_command", "/controller1/torque", "/controller2/torque",
@@ -176,6 +176,20 @@ def test_param_verbs_call_the_nodes_parameter_services(graph):
     assert "4 finite numbers" in refused.stdout
     gone = underact("param", "get", "/no_such_node", "kp", "--spin-time", "0.2", check=False)
     assert gone.returncode == 1 and "Node not found" in gone.stderr
+
+
+def test_param_describe_says_what_each_parameter_is_and_a_set_out_of_bounds_is_refused(graph):
+    out = underact("param", "describe", "/plant_simulator", "physics_rate", "arm.m1").stdout.splitlines()
+    assert out == ["Parameter name: physics_rate", "  Type: double",
+                   "  Description: physics (RK4) rate, Hz; an integer multiple of control_rate",
+                   "  Constraints:", "    a finite number > 0",
+                   "Parameter name: arm.m1", "  Type: double", "  Description: mass of link 1 (kg)",
+                   "  Constraints:", "    a finite number > 0"]
+    refused = underact("param", "set", "/controller1", "kp", "-3.0", check=False)
+    assert refused.returncode == 1
+    assert refused.stdout == "Setting parameter failed: parameter kp must be a finite number >= 0, got -3.0\n"
+    missing = underact("param", "describe", "/controller1", "no_such_parameter", check=False)
+    assert missing.returncode != 0 and "no_such_parameter" in missing.stderr
 
 
 def test_node_list_and_info_show_the_graph(graph):

@@ -22,7 +22,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from underact_board_driver import firmware_c                       # noqa: E402
-from underact_board_driver.harness import ClosedLoop, emulator_executable   # noqa: E402
+from underact_testing.board import ClosedLoop, emulator_executable   # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOTYPE_GAINS = ROOT / "config" / "gains_prototype.yaml"

@@ -16,11 +16,11 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from graph_harness import wait_for
+from underact_testing.waiting import wait_for
 from underact_bag.msgdefs import full_definition
 from underact_bringup.graph import RunConfig, sim_graph
 from underact_bringup.processes import ProcessGroup, executable_path, graph_environment
-from underact_core.node_support import reliable_qos
+from underact_ros.qos import reliable_qos
 from underact_description.urdf import arm_urdf
 
 SUBPROTOCOL = "foxglove.sdk.v1"   # what the foxglove-sdk server accepts (the app offers it too)
@@ -123,7 +123,7 @@ def test_a_bad_port_is_one_line_and_exit_2():
     out = subprocess.run([executable_path("underact_foxglove", "foxglove_bridge"), "--ros-args", "-p", "port:=70000"],
                          capture_output=True, text=True, timeout=60, env=graph_environment())
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
-        "error: parameter port must be an integer 0..65535, got 70000"]
+        "error: parameter port must be a whole number >= 0 and <= 65535, got 70000"]
 
 
 def test_bringup_foxglove_starts_the_bridge():

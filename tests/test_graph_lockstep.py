@@ -5,7 +5,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import run_specs
+from underact_testing.graph import run_specs
 from underact_bringup.graph import RunConfig, sim_graph
 from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import Rates, simulate

@@ -7,7 +7,8 @@ from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import Collector, wait_for
+from underact_testing.collector import Collector
+from underact_testing.waiting import wait_for
 from underact_bringup.graph import RunConfig, sim_graph
 from underact_bringup.processes import ProcessGroup
 

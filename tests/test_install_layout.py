@@ -11,7 +11,7 @@ from underact_bringup.processes import LaunchError, executable_path, graph_envir
 EXECUTABLES = {
     "underact_sim": ["plant_simulator"],
     "underact_control": ["collocated_controller", "noncollocated_controller", "supervisor", "reference"],
-    "underact_bringup": ["bringup", "demo"],
+    "underact_bringup": ["bringup", "demo", "reproduce_thesis"],
     "underact_realtime": ["control_loop"],
 }
 
@@ -29,7 +29,7 @@ def test_package_is_in_the_ament_index(package):
 def test_executable_is_where_ros2_run_looks_and_starts(package, executable):
     path = executable_path(package, executable)
     assert path == os.path.join(get_package_prefix(package), "lib", package, executable)
-    if executable in ("bringup", "demo"):
+    if executable in ("bringup", "demo", "reproduce_thesis"):
         result = subprocess.run([path, "--help"], capture_output=True, text=True, timeout=30, env=graph_environment())
         assert result.returncode == 0 and "usage" in result.stdout
     else:

@@ -14,7 +14,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from graph_harness import Collector, wait_for
+from underact_testing.collector import Collector
+from underact_testing.waiting import wait_for
 from underact_bringup.graph import RunConfig, realtime_graph
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_bringup.processes import ProcessGroup
@@ -140,7 +141,7 @@ def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
     """The control process against board_emulator (on board time, so a starved emulator
     cannot fall behind the host): after SIGINT the last frames the board applied are duty 0
     with the bridge off, and the process says so."""
-    from underact_board_driver.harness import read_trace
+    from underact_board_driver.emulator.trace import read_trace
     from underact_board_driver.protocol import CMD_DRIVE
     run = RunConfig(scenario="board", desired_state=(1.0, 0.0, 0.0, 0.0), duration=0.0, control_rate=1000.0,
                     physics_rate=1000.0, board_port=str(tmp_path / "board"), emulate_board=True, clock_mode="lockstep",
@@ -150,7 +151,7 @@ def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):
     specs[0].args += ["--trace", trace]
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import String
-    from underact_core.node_support import reliable_qos
+    from underact_ros.qos import reliable_qos
     collector = Collector({"diagnostics": DiagnosticArray})
     statuses = []
     collector.node.create_subscription(String, "board/status", lambda m: statuses.append(m.data),
@@ -191,7 +192,7 @@ def test_on_board_time_the_realtime_form_drives_the_board_exactly_as_the_graph_d
     true arm (the emulator's trace) depends only on the commands.  The control process
     (hardware:=board) and the graph (board_driver + controller nodes + supervisor) give the
     same arm, sample for sample, over 2 s of board time at 1 kHz."""
-    from underact_board_driver.harness import read_trace
+    from underact_board_driver.emulator.trace import read_trace
     from underact_bringup.graph import sim_graph
     arms = {}
     for form in ("realtime", "graph"):

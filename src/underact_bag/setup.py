@@ -24,8 +24,7 @@ setup(
             'recorder = underact_bag.recorder:main',
             'player = underact_bag.player:main',
             'analyze = underact_bag.analysis:main',
-            'bag_recover = underact_bag.recover:main',
-            'reproduce_thesis = underact_bag.reproduce:main'
+            'bag_recover = underact_bag.recover:main'
         ],
     },
 )

@@ -12,6 +12,13 @@
   <exec_depend>underact_sim</exec_depend>
   <exec_depend>underact_control</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>underact_bag</exec_depend>
+  <exec_depend>underact_board_driver</exec_depend>
+  <exec_depend>underact_realtime</exec_depend>
+  <exec_depend>underact_foxglove</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

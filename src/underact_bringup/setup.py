@@ -25,7 +25,8 @@ setup(
     entry_points={
         'console_scripts': [
             'bringup = underact_bringup.bringup:main',
-            'demo = underact_bringup.demo:main'
+            'demo = underact_bringup.demo:main',
+            'reproduce_thesis = underact_bringup.reproduce:main'
         ],
     },
 )

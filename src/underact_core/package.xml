@@ -3,16 +3,15 @@
 <package format="3">
   <name>underact_core</name>
   <version>0.1.0</version>
-  <description>Arm model, partial feedback linearization laws, switching logic and analysis for the underactuated two-link arm (no ROS needed)</description>
+  <description>Arm model, partial feedback linearization laws, switching logic and analysis for the underactuated two-link arm (pure Python: no ROS import)</description>
   <maintainer email="maintainers@underact.invalid">underact maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-sympy</test_depend>
+  <test_depend>python3-mujoco</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

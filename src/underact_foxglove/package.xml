@@ -13,6 +13,9 @@
   <exec_depend>underact_description</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>underact_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-foxglove-sdk</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -15,6 +15,8 @@
   <exec_depend>underact_control</exec_depend>
   <exec_depend>underact_board_driver</exec_depend>
   <exec_depend>underact_bag</exec_depend>
+  <exec_depend>underact_ros</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

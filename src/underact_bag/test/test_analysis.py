@@ -10,7 +10,8 @@ import math
 
 import pytest
 
-from underact_bag.analysis import analyze, extract_signals
+from underact_bag.analysis import analyze
+from underact_bag.signals import extract_signals
 from underact_bag.synthetic import write_step_bag
 
 RATE = 100.0

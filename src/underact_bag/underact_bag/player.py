@@ -20,9 +20,10 @@ usage: player BAG [--rate F] [--start-offset S] [--loop] [--topics T ...] [--rem
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
+
+from underact_ros.spin import ros_session
 
 from .bagfile import BagError
 from .qos import playback_profile, profiles_from_yaml
@@ -67,19 +68,11 @@ def schedule(log_times_ns, first_ns: int, offset_s: float, rate: float):
 
 
 def _message_class(type_name):
-    from .recorder import message_class
+    from underact_ros.messages import message_class
     return message_class(type_name)
 
 
-def main(argv=None) -> int:
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args = []
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        argv, ros_args = argv[:i], argv[i:]
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="player", description="Replay a bag on its original topics.")
     parser.add_argument("bag")
     parser.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1: recorded timing)")
@@ -99,7 +92,16 @@ def main(argv=None) -> int:
     parser.add_argument("--pace-timeout", type=float, default=2.0, help="s to wait for each answer (default 2)")
     parser.add_argument("--delay", type=float, default=0.0, help="s to sleep before playing")
     parser.add_argument("--quiet", action="store_true")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i:]
+    args = build_parser().parse_args(argv)
     try:
         if not args.rate > 0:
             raise ValueError(f"--rate must be positive, got {args.rate:g}")
@@ -118,10 +120,12 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
-    rclpy.init(args=["player", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    with ros_session(["player", *ros_args]) as stop:
+        return _play(args, info, topics, classes, remaps, stop)
+
+
+def _play(args, info, topics, classes, remaps, stop) -> int:
+    import rclpy
     node = rclpy.create_node("player")
     try:
         publishers = {}
@@ -132,7 +136,7 @@ def main(argv=None) -> int:
         generate_clock = not args.no_clock and CLOCK_TOPIC not in topics
         if generate_clock:
             from rosgraph_msgs.msg import Clock
-            from underact_core.node_support import reliable_qos
+            from underact_ros.qos import reliable_qos
             clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, reliable_qos(10))
         if args.pace_by:
             args.pace_by = args.pace_by if args.pace_by.startswith("/") else "/" + args.pace_by
@@ -143,7 +147,7 @@ def main(argv=None) -> int:
         if args.delay > 0:
             _sleep(args.delay, stop)
         sent = 0
-        while not stop:
+        while not stop.is_set():
             sent += _play_once(node, info, topics, publishers, clock_pub, args, stop, pace)
             if not args.loop:
                 break
@@ -156,13 +160,11 @@ def main(argv=None) -> int:
         return 0
     finally:
         node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
 
 
 def _sleep(seconds, stop):
     end = time.monotonic() + seconds
-    while not stop and time.monotonic() < end:
+    while not stop.is_set() and time.monotonic() < end:
         time.sleep(min(0.05, max(0.0, end - time.monotonic())))
 
 
@@ -170,7 +172,7 @@ def _wait_ready(node, publishers, args, stop) -> bool:
     import rclpy
     deadline = time.monotonic() + args.wait_timeout
     wanted = [w if w.startswith("/") else "/" + w for w in args.wait_for]
-    while not stop:
+    while not stop.is_set():
         ok = all(p.get_subscription_count() >= args.wait_subscribers for p in publishers.values())
         ok = ok and all(len(node.get_publishers_info_by_topic(w)) > 0 for w in wanted)
         if ok:
@@ -187,7 +189,9 @@ class _Pace:
     """Counts the messages on the topic that answers each played message."""
 
     def __init__(self, node, topic, timeout):
-        from .recorder import message_class, subscription_qos
+        from underact_ros.messages import message_class
+
+        from .qos import subscription_qos
         types = dict(node.get_topic_names_and_types()).get(topic)
         if not types:
             raise BagError(f"--pace-by topic {topic} has no publisher")
@@ -203,7 +207,7 @@ class _Pace:
     def wait_for_answer(self, before: int, stop):
         import rclpy
         deadline = time.monotonic() + self.timeout
-        while not stop and self.count <= before:
+        while not stop.is_set() and self.count <= before:
             if time.monotonic() > deadline:
                 self.missed += 1
                 return
@@ -226,7 +230,7 @@ def _play_once(node, info, topics, publishers, clock_pub, args, stop, pace=None)
         clock_pub.publish(msg)
 
     for schema, channel, message in iter_raw(args.bag, topics):
-        if stop:
+        if stop.is_set():
             break
         rel = message.log_time - first - offset_ns
         if rel < 0:
@@ -238,11 +242,11 @@ def _play_once(node, info, topics, publishers, clock_pub, args, stop, pace=None)
                 publish_clock(first + offset_ns + int(now * args.rate * 1e9))
                 next_clock += clock_period
             wait = due - now
-            if wait <= 0 or stop:
+            if wait <= 0 or stop.is_set():
                 break
             limit = wait if clock_pub is None else min(wait, max(0.0, next_clock - now))
             time.sleep(min(limit, 0.05))
-        if stop:
+        if stop.is_set():
             break
         before = pace.count if pace else 0
         publishers[channel.topic].publish(bytes(message.data))
@@ -252,7 +256,7 @@ def _play_once(node, info, topics, publishers, clock_pub, args, stop, pace=None)
             start_shift = (time.monotonic() - start) - due
             if start_shift > 0:
                 start += start_shift  # the recorded spacing resumes after the answer
-    if clock_pub is not None and not stop:
+    if clock_pub is not None and not stop.is_set():
         publish_clock(first + offset_ns + int((time.monotonic() - start) * args.rate * 1e9))
     return sent
 

@@ -104,3 +104,30 @@ def playback_profile(profiles, default_depth: int = 1000):
         history=HistoryPolicy.KEEP_LAST, depth=default_depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+# ---------------------------------------------------------------------------- subscribing
+
+def subscription_qos(depth: int, reliable: bool = True, transient_local: bool = False):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE)
+
+
+def adapted_qos(publisher_profiles, depth: int):
+    """What to request so every publisher matches (rosbag2's rule): reliable / transient local
+    only if all publishers offer it."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in publisher_profiles)
+    latched = bool(publisher_profiles) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publisher_profiles)
+    return subscription_qos(depth, reliable, latched)
+
+
+def incompatible(requested, offered) -> bool:
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    if requested.reliability == ReliabilityPolicy.RELIABLE and offered.reliability == ReliabilityPolicy.BEST_EFFORT:
+        return True
+    return (requested.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            and offered.durability == DurabilityPolicy.VOLATILE)

@@ -26,310 +26,252 @@ Parameters (all optional):
 """
 from __future__ import annotations
 
-import importlib
 import json
 import os
-import signal
 import socket
 import sys
 import time
 
-from underact_core.errors import ParameterError
-from underact_core.node_support import declare, declare_float
+from rclpy.node import Node
 
-from .bagfile import RECORDER_RECORD, RUN_RECORD_PREFIX, BagError, BagWriter, default_bag_name
+from underact_core.errors import ParameterError
+from underact_ros.messages import message_class
+from underact_ros.parameters import Param, declare_parameters
+from underact_ros.spin import single_threaded_executor, spin_node
+
+from .bagfile import COMPRESSIONS, RECORDER_RECORD, RUN_RECORD_PREFIX, BagError, BagWriter, default_bag_name
 from .graph_topics import known_type, parse_topic_entry
-from .qos import profiles_to_yaml
+from .qos import adapted_qos, incompatible, profiles_to_yaml, subscription_qos
 from .runinfo import RunMetadataError, default_bag_dir, parse_run_metadata, software_version
 
 
-def message_class(type_name: str):
-    """The Python class of 'pkg/msg/Type' (ParameterError if not installed)."""
-    try:
-        package, sub, name = type_name.split("/")
-        return getattr(importlib.import_module(f"{package}.{sub}"), name)
-    except (ValueError, ImportError, AttributeError):
-        raise ParameterError(f"message type {type_name!r} is not installed (expected pkg/msg/Type)")
+PARAMETERS = (
+    Param("topics", [], "names to record ('name' or 'name:pkg/msg/Type'); empty = every topic of the graph",
+          kind="string_list"),
+    Param("output", "", "full path of the bag (a directory; ending in .mcap: one bare file); empty = "
+          "output_dir/<date>_<time>_<scenario>/"),
+    Param("output_dir", "", "where default-named bags go; empty = <workspace>/bags"),
+    Param("scenario", "run", "part of the default bag name"),
+    Param("run_metadata", "", "JSON: the run's conditions (docs/recording.md)"),
+    Param("compression", "zstd", "chunk compression", choices=tuple(COMPRESSIONS)),
+    Param("chunk_interval", 0.5, "s: a chunk is closed when its oldest message is this old", low=0.0, low_open=True,
+          high=1.0),
+    Param("chunk_size", 1024 * 1024, "bytes: a chunk is closed at this size", low=1),
+    Param("min_free_mb", 16.0, "MiB: stop cleanly when less is free on the bag's disk", low=0.0),
+    Param("max_bag_size", 0, "bytes: split the bag into a new file beyond this size; 0 = never", low=0),
+    Param("max_bag_duration", 0.0, "s: split the bag into a new file after this long; 0 = never", low=0.0),
+    Param("queue_depth", 10000, "subscription history depth (10 s of a 1 kHz topic)", low=1),
+    Param("discovery_period", 0.2, "s between looks for new topics", low=0.0, low_open=True),
+    Param("duration", 0.0, "s: stop by itself after this long; 0 = until Ctrl-C / SIGTERM", low=0.0),
+    Param("drain_time", 0.3, "s: after a stop request, keep taking queued messages until none came for this long",
+          low=0.0),
+    Param("drain_timeout", 4.0, "s: ... or this long has passed", low=0.0),
+)
 
 
-def subscription_qos(depth: int, reliable: bool = True, transient_local: bool = False):
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE)
+class Recorder(Node):
+    def __init__(self, **kwargs):
+        super().__init__("recorder", **kwargs)
+        self.done = False
+        self.exit_code = 0
+        self.error = None
+        self.subscriptions_by_topic = {}   # resolved name -> (subscription, type, qos)
+        self.pending = {}                  # resolved name -> type or None (waiting for discovery)
+        p = declare_parameters(self, PARAMETERS)
+        try:
+            entries = [parse_topic_entry(e) for e in p["topics"]]
+        except ValueError as exc:
+            raise ParameterError(str(exc))
+        self.record_all = not entries
+        output = p["output"]
+        output_dir = p["output_dir"] or default_bag_dir()
+        scenario = p["scenario"]
+        run_metadata_text = p["run_metadata"]
+        compression = p["compression"]
+        self.chunk_interval = p["chunk_interval"]
+        chunk_size = p["chunk_size"]
+        min_free_mb = p["min_free_mb"]
+        max_bag_size = p["max_bag_size"]
+        max_bag_duration = p["max_bag_duration"]
+        self.depth = p["queue_depth"]
+        discovery_period = p["discovery_period"]
+        self.duration = p["duration"]
+        self.drain_time = p["drain_time"]
+        self.drain_timeout = p["drain_timeout"]
+        self.last_message = time.monotonic()
+        try:
+            sections = parse_run_metadata(run_metadata_text)
+        except RunMetadataError as exc:
+            raise ParameterError(str(exc))
+        for _, type_name in entries:
+            if type_name:
+                message_class(type_name)   # an unknown type is an error before any file exists
+        path = output or os.path.join(output_dir, default_bag_name(scenario, suffix=""))
+        self.bag = BagWriter(path, compression=compression, chunk_size=chunk_size,
+                             chunk_interval=self.chunk_interval,
+                             min_free_bytes=int(min_free_mb * 1024 * 1024),
+                             max_bag_size=max_bag_size, max_bag_duration=max_bag_duration)
+        try:
+            self._start(entries, sections, scenario, compression, chunk_size, discovery_period)
+        except BaseException:
+            self.bag.finish()
+            raise
 
+    def _start(self, entries, sections, scenario, compression, chunk_size, discovery_period):
+        self.started = time.monotonic()
+        self.bag.add_metadata(RECORDER_RECORD, {
+            "node": self.get_fully_qualified_name(), "topics": json.dumps([e[0] for e in entries]),
+            "record_all": json.dumps(self.record_all), "scenario": scenario,
+            "compression": compression, "chunk_interval_s": repr(self.chunk_interval),
+            "chunk_size_bytes": str(chunk_size), "queue_depth": str(self.depth),
+            "log_time": "receive time, system clock (ns since the epoch)",
+            "publish_time": "header stamp when the type starts with a std_msgs/Header, else the source time",
+            "start_time_ns": str(time.time_ns()), "host": socket.gethostname(),
+            "parameters": json.dumps({name: p.value for name, p in self.get_parameters_by_prefix("").items()
+                                      if name != "run_metadata"}, default=str)})
+        sections["software"] = {**software_version(), **sections.get("software", {})}
+        for name, section in sections.items():
+            self.bag.add_metadata(RUN_RECORD_PREFIX + name, section)
+        self._subscribe_at_start(entries)
+        self.create_timer(min(0.05, self.chunk_interval / 10.0), self._tick)
+        if self.record_all or self.pending:
+            self.create_timer(discovery_period, self._discover)
+        self.get_logger().info(f"recording to {self.bag.path}")
 
-def adapted_qos(publisher_profiles, depth: int):
-    """What to request so every publisher matches (rosbag2's rule): reliable / transient local
-    only if all publishers offer it."""
-    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in publisher_profiles)
-    latched = bool(publisher_profiles) and all(
-        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publisher_profiles)
-    return subscription_qos(depth, reliable, latched)
+    # --- subscriptions ------------------------------------------------------
+    def _resolve(self, name: str) -> str:
+        return self.resolve_topic_name(name)
 
+    def _subscribe_at_start(self, entries):
+        if self.record_all:
+            from .graph_topics import GRAPH_TOPICS
+            entries = [(rel, None) for rel in GRAPH_TOPICS]
+        for name, type_name in entries:
+            resolved = self._resolve(name)
+            latched = False
+            if type_name is None:
+                spec = known_type(resolved, self.get_namespace())
+                if spec is not None:
+                    type_name, latched = spec
+            if type_name is None:
+                self.pending[resolved] = None
+                continue
+            self._subscribe(resolved, type_name, subscription_qos(self.depth, True, latched))
 
-def incompatible(requested, offered) -> bool:
-    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-    if requested.reliability == ReliabilityPolicy.RELIABLE and offered.reliability == ReliabilityPolicy.BEST_EFFORT:
-        return True
-    return (requested.durability == DurabilityPolicy.TRANSIENT_LOCAL
-            and offered.durability == DurabilityPolicy.VOLATILE)
+    def _subscribe(self, topic: str, type_name: str, qos):
+        cls = message_class(type_name)
+        old = self.subscriptions_by_topic.pop(topic, None)
+        if old is not None:
+            self.destroy_subscription(old[0])
+        sub = self.create_subscription(
+            cls, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
+        self.subscriptions_by_topic[topic] = (sub, type_name, qos)
+        self.pending.pop(topic, None)
 
-
-def _declare_string_list(node, name):
-    from rclpy.parameter import Parameter
-    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY).value
-    return list(value) if value else []
-
-
-def _declare_string(node, name, default):
-    value = declare(node, name, default)
-    if not isinstance(value, str):
-        raise ParameterError(f"parameter {name} must be a string, got {value!r}")
-    return value
-
-
-def _declare_positive(node, name, default, allow_zero=False):
-    value = declare_float(node, name, default)
-    if value < 0 or (value == 0 and not allow_zero):
-        raise ParameterError(f"parameter {name} must be {'>= 0' if allow_zero else 'positive'}, got {value!r}")
-    return value
-
-
-def make_recorder_class():
-    from rclpy.node import Node
-
-    class Recorder(Node):
-        def __init__(self, **kwargs):
-            super().__init__("recorder", **kwargs)
-            self.done = False
-            self.exit_code = 0
-            self.error = None
-            self.subscriptions_by_topic = {}   # resolved name -> (subscription, type, qos)
-            self.pending = {}                  # resolved name -> type or None (waiting for discovery)
-            try:
-                entries = [parse_topic_entry(e) for e in _declare_string_list(self, "topics")]
-            except ValueError as exc:
-                raise ParameterError(str(exc))
-            self.record_all = not entries
-            output = _declare_string(self, "output", "")
-            output_dir = _declare_string(self, "output_dir", "") or default_bag_dir()
-            scenario = _declare_string(self, "scenario", "run")
-            run_metadata_text = _declare_string(self, "run_metadata", "")
-            compression = _declare_string(self, "compression", "zstd")
-            self.chunk_interval = _declare_positive(self, "chunk_interval", 0.5)
-            chunk_size = int(_declare_positive(self, "chunk_size", 1024 * 1024))
-            min_free_mb = _declare_positive(self, "min_free_mb", 16.0, allow_zero=True)
-            max_bag_size = int(_declare_positive(self, "max_bag_size", 0, allow_zero=True))
-            max_bag_duration = _declare_positive(self, "max_bag_duration", 0.0, allow_zero=True)
-            self.depth = int(_declare_positive(self, "queue_depth", 10000))
-            discovery_period = _declare_positive(self, "discovery_period", 0.2)
-            self.duration = _declare_positive(self, "duration", 0.0, allow_zero=True)
-            self.drain_time = _declare_positive(self, "drain_time", 0.3, allow_zero=True)
-            self.drain_timeout = _declare_positive(self, "drain_timeout", 4.0, allow_zero=True)
-            self.last_message = time.monotonic()
-            if self.chunk_interval > 1.0:
-                raise ParameterError(f"parameter chunk_interval must be at most 1 s, got {self.chunk_interval:g}")
-            try:
-                sections = parse_run_metadata(run_metadata_text)
-            except RunMetadataError as exc:
-                raise ParameterError(str(exc))
-            for _, type_name in entries:
-                if type_name:
-                    message_class(type_name)   # an unknown type is an error before any file exists
-            path = output or os.path.join(output_dir, default_bag_name(scenario, suffix=""))
-            self.bag = BagWriter(path, compression=compression, chunk_size=chunk_size,
-                                 chunk_interval=self.chunk_interval,
-                                 min_free_bytes=int(min_free_mb * 1024 * 1024),
-                                 max_bag_size=max_bag_size, max_bag_duration=max_bag_duration)
-            try:
-                self._start(entries, sections, scenario, compression, chunk_size, discovery_period)
-            except BaseException:
-                self.bag.finish()
-                raise
-
-        def _start(self, entries, sections, scenario, compression, chunk_size, discovery_period):
-            self.started = time.monotonic()
-            self.bag.add_metadata(RECORDER_RECORD, {
-                "node": self.get_fully_qualified_name(), "topics": json.dumps([e[0] for e in entries]),
-                "record_all": json.dumps(self.record_all), "scenario": scenario,
-                "compression": compression, "chunk_interval_s": repr(self.chunk_interval),
-                "chunk_size_bytes": str(chunk_size), "queue_depth": str(self.depth),
-                "log_time": "receive time, system clock (ns since the epoch)",
-                "publish_time": "header stamp when the type starts with a std_msgs/Header, else the source time",
-                "start_time_ns": str(time.time_ns()), "host": socket.gethostname(),
-                "parameters": json.dumps({name: p.value for name, p in self.get_parameters_by_prefix("").items()
-                                          if name != "run_metadata"}, default=str)})
-            sections["software"] = {**software_version(), **sections.get("software", {})}
-            for name, section in sections.items():
-                self.bag.add_metadata(RUN_RECORD_PREFIX + name, section)
-            self._subscribe_at_start(entries)
-            self.create_timer(min(0.05, self.chunk_interval / 10.0), self._tick)
-            if self.record_all or self.pending:
-                self.create_timer(discovery_period, self._discover)
-            self.get_logger().info(f"recording to {self.bag.path}")
-
-        # --- subscriptions ------------------------------------------------------
-        def _resolve(self, name: str) -> str:
-            return self.resolve_topic_name(name)
-
-        def _subscribe_at_start(self, entries):
+    def _discover(self):
+        try:
+            graph = self.get_topic_names_and_types()
+        except Exception:  # the context is going down
+            return
+        for topic, types in graph:
             if self.record_all:
-                from .graph_topics import GRAPH_TOPICS
-                entries = [(rel, None) for rel in GRAPH_TOPICS]
-            for name, type_name in entries:
-                resolved = self._resolve(name)
-                latched = False
-                if type_name is None:
-                    spec = known_type(resolved, self.get_namespace())
-                    if spec is not None:
-                        type_name, latched = spec
-                if type_name is None:
-                    self.pending[resolved] = None
+                if topic in self.subscriptions_by_topic or "/_" in topic:
+                    pass
+                elif len(types) != 1:
+                    self.get_logger().warn(f"not recording {topic}: it has several types {types}")
                     continue
-                self._subscribe(resolved, type_name, subscription_qos(self.depth, True, latched))
-
-        def _subscribe(self, topic: str, type_name: str, qos):
-            cls = message_class(type_name)
-            old = self.subscriptions_by_topic.pop(topic, None)
-            if old is not None:
-                self.destroy_subscription(old[0])
-            sub = self.create_subscription(
-                cls, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
-            self.subscriptions_by_topic[topic] = (sub, type_name, qos)
-            self.pending.pop(topic, None)
-
-        def _discover(self):
-            try:
-                graph = self.get_topic_names_and_types()
-            except Exception:  # the context is going down
-                return
-            for topic, types in graph:
-                if self.record_all:
-                    if topic in self.subscriptions_by_topic or "/_" in topic:
-                        pass
-                    elif len(types) != 1:
-                        self.get_logger().warn(f"not recording {topic}: it has several types {types}")
-                        continue
-                    else:
-                        self._subscribe_discovered(topic, types[0])
-                        continue
-                elif topic in self.pending:
-                    if len(types) == 1:
-                        self._subscribe_discovered(topic, types[0])
+                else:
+                    self._subscribe_discovered(topic, types[0])
                     continue
-                self._check_compatibility(topic)
+            elif topic in self.pending:
+                if len(types) == 1:
+                    self._subscribe_discovered(topic, types[0])
+                continue
+            self._check_compatibility(topic)
 
-        def _subscribe_discovered(self, topic, type_name):
-            try:
-                profiles = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
-                self._subscribe(topic, type_name, adapted_qos(profiles, self.depth))
-            except ParameterError as exc:
-                self.get_logger().warn(f"not recording {topic}: {exc}")
-                self.pending.pop(topic, None)
-                self.subscriptions_by_topic[topic] = (None, type_name, None)
-
-        def _check_compatibility(self, topic):
-            entry = self.subscriptions_by_topic.get(topic)
-            if entry is None or entry[0] is None:
-                return
-            _, type_name, qos = entry
+    def _subscribe_discovered(self, topic, type_name):
+        try:
             profiles = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
-            if any(incompatible(qos, p) for p in profiles):
-                self.get_logger().warn(f"{topic}: a publisher's QoS does not match ours; subscribing again "
-                                       "with the publishers' QoS (messages published meanwhile may be missing)")
-                self._subscribe(topic, type_name, adapted_qos(profiles, self.depth))
+            self._subscribe(topic, type_name, adapted_qos(profiles, self.depth))
+        except ParameterError as exc:
+            self.get_logger().warn(f"not recording {topic}: {exc}")
+            self.pending.pop(topic, None)
+            self.subscriptions_by_topic[topic] = (None, type_name, None)
 
-        # --- messages -----------------------------------------------------------
-        def _register(self, topic):
-            _, type_name, _ = self.subscriptions_by_topic[topic]
-            infos = self.get_publishers_info_by_topic(topic)
-            type_hash = str(infos[0].topic_type_hash) if infos else ""
-            self.bag.add_topic(topic, type_name, profiles_to_yaml([i.qos_profile for i in infos]),
-                               type_hash if type_hash.startswith("RIHS") else "")
+    def _check_compatibility(self, topic):
+        entry = self.subscriptions_by_topic.get(topic)
+        if entry is None or entry[0] is None:
+            return
+        _, type_name, qos = entry
+        profiles = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
+        if any(incompatible(qos, p) for p in profiles):
+            self.get_logger().warn(f"{topic}: a publisher's QoS does not match ours; subscribing again "
+                                   "with the publishers' QoS (messages published meanwhile may be missing)")
+            self._subscribe(topic, type_name, adapted_qos(profiles, self.depth))
 
-        def _on_message(self, topic, data, info):
-            if self.error:
-                return
-            try:
-                if not self.bag.has_topic(topic):
-                    self._register(topic)
-                self.last_message = time.monotonic()
-                received = info.get("received_timestamp") or time.time_ns()
-                self.bag.write(topic, data, received, info.get("source_timestamp") or None,
-                               info.get("publication_sequence_number") or 0)
-            except BagError as exc:
-                self._fail(str(exc))
+    # --- messages -----------------------------------------------------------
+    def _register(self, topic):
+        _, type_name, _ = self.subscriptions_by_topic[topic]
+        infos = self.get_publishers_info_by_topic(topic)
+        type_hash = str(infos[0].topic_type_hash) if infos else ""
+        self.bag.add_topic(topic, type_name, profiles_to_yaml([i.qos_profile for i in infos]),
+                           type_hash if type_hash.startswith("RIHS") else "")
 
-        def _tick(self):
-            if self.error:
-                return
-            failure = self.bag.tick()   # a failed write comes back as text, the file closed
-            if failure:
-                self._fail(failure)
-            if self.duration and time.monotonic() - self.started >= self.duration:
-                self.done = True
+    def _on_message(self, topic, data, info):
+        if self.error:
+            return
+        try:
+            if not self.bag.has_topic(topic):
+                self._register(topic)
+            self.last_message = time.monotonic()
+            received = info.get("received_timestamp") or time.time_ns()
+            self.bag.write(topic, data, received, info.get("source_timestamp") or None,
+                           info.get("publication_sequence_number") or 0)
+        except BagError as exc:
+            self._fail(str(exc))
 
-        def _fail(self, text):
-            self.error = text
-            self.get_logger().error(text)
-            self.exit_code = 1
+    def _tick(self):
+        if self.error:
+            return
+        failure = self.bag.tick()   # a failed write comes back as text, the file closed
+        if failure:
+            self._fail(failure)
+        if self.duration and time.monotonic() - self.started >= self.duration:
             self.done = True
 
-        def close(self):
-            try:
-                self.bag.finish()
-            except BagError as exc:
-                self.get_logger().error(str(exc))
-                self.exit_code = 1
-            counts = ", ".join(f"{t} {n}" for t, n in sorted(self.bag.message_counts.items()))
-            where = self.bag.path if not self.bag.abandoned else (
-                f"{self.bag.path} (all in complete chunks, the file has no summary: run bag_recover on it)")
-            print(f"recorder: {self.bag.message_count} messages in {where}" + (f" ({counts})" if counts else ""),
-                  file=sys.stderr, flush=True)
+    def _fail(self, text):
+        self.error = text
+        self.get_logger().error(text)
+        self.exit_code = 1
+        self.done = True
 
-    return Recorder
+    def close(self):
+        try:
+            self.bag.finish()
+        except BagError as exc:
+            self.get_logger().error(str(exc))
+            self.exit_code = 1
+        counts = ", ".join(f"{t} {n}" for t, n in sorted(self.bag.message_counts.items()))
+        where = self.bag.path if not self.bag.abandoned else (
+            f"{self.bag.path} (all in complete chunks, the file has no summary: run bag_recover on it)")
+        print(f"recorder: {self.bag.message_count} messages in {where}" + (f" ({counts})" if counts else ""),
+              file=sys.stderr, flush=True)
+
+
+def drain(node, executor):
+    """After a stop: take what is already queued before closing the file, until the queues are
+    quiet for drain_time (a recorder that fell behind catches up), at most drain_timeout."""
+    stopped = time.monotonic()
+    while not node.error:
+        now = time.monotonic()
+        if now - max(stopped, node.last_message) >= node.drain_time or now - stopped >= node.drain_timeout:
+            break
+        executor.spin_once(timeout_sec=0.02)
 
 
 def main(args=None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    signal.signal(signal.SIGINT, lambda *_: stop.append("SIGINT"))
-    signal.signal(signal.SIGTERM, lambda *_: stop.append("SIGTERM"))
-    node = None
-    try:
-        try:
-            node = make_recorder_class()()
-        except (ParameterError, BagError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            while not stop and not node.done:
-                executor.spin_once(timeout_sec=0.1)
-            # take what is already queued before closing the file: until the queues are quiet
-            # for drain_time (a recorder that fell behind catches up), at most drain_timeout
-            stopped = time.monotonic()
-            while not node.error:
-                now = time.monotonic()
-                if now - max(stopped, node.last_message) >= node.drain_time or now - stopped >= node.drain_timeout:
-                    break
-                executor.spin_once(timeout_sec=0.02)
-        except ExternalShutdownException:
-            pass
-        return node.exit_code
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return spin_node(Recorder, args, errors=(ParameterError, BagError), executor=single_threaded_executor,
+                     after_stop=drain)
 
 
 if __name__ == "__main__":

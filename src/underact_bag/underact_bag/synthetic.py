@@ -48,7 +48,8 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
-    from underact_core.node_support import joint_state, reliable_qos
+    from underact_ros.messages import joint_state
+    from underact_ros.qos import reliable_qos
 
     rclpy.init()
     node = Node("synthetic_graph")

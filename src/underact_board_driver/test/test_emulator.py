@@ -139,7 +139,7 @@ def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
         wait_for_frames(port, after, len(after) + 5)         # the trip is in the trace by now
         # the board tripped 50 ms after the last DRIVE it applied (its own clock, in the trace;
         # this process's receive times would say how busy the machine is, not the board)
-        from underact_board_driver.harness import read_trace
+        from underact_board_driver.emulator.trace import read_trace
         board = read_trace(emu.trace)
         last_applied = [a.t for a in board.applied if a.command == p.CMD_DRIVE][-1]
         assert board.watchdog and board.watchdog[-1] - last_applied == pytest.approx(0.05, abs=2e-6)
@@ -168,7 +168,7 @@ def test_wire_timing_follows_the_baud_rate(tmp_path):
         port.close()
     finally:
         emu.stop()
-    from underact_board_driver.harness import read_trace
+    from underact_board_driver.emulator.trace import read_trace
     times = [smp.t for smp in read_trace(trace).samples[:50]]
     # clamped to 96 frames/s by the line (the board's clock, in its trace)
     assert all(b - a == pytest.approx(1 / 96, abs=2e-6) for a, b in zip(times, times[1:]))
@@ -232,7 +232,7 @@ def test_lockstep_board_sends_one_sample_per_host_frame_and_waits_otherwise(tmp_
     seqs = [f.seq for f in got]
     assert seqs == list(range(22))
     assert got[1].zeroed and got[-1].enabled and got[-1].duty == 300
-    from underact_board_driver.harness import read_trace
+    from underact_board_driver.emulator.trace import read_trace
     samples = read_trace(str(trace)).samples
     assert [round(s.t, 6) for s in samples[:22]] == [round(k * 1e-3, 6) for k in range(22)]
     assert samples[21].x[1] > 0.0                           # the DRIVE frames moved the arm

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .protocol import (CMD_DRIVE, CONFIGURE_COMPACT, DUTY_FULL_SCALE, FLAG_ENABLED, FLAG_FAULT, FLAG_WATCHDOG, FLAG_ZEROED,
-                       HostFrame, _check_int, bytes_per_second, max_frame_rate)
+from .protocol import (CMD_DRIVE, CONFIGURE_COMPACT, DUTY_FULL_SCALE, BoardFlags, HostFrame, _check_int,
+                       bytes_per_second, max_frame_rate)
 
 # Chosen by CONFIGURE with flag COMPACT.
 # Board -> host (after a CONFIGURE with COMPACT):
@@ -58,27 +58,11 @@ def crc8(data, crc: int) -> int:
 
 
 @dataclass(frozen=True)
-class CompactBoardFrame:
+class CompactBoardFrame(BoardFlags):
     seq: int             # 4 bits
     count1: int          # low 12 bits of encoder counter 1
     count2: int          # low 12 bits of encoder counter 2
     flags: int
-
-    @property
-    def enabled(self) -> bool:
-        return bool(self.flags & FLAG_ENABLED)
-
-    @property
-    def watchdog(self) -> bool:
-        return bool(self.flags & FLAG_WATCHDOG)
-
-    @property
-    def fault(self) -> bool:
-        return bool(self.flags & FLAG_FAULT)
-
-    @property
-    def zeroed(self) -> bool:
-        return bool(self.flags & FLAG_ZEROED)
 
 
 def _pack24(a: int, b: int) -> bytes:

@@ -38,8 +38,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
 from underact_core.errors import ParameterError
-from underact_core.node_support import (declare, declare_float, declare_motor, declare_vector, joint_state,
-                                        make_executor, reliable_qos, run_until_done, spin_node)  # noqa: F401
+from underact_ros.messages import joint_state
+from underact_ros.parameters import Param, declare_motor, declare_parameters
+from underact_ros.qos import reliable_qos
+from underact_ros.spin import spin_node
 
 from .drive import CommandError
 from .encoders import EncoderGeometry
@@ -52,65 +54,93 @@ DIAGNOSTICS_TOPIC = "diagnostics"
 STATUS_TOPIC = "board/status"
 
 
-def declare_int(node, name, default: int, low: int | None = None) -> int:
-    value = declare(node, name, int(default))
-    if isinstance(value, bool) or not isinstance(value, int) and not (isinstance(value, float) and value.is_integer()):
-        raise ParameterError(f"parameter {name} must be a whole number, got {value!r}")
-    value = int(value)
-    if low is not None and value < low:
-        raise ParameterError(f"parameter {name} must be at least {low}, got {value}")
-    return value
+def _positive(name, default, description):
+    return Param(name, float(default), description, low=0.0, low_open=True)
 
 
-def declare_string(node, name, default: str) -> str:
-    value = declare(node, name, default)
-    if not isinstance(value, str) or not value:
-        raise ParameterError(f"parameter {name} must be a non-empty string, got {value!r}")
-    return value
+def session_parameters() -> tuple:
+    """The rows of SessionConfig (the board session's rules), defaults from SessionConfig();
+    SessionConfig itself checks how they fit together (the link budget, the timeouts)."""
+    d = SessionConfig()
+    return (
+        Param("encoder.ppr", (1072.0, 1024.0), "encoder pulses per revolution: shoulder at the gearbox "
+              "output (16 ppr x 67), elbow", kind="float_list", length=2),
+        Param("encoder.quadrature", 4, "counts per encoder line", choices=(1, 2, 4)),
+        Param("encoder.direction", (1.0, 1.0), "+1 or -1 per joint: sign of counts vs joint angle",
+              kind="float_list", length=2),
+        Param("stream_rate", 1000.0, "board frames per second (whole Hz); refused if the baud cannot carry it",
+              low=0.0, low_open=True),
+        Param("clock_mode", "realtime", "realtime: a real board's timing; lockstep: one DRIVE frame per torque "
+              "command, for board_emulator --clock lockstep", choices=CLOCK_MODES),
+        _positive("plausibility.free_run_rpm", FREE_RUN_RPM, "motor free-run speed at the gearbox output, rpm"),
+        _positive("plausibility.speed_margin", SPEED_MARGIN, "shoulder speed limit = free_run_rpm x this"),
+        Param("baud", 115200, "line rate, 8N1", low=1),
+        Param("board_watchdog", 0.1, "s without a DRIVE frame after which the board forces duty 0 (sent in "
+              "CONFIGURE)", low=0.001, high=65.535),
+        _positive("command_timeout", 0.05, "s without torque_command after which the driver sends duty 0"),
+        Param("velocity_cutoff_hz", 50.0, "first-order low-pass of the difference quotient, Hz; 0 = raw", low=0.0),
+        _positive("handshake_timeout", 0.2, "s before CONFIGURE or ZERO is sent again"),
+        _positive("link_timeout", d.link_timeout, "s without an accepted frame while running = a gap: motor off, "
+                  "handshake again (at most board_watchdog)"),
+        _positive("plausibility.elbow_speed", d.speed_limits[1], "rad/s, the passive elbow's speed limit"),
+        Param("plausibility.implausible_limit", d.implausible_limit, "implausible frames in a row after which "
+              "the reference is lost: motor off, ZERO again", low=1),
+        _positive("sample_margin", d.sample_margin, "s: no accepted frame for one period + this, and every "
+                  "DRIVE carries duty 0"),
+        _positive("torque_limit", d.torque_limit, "N m: commands are clamped to +-this"),
+        _positive("max_command", d.max_command, "N m: a command beyond +-this is refused and counted"),
+        _positive("rate_window", d.rate_window, "s over which the board's stream rate is measured"),
+        _positive("rate_tolerance", d.rate_tolerance, "observed / configured rate above this: motor off; below "
+                  "1/this: flagged"),
+        _positive("log_throttle", d.log_throttle, "s: repeats of one kind of event are summed into one line per "
+                  "this"),
+    )
 
 
-def declare_positive(node, name, default: float) -> float:
-    value = declare_float(node, name, default)
-    if not value > 0.0:
-        raise ParameterError(f"parameter {name} must be positive, got {value!r}")
-    return value
+NODE_PARAMETERS = (
+    Param("port", "/dev/ttyUSB0", "serial device of the board (or board_emulator's --link path)", nonempty=True),
+    _positive("write_timeout", 0.05, "s: a write that blocks longer is dropped (the board's watchdog covers it)"),
+    _positive("reconnect_interval", 0.5, "s between attempts to reopen a lost port"),
+    _positive("log_period", 10.0, "s between link summaries in the log"),
+    _positive("diagnostics_period", 1.0, "s between diagnostics messages"),
+    Param("trace_file", "", "CSV of the DRIVE frames sent (seq, command time, send time, board seq); "
+          "empty = none"),
+    Param("lockstep_subscribers", 3, "lockstep: readers on joint_states to wait for before the port is opened",
+          low=0),
+    Param("start_delay", 0.5, "lockstep: s of discovery settling after the readiness barrier"),
+    Param("duration", 0.0, "s of board time after which the run ends (duty 0, bridge off, exit 0); "
+          "0 = until stopped", low=0.0),
+)
 
 
 def config_from_parameters(node) -> SessionConfig:
-    ppr = declare_vector(node, "encoder.ppr", (1072.0, 1024.0), 2)
-    quadrature = declare_int(node, "encoder.quadrature", 4)
-    direction = declare_vector(node, "encoder.direction", (1.0, 1.0), 2)
+    p = declare_parameters(node, session_parameters())
+    direction = p["encoder.direction"]
     if any(d not in (1.0, -1.0) for d in direction):
         raise ParameterError(f"parameter encoder.direction must be two entries of 1 or -1, got {list(direction)}")
+    ppr, quadrature = p["encoder.ppr"], p["encoder.quadrature"]
     shoulder = EncoderGeometry(ppr[0], quadrature, int(direction[0]))
     elbow = EncoderGeometry(ppr[1], quadrature, int(direction[1]))
-    rate = declare_float(node, "stream_rate", 1000.0)
-    clock_mode = declare_string(node, "clock_mode", "realtime")
-    if clock_mode not in CLOCK_MODES:
-        raise ParameterError(f"parameter clock_mode must be one of {list(CLOCK_MODES)}, got {clock_mode!r}")
-    defaults = SessionConfig()
-    free_run_rpm = declare_positive(node, "plausibility.free_run_rpm", FREE_RUN_RPM)
-    speed_margin = declare_positive(node, "plausibility.speed_margin", SPEED_MARGIN)
     return SessionConfig(
-        lockstep=clock_mode == "lockstep",
-        stream_rate=rate,
-        baud=declare_int(node, "baud", 115200, low=1),
-        board_watchdog=declare_float(node, "board_watchdog", 0.1),
-        command_timeout=declare_float(node, "command_timeout", 0.05),
+        lockstep=p["clock_mode"] == "lockstep",
+        stream_rate=p["stream_rate"],
+        baud=p["baud"],
+        board_watchdog=p["board_watchdog"],
+        command_timeout=p["command_timeout"],
         shoulder=shoulder, elbow=elbow,
-        velocity_cutoff_hz=declare_float(node, "velocity_cutoff_hz", 50.0),
+        velocity_cutoff_hz=p["velocity_cutoff_hz"],
         motor=declare_motor(node),
-        handshake_timeout=declare_float(node, "handshake_timeout", 0.2),
-        link_timeout=declare_float(node, "link_timeout", defaults.link_timeout),
-        speed_limits=(free_run_rpm * RPM * speed_margin,
-                      declare_positive(node, "plausibility.elbow_speed", defaults.speed_limits[1])),
-        implausible_limit=declare_int(node, "plausibility.implausible_limit", defaults.implausible_limit, low=1),
-        sample_margin=declare_positive(node, "sample_margin", defaults.sample_margin),
-        torque_limit=declare_positive(node, "torque_limit", defaults.torque_limit),
-        max_command=declare_positive(node, "max_command", defaults.max_command),
-        rate_window=declare_positive(node, "rate_window", defaults.rate_window),
-        rate_tolerance=declare_positive(node, "rate_tolerance", defaults.rate_tolerance),
-        log_throttle=declare_positive(node, "log_throttle", defaults.log_throttle))
+        handshake_timeout=p["handshake_timeout"],
+        link_timeout=p["link_timeout"],
+        speed_limits=(p["plausibility.free_run_rpm"] * RPM * p["plausibility.speed_margin"],
+                      p["plausibility.elbow_speed"]),
+        implausible_limit=p["plausibility.implausible_limit"],
+        sample_margin=p["sample_margin"],
+        torque_limit=p["torque_limit"],
+        max_command=p["max_command"],
+        rate_window=p["rate_window"],
+        rate_tolerance=p["rate_tolerance"],
+        log_throttle=p["log_throttle"])
 
 
 class BoardDriverNode(Node):
@@ -118,18 +148,14 @@ class BoardDriverNode(Node):
         super().__init__("board_driver", **node_options)
         self.config = config_from_parameters(self)
         c = self.config
-        if c.velocity_cutoff_hz < 0:
-            raise ParameterError(f"parameter velocity_cutoff_hz must be >= 0, got {c.velocity_cutoff_hz!r}")
-        self.port = SerialPort(declare_string(self, "port", "/dev/ttyUSB0"), c.baud,
-                               declare_positive(self, "write_timeout", 0.05))
-        self.reconnect_interval = declare_positive(self, "reconnect_interval", 0.5)
-        self.log_period = declare_positive(self, "log_period", 10.0)
-        diagnostics_period = declare_positive(self, "diagnostics_period", 1.0)
+        p = declare_parameters(self, NODE_PARAMETERS)
+        self.port = SerialPort(p["port"], c.baud, p["write_timeout"])
+        self.reconnect_interval = p["reconnect_interval"]
+        self.log_period = p["log_period"]
+        diagnostics_period = p["diagnostics_period"]
         # CSV, one line per DRIVE frame: host seq, time the torque command came (empty for a
         # keep-alive), send time, board seq of the latest sample then (time.monotonic seconds)
-        trace_path = declare(self, "trace_file", "")
-        if not isinstance(trace_path, str):
-            raise ParameterError(f"parameter trace_file must be a path or empty, got {trace_path!r}")
+        trace_path = p["trace_file"]
         try:
             self.trace = open(trace_path, "w", buffering=1 << 16) if trace_path else None
         except OSError as exc:
@@ -150,14 +176,12 @@ class BoardDriverNode(Node):
         self.frame_rate = 0.0
         self.last_log = time.monotonic()
         self.last_open_error = None
-        self.lockstep_subscribers = declare_int(self, "lockstep_subscribers", 3, low=0)
-        self.start_delay = declare_float(self, "start_delay", 0.5)
+        self.lockstep_subscribers = p["lockstep_subscribers"]
+        self.start_delay = p["start_delay"]
         self.board_index = None     # lockstep: board samples since the first (sequence gaps included)
         self.board_seq = None
         # stop by itself (duty 0, bridge off, exit 0) after this much board time; 0 = run until stopped
-        self.duration = declare_float(self, "duration", 0.0)
-        if self.duration < 0.0:
-            raise ParameterError(f"parameter duration must be >= 0 s (0 = until stopped), got {self.duration!r}")
+        self.duration = p["duration"]
         self.first_stamp = None
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
@@ -388,7 +412,7 @@ class BoardDriverNode(Node):
 
 
 def spin(args=None) -> int:
-    """The node's life as `ros2 run` gives it: node_support.spin_node (one-line
+    """The node's life as `ros2 run` gives it: underact_ros.spin.spin_node (one-line
     ParameterError and exit 2; SIGINT/SIGTERM stop the loop before the context goes;
     close(), i.e. duty 0 and bridge off, on every way out, an exception included)."""
     return spin_node(BoardDriverNode, args)

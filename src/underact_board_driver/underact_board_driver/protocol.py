@@ -103,14 +103,9 @@ class HostFrame:
         return (_signed16(self.arg0), _signed16(self.arg1))
 
 
-@dataclass(frozen=True)
-class BoardFrame:
-    """One board -> host frame, decoded."""
-    seq: int
-    count1: int          # raw 16-bit counter of encoder input 1 (shoulder)
-    count2: int          # raw 16-bit counter of encoder input 2 (elbow)
-    duty: int            # duty applied to H-bridge 1, -2047..2047
-    flags: int           # FLAG_* bits
+class BoardFlags:
+    """The status bits of a board frame (full or compact): `flags` holds FLAG_* bits."""
+    flags: int
 
     @property
     def enabled(self) -> bool:
@@ -127,6 +122,16 @@ class BoardFrame:
     @property
     def zeroed(self) -> bool:
         return bool(self.flags & FLAG_ZEROED)
+
+
+@dataclass(frozen=True)
+class BoardFrame(BoardFlags):
+    """One board -> host frame, decoded."""
+    seq: int
+    count1: int          # raw 16-bit counter of encoder input 1 (shoulder)
+    count2: int          # raw 16-bit counter of encoder input 2 (elbow)
+    duty: int            # duty applied to H-bridge 1, -2047..2047
+    flags: int           # FLAG_* bits
 
 
 def _signed16(v: int) -> int:

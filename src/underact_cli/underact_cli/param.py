@@ -1,6 +1,6 @@
-"""`underact param list|get|set|dump`, over the nodes' standard rcl_interfaces parameter
-services (`<node>/list_parameters`, `get_parameters`, `set_parameters`), after ros2param's
-verbs and output."""
+"""`underact param list|get|set|describe|dump`, over the nodes' standard rcl_interfaces
+parameter services (`<node>/list_parameters`, `get_parameters`, `set_parameters`,
+`describe_parameters`), after ros2param's verbs and output."""
 from __future__ import annotations
 
 import sys
@@ -150,6 +150,45 @@ def cmd_set(args):
         return 1
 
 
+TYPE_NAMES = {0: "not set", 1: "boolean", 2: "integer", 3: "double", 4: "string", 5: "byte array",
+              6: "boolean array", 7: "integer array", 8: "double array", 9: "string array"}
+
+
+def describe_lines(descriptor, value_type: int) -> list:
+    """ros2param's describe layout of one ParameterDescriptor (the type is the value's when
+    the parameter is dynamically typed)."""
+    d = descriptor
+    lines = [f"Parameter name: {d.name}", f"  Type: {TYPE_NAMES.get(d.type or value_type, 'unknown')}"]
+    if d.description:
+        lines.append(f"  Description: {d.description}")
+    constraints = []
+    if d.read_only:
+        constraints.append("Read only: true")
+    for r in d.floating_point_range or d.integer_range:
+        constraints += [f"Min value: {r.from_value}", f"Max value: {r.to_value}", f"Step: {r.step}"]
+    if d.additional_constraints:
+        constraints.append(d.additional_constraints)
+    if constraints:
+        lines.append("  Constraints:")
+        lines += [f"    {c}" for c in constraints]
+    return lines
+
+
+def cmd_describe(args):
+    from rcl_interfaces.srv import DescribeParameters
+    with cli_node(args.ros_args) as node:
+        full = _node(node, args.node_name, args)
+        values = get_values(node, full, args.parameter_names, args.timeout)
+        result = _call(node, DescribeParameters, f"{full}/describe_parameters",
+                       DescribeParameters.Request(names=list(args.parameter_names)), args.timeout)
+        missing = [n for n, v in zip(args.parameter_names, values) if v.type == 0]
+        if missing:
+            raise CliError(f"Parameter not declared on {full}: {', '.join(missing)}")
+        for descriptor, value in zip(result.descriptors, values):
+            print("\n".join(describe_lines(descriptor, value.type)))
+    return 0
+
+
 def nested(names_values: dict) -> dict:
     """{'a.b': 1, 'c': 2} -> {'a': {'b': 1}, 'c': 2}, as ros2 param dump writes dotted names."""
     out = {}
@@ -200,6 +239,11 @@ def add_parser(subparsers):
     p.add_argument("value", help="Value of the parameter (YAML: 1, 1.0, true, text, [1.0, 2.0])")
     common(p)
     p.set_defaults(func=cmd_set)
+    p = verbs.add_parser("describe", help="Show descriptive information about declared parameters")
+    p.add_argument("node_name", help="Name of the ROS node")
+    p.add_argument("parameter_names", nargs="+", help="Names of the parameters")
+    common(p)
+    p.set_defaults(func=cmd_describe)
     p = verbs.add_parser("dump", help="Show all of the parameters of a node in a YAML file format")
     p.add_argument("node_name", help="Name of the ROS node")
     common(p)

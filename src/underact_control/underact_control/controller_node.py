@@ -25,10 +25,27 @@ from std_msgs.msg import Float64
 from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains,
                                         PartlyStableController)
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
-from underact_core.errors import ParameterError
-from underact_core.node_support import accepted_state, declare_arm, declare_float, reliable_qos, spin_node
+from underact_ros.messages import accepted_state
+from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_parameter, declare_parameters
+from underact_ros.qos import reliable_qos
+from underact_ros.spin import spin_node
 
 from .reference_input import ReferenceFollower
+
+
+COMPENSATION_VELOCITY_SCALE = Param(
+    "compensation_velocity_scale", 0.0, "0: compensate Coulomb friction with the arm's own law; eps > 0: with "
+    "tanh(dq / eps), for measured velocities (the board path: 0.02)", low=0.0)
+
+
+def gain_parameters(which: int) -> tuple:
+    """The outer loop's gains (eqs. 3.26, 3.32); the thesis's PD by default."""
+    kp, kv = THESIS_GAINS[which]
+    return (Param("kp", kp, "proportional gain of the outer loop, 1/s^2", low=0.0),
+            Param("kv", kv, "velocity gain of the outer loop, 1/s", low=0.0),
+            Param("ki", 0.0, "integral gain, 1/s^3; 0 = the thesis's PD", low=0.0),
+            Param("integral_limit", DEFAULT_INTEGRAL_LIMIT, "clamp of |integral of e dt|, rad s (anti-windup)",
+                  low=0.0))
 
 
 def controller_model_from_parameters(node):
@@ -37,9 +54,7 @@ def controller_model_from_parameters(node):
     switch the compensation on their noise, so there the controllers keep the regularised law
     (compensation_velocity_scale > 0).  Shared with the realtime control process."""
     model = declare_arm(node)
-    scale = declare_float(node, "compensation_velocity_scale", 0.0)
-    if scale < 0:
-        raise ParameterError(f"parameter compensation_velocity_scale must be >= 0, got {scale!r}")
+    scale = declare_parameter(node, COMPENSATION_VELOCITY_SCALE)
     return replace(model, coulomb_velocity_scale=scale) if scale > 0 else model
 
 
@@ -47,14 +62,9 @@ class ControllerNode(Node):
     def __init__(self, which: int):
         super().__init__(f"controller{which}")
         self.which = which
-        kp, kv = THESIS_GAINS[which]
-        gains = OuterLoopGains(kp=declare_float(self, "kp", kp), kv=declare_float(self, "kv", kv),
-                               ki=declare_float(self, "ki", 0.0),
-                               integral_limit=declare_float(self, "integral_limit", DEFAULT_INTEGRAL_LIMIT))
-        rate = declare_float(self, "control_rate", 100.0)
-        if rate <= 0:
-            raise ParameterError(f"parameter control_rate must be positive, got {rate!r}")
-        self.dt = 1.0 / rate
+        p = declare_parameters(self, gain_parameters(which) + (control_rate_param(100.0),))
+        gains = OuterLoopGains(kp=p["kp"], kv=p["kv"], ki=p["ki"], integral_limit=p["integral_limit"])
+        self.dt = 1.0 / p["control_rate"]
         self.controller = PartlyStableController(which, controller_model_from_parameters(self), gains)
         self.reference = ReferenceFollower(self)
         self.last_stamp = None

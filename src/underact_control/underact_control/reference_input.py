@@ -9,7 +9,8 @@ from __future__ import annotations
 from sensor_msgs.msg import JointState
 
 from underact_core.interfaces import JOINT_NAMES, REFERENCE_TOPIC, MessageError, reference_from_arrays
-from underact_core.node_support import declare_vector, reliable_qos
+from underact_ros.parameters import declare_parameter, desired_state_param
+from underact_ros.qos import reliable_qos
 
 
 def reference_message(x_desired) -> JointState:
@@ -25,7 +26,7 @@ class ReferenceFollower:
 
     def __init__(self, node):
         self.node = node
-        self.value = declare_vector(node, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
+        self.value = declare_parameter(node, desired_state_param())
         node.create_subscription(JointState, REFERENCE_TOPIC, self.on_reference, reliable_qos(1, latched=True))
 
     def on_reference(self, msg):

@@ -30,14 +30,40 @@ from std_msgs.msg import Float64
 
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       STATE_TOPIC, stamp_to_ns)
-from underact_core.errors import ParameterError
-from underact_core.node_support import accepted_state, declare, declare_float, reliable_qos, spin_node
+from underact_ros.messages import accepted_state
+from underact_ros.parameters import Param, declare_parameters
+from underact_ros.qos import reliable_qos
+from underact_ros.spin import spin_node
 from underact_core.switched_controller import CommandPairing  # noqa: F401  (the pairing lives in core)
 from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig
 
 from .reference_input import ReferenceFollower
 
 SWITCHING_FIELDS = tuple(f.name for f in fields(SwitchingConfig))
+_SWITCHING_DESCRIPTIONS = {
+    "hysteresis_ratio": "switch only when the other energy exceeds (1 + this) times the active one's "
+                        "(0: eq. 3.37)",
+    "hysteresis_band": "... and by more than this, rad^2 (0: eq. 3.37)",
+    "min_dwell": "s the active controller is kept at least (0: none)",
+    "terminal_radius": "rad: with the elbow's error inside it (and the shoulder's inside "
+                       "terminal_shoulder_radius) controller 1 is held (0: no terminal phase)",
+    "terminal_exit_ratio": "leave the terminal phase outside this ratio times terminal_radius",
+    "terminal_shoulder_radius": "rad: the shoulder's entry radius of the terminal phase (0: terminal_radius)",
+    "velocity_weight1": "E1 = e1^2 + w1 de1^2 (1: eq. 3.36)",
+    "velocity_weight2": "E2 = e2^2 + w2 de2^2 (1: eq. 3.36)",
+}
+
+
+def switching_parameters() -> tuple:
+    """switching_rule and the thesis rule's optional brakes, one row each (SwitchingConfig's
+    fields and defaults)."""
+    rows = [Param("switching_rule", "thesis", "thesis: eq. 3.37 with the options below; improved: the preset "
+                  "of underact_core.switching (the options below are then not used)", choices=tuple(SWITCHING_RULES))]
+    for f in fields(SwitchingConfig):
+        rows.append(Param(f.name, float(getattr(SwitchingConfig(), f.name)),
+                          _SWITCHING_DESCRIPTIONS.get(f.name, f"SwitchingConfig.{f.name}"), kind="float",
+                          low=1.0 if f.name == "terminal_exit_ratio" else 0.0))
+    return tuple(rows)
 
 
 def switching_config_from_parameters(node) -> SwitchingConfig:
@@ -45,12 +71,9 @@ def switching_config_from_parameters(node) -> SwitchingConfig:
     all 0 by default) as given.  "improved": the preset of underact_core.switching
     (docs/friction.md); the individual fields are then not used.  The supervisor node and the
     realtime control process's supervisor both read their rule here."""
-    rule = declare(node, "switching_rule", "thesis")
-    if rule not in SWITCHING_RULES:
-        raise ParameterError(f"parameter switching_rule must be one of {sorted(SWITCHING_RULES)}, got {rule!r}")
-    given = SwitchingConfig(**{name: declare_float(node, name, getattr(SwitchingConfig(), name))
-                               for name in SWITCHING_FIELDS})
-    return given if rule == "thesis" else SWITCHING_RULES[rule]
+    p = declare_parameters(node, switching_parameters())
+    given = SwitchingConfig(**{name: p[name] for name in SWITCHING_FIELDS})
+    return given if p["switching_rule"] == "thesis" else SWITCHING_RULES[p["switching_rule"]]
 
 
 class SupervisorNode(Node):

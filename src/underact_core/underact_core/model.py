@@ -21,42 +21,53 @@ the value the caller gives for a joint at rest.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 from .errors import ParameterError
 
 State = tuple  # (q1, dq1, q2, dq2)
 
 
+def _field(default: float, unit: str, description: str, positive: bool = False):
+    """A model parameter: its default, unit and meaning, and whether it must be > 0 (else >= 0).
+    The nodes' parameter tables (underact_ros.parameters.model_parameters) are built from this."""
+    return field(default=default, metadata={"unit": unit, "description": description, "positive": positive})
+
+
+def _check_fields(obj, what: str):
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            raise ParameterError(f"{what} parameter {f.name} must be a finite number, got {value!r}")
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if f.metadata.get("positive") and value <= 0.0:
+            raise ParameterError(f"{what} parameter {f.name} must be positive, got {value!r}")
+        if not f.metadata.get("positive") and value < 0.0:
+            raise ParameterError(f"{what} parameter {f.name} must not be negative, got {value!r}")
+
+
 @dataclass(frozen=True)
 class ArmParameters:
     """Geometric, inertial and friction parameters (SI units)."""
 
-    m1: float = 0.12
-    m2: float = 0.05
-    l1: float = 0.1
-    l2: float = 0.15
-    r1: float = 0.0976
-    r2: float = 0.09
-    I1: float = 0.005
-    I2: float = 0.0002
-    fv1: float = 0.0
-    fv2: float = 0.006
-    fs1: float = 0.0
-    fs2: float = 0.004
-    coulomb_velocity_scale: float = 0.0  # rad/s; > 0: regularised tanh(dq / eps); 0: exact stick-slip
+    m1: float = _field(0.12, "kg", "mass of link 1", positive=True)
+    m2: float = _field(0.05, "kg", "mass of link 2", positive=True)
+    l1: float = _field(0.1, "m", "length of link 1", positive=True)
+    l2: float = _field(0.15, "m", "length of link 2", positive=True)
+    r1: float = _field(0.0976, "m", "joint 1 to the centre of mass of link 1")
+    r2: float = _field(0.09, "m", "joint 2 to the centre of mass of link 2")
+    I1: float = _field(0.005, "kg m^2", "moment of inertia of link 1 about its centre of mass", positive=True)
+    I2: float = _field(0.0002, "kg m^2", "moment of inertia of link 2 about its centre of mass", positive=True)
+    fv1: float = _field(0.0, "N m s/rad", "viscous friction of joint 1")
+    fv2: float = _field(0.006, "N m s/rad", "viscous friction of joint 2")
+    fs1: float = _field(0.0, "N m", "Coulomb friction of joint 1")
+    fs2: float = _field(0.004, "N m", "Coulomb friction of joint 2")
+    coulomb_velocity_scale: float = _field(0.0, "rad/s", "0: exact stick-slip Coulomb friction; eps > 0: the "
+                                           "regularised fs tanh(dq / eps)")
 
     def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                raise ParameterError(f"arm parameter {f.name} must be a finite number, got {value!r}")
-        for name in ("m1", "m2", "l1", "l2", "I1", "I2"):
-            if getattr(self, name) <= 0.0:
-                raise ParameterError(f"arm parameter {name} must be positive, got {getattr(self, name)!r}")
-        for name in ("r1", "r2", "fv1", "fv2", "fs1", "fs2", "coulomb_velocity_scale"):
-            if getattr(self, name) < 0.0:
-                raise ParameterError(f"arm parameter {name} must not be negative, got {getattr(self, name)!r}")
+        _check_fields(self, "arm")
 
     @property
     def theta1(self) -> float:
@@ -415,26 +426,17 @@ class DCMotor:
     Torque at the link: tau1 = n kt (V - ke n dq1) / Ra.
     """
 
-    Ra: float = 2.4
-    La: float = 0.01
-    kt: float = 4e-3
-    ke: float = 4e-3
-    Jm: float = 0.056e-6
-    Bm: float = 1.6e-6
-    gear_ratio: float = 67.0
-    supply_voltage: float = 12.0
+    Ra: float = _field(2.4, "ohm", "armature resistance", positive=True)
+    La: float = _field(0.01, "H", "armature inductance (neglected by eqs. 5.5-5.6)")
+    kt: float = _field(4e-3, "N m/A", "torque constant", positive=True)
+    ke: float = _field(4e-3, "V s/rad", "back-EMF constant", positive=True)
+    Jm: float = _field(0.056e-6, "kg m^2", "rotor inertia")
+    Bm: float = _field(1.6e-6, "N m s/rad", "rotor viscous friction")
+    gear_ratio: float = _field(67.0, "", "gear ratio n", positive=True)
+    supply_voltage: float = _field(12.0, "V", "supply voltage", positive=True)
 
     def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                raise ParameterError(f"motor parameter {f.name} must be a finite number, got {value!r}")
-        for name in ("Ra", "kt", "ke", "gear_ratio", "supply_voltage"):
-            if getattr(self, name) <= 0.0:
-                raise ParameterError(f"motor parameter {name} must be positive, got {getattr(self, name)!r}")
-        for name in ("La", "Jm", "Bm"):
-            if getattr(self, name) < 0.0:
-                raise ParameterError(f"motor parameter {name} must not be negative, got {getattr(self, name)!r}")
+        _check_fields(self, "motor")
 
     def link_torque(self, voltage: float, dq1: float) -> float:
         n = self.gear_ratio

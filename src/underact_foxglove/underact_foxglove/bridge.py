@@ -23,20 +23,22 @@ the layout src/underact_foxglove/layouts/underact.json.
 """
 from __future__ import annotations
 
-import signal
 import sys
 import time
 
 from underact_core.errors import ParameterError
-from underact_core.node_support import declare
+from underact_ros.parameters import Param, declare_parameters
+from underact_ros.spin import single_threaded_executor, spin_node
 
 URDF_TOPIC = "/robot_description"
 
-
-def _string_list(node, name):
-    from rclpy.parameter import Parameter
-    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY).value
-    return list(value) if value else []
+PARAMETERS = (
+    Param("host", "127.0.0.1", "interface to listen on (127.0.0.1: loopback only)"),
+    Param("port", 8765, "WebSocket port (0 = any free port, logged)", low=0, high=65535),
+    Param("topics", [], "topics to forward; empty = every topic the graph has", kind="string_list"),
+    Param("urdf", "", "URDF file; empty = the installed underact_description one"),
+    Param("discovery_period", 0.5, "s between looks for new topics", low=0.0, low_open=True),
+)
 
 
 def make_bridge_class():
@@ -47,7 +49,8 @@ def make_bridge_class():
     from std_msgs.msg import String
 
     from underact_bag.msgdefs import full_definition
-    from underact_bag.recorder import adapted_qos, message_class
+    from underact_bag.qos import adapted_qos
+    from underact_ros.messages import message_class
 
     class Listener:
         """Sends the URDF to each client that subscribes to its channel."""
@@ -65,15 +68,11 @@ def make_bridge_class():
     class FoxgloveBridge(Node):
         def __init__(self, **kwargs):
             super().__init__("foxglove_bridge", **kwargs)
-            host = declare(self, "host", "127.0.0.1")
-            port = declare(self, "port", 8765)
-            if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-                raise ParameterError(f"parameter port must be an integer 0..65535, got {port!r}")
-            self.wanted = [self.resolve_topic_name(t) for t in _string_list(self, "topics")]
-            urdf_path = declare(self, "urdf", "")
-            discovery_period = declare(self, "discovery_period", 0.5)
-            if not isinstance(discovery_period, (int, float)) or discovery_period <= 0:
-                raise ParameterError(f"parameter discovery_period must be positive, got {discovery_period!r}")
+            p = declare_parameters(self, PARAMETERS)
+            host, port = p["host"], p["port"]
+            self.wanted = [self.resolve_topic_name(t) for t in p["topics"]]
+            urdf_path = p["urdf"]
+            discovery_period = p["discovery_period"]
             if not urdf_path:
                 from underact_description.urdf import installed_urdf_path
                 urdf_path = installed_urdf_path()
@@ -149,35 +148,7 @@ def make_bridge_class():
 
 
 def main(args=None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    node = None
-    try:
-        try:
-            node = make_bridge_class()()
-        except ParameterError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            while not stop:
-                executor.spin_once(timeout_sec=0.1)
-        except ExternalShutdownException:
-            pass
-        return 0
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return spin_node(lambda: make_bridge_class()(), args, executor=single_threaded_executor)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from underact_core.node_support import joint_state as joint_state_message
+from underact_ros.messages import joint_state as joint_state_message
 from underact_realtime import cdr
 
 

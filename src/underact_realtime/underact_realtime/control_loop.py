@@ -57,8 +57,9 @@ from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TO
                                       JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC, MessageError,
                                       reference_from_arrays)
 from underact_core.errors import ParameterError
-from underact_core.node_support import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector,
-                                        make_executor, reliable_qos, stop_on_signals)
+from underact_ros.parameters import declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector
+from underact_ros.qos import reliable_qos
+from underact_ros.spin import make_executor, stop_on_signals
 from underact_control.controller_node import controller_model_from_parameters
 from underact_control.supervisor_node import SWITCHING_FIELDS, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController

@@ -38,32 +38,50 @@ from std_msgs.msg import Float64
 from underact_core.closed_loop import Rates, STALL_TORQUE, steps_for
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
 from underact_core.hardware import HardwareError, SimulatedHardware
-from underact_core.errors import ParameterError
-from underact_core.node_support import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector,
-                                        joint_state, reliable_qos, spin_node)
+from underact_ros.messages import joint_state
+from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_motor_in_loop, declare_parameters
+from underact_ros.qos import reliable_qos
+from underact_ros.spin import spin_node
 
 CLOCK_MODES = ("lockstep", "realtime")
+
+PARAMETERS = (
+    control_rate_param(100.0),
+    Param("physics_rate", 1000.0, "physics (RK4) rate, Hz; an integer multiple of control_rate",
+          low=0.0, low_open=True),
+    Param("clock_mode", "lockstep", "lockstep: each sample waits for its command (sim time on /clock); "
+          "realtime: the wall clock drives the physics", choices=CLOCK_MODES),
+    Param("initial_state", (0.0, 0.0, 0.0, 0.0), "the arm's state at t = 0 [q1, dq1, q2, dq2] (rad, rad/s)",
+          kind="float_list", length=4),
+    Param("duration", 30.0, "s of arm time after which the run ends; 0 = until stopped", low=0.0),
+    Param("torque_limit", STALL_TORQUE, "saturation of the applied torque, N m; 0 = no limit", low=0.0,
+          finite=False),
+    Param("lockstep_subscribers", 3.0, "lockstep: readers on joint_states to wait for before sample 0", low=0.0),
+    Param("lockstep_timeout", 2.0, "lockstep: s without a command after which the sample is sent again",
+          low=0.0, low_open=True),
+    Param("start_delay", 0.5, "s of discovery settling after the readiness barrier", low=0.0),
+    Param("timing_report", "", "realtime: write the latency figures to this JSON file; empty = none"),
+)
 
 
 class PlantSimulator(Node):
     def __init__(self):
         super().__init__("plant_simulator")
         arm = declare_arm(self)
-        self.rates = Rates(declare_float(self, "control_rate", 100.0), declare_float(self, "physics_rate", 1000.0))
-        self.mode = declare(self, "clock_mode", "lockstep")
-        if self.mode not in CLOCK_MODES:
-            raise ParameterError(f"parameter clock_mode must be one of {list(CLOCK_MODES)}, got {self.mode!r}")
-        x0 = declare_vector(self, "initial_state", (0.0, 0.0, 0.0, 0.0), 4)
-        duration = declare_float(self, "duration", 30.0)
+        p = declare_parameters(self, PARAMETERS)
+        self.rates = Rates(p["control_rate"], p["physics_rate"])
+        self.mode = p["clock_mode"]
+        x0 = p["initial_state"]
+        duration = p["duration"]
         self.steps = steps_for(duration, self.rates.control_rate) if duration > 0 else None
-        self.torque_limit = declare_float(self, "torque_limit", STALL_TORQUE)
+        self.torque_limit = p["torque_limit"]
         self.motor = declare_motor_in_loop(self)
         self.hardware = SimulatedHardware(arm, self.rates.control_rate, self.rates.physics_rate, x0, self.torque_limit,
                                           self.motor)
-        self.min_subscribers = int(declare_float(self, "lockstep_subscribers", 3))
-        self.lockstep_timeout = declare_float(self, "lockstep_timeout", 2.0)
-        self.start_delay = declare_float(self, "start_delay", 0.5)
-        self.timing_report = str(declare(self, "timing_report", ""))
+        self.min_subscribers = int(p["lockstep_subscribers"])
+        self.lockstep_timeout = p["lockstep_timeout"]
+        self.start_delay = p["start_delay"]
+        self.timing_report = p["timing_report"]
 
         self.done = False
         self.exit_code = 0

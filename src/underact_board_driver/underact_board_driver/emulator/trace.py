@@ -1,5 +1,7 @@
-"""The emulator's CSV event trace, for tests and benchmarks."""
+"""The emulator's CSV event trace, for tests and benchmarks: Trace writes it, read_trace reads it."""
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 
 class Trace:
@@ -28,3 +30,70 @@ class Trace:
         if self.file is not None:
             self.file.close()
             self.file = None
+
+
+@dataclass
+class Sample:
+    t: float
+    seq: int
+    x: tuple
+    counts: tuple
+    duty: int
+    flags: int
+
+
+@dataclass
+class Applied:
+    t: float
+    seq: int
+    command: int
+    flags: int
+    arg0: int
+    arg1: int
+
+    @property
+    def duty(self) -> int:
+        return self.arg0 - 0x10000 if self.arg0 & 0x8000 else self.arg0
+
+
+@dataclass
+class TraceData:
+    samples: list = field(default_factory=list)
+    applied: list = field(default_factory=list)
+    watchdog: list = field(default_factory=list)
+    disconnects: list = field(default_factory=list)
+    reconnects: list = field(default_factory=list)
+    faults: list = field(default_factory=list)
+
+    def state_at(self, t: float) -> Sample:
+        """The last sample latched at or before t."""
+        best = None
+        for s in self.samples:
+            if s.t > t:
+                break
+            best = s
+        if best is None:
+            raise ValueError(f"no sample at or before t={t}")
+        return best
+
+
+def read_trace(path: str) -> TraceData:
+    out = TraceData()
+    with open(path) as f:
+        for line in f:
+            parts = line.rstrip("\n").split(",")
+            kind = parts[0]
+            try:
+                if kind == "S" and len(parts) == 11:
+                    t, seq = float(parts[1]), int(parts[2])
+                    x = tuple(float(v) for v in parts[3:7])
+                    out.samples.append(Sample(t, seq, x, (int(parts[7]), int(parts[8])), int(parts[9]),
+                                              int(parts[10])))
+                elif kind == "C" and len(parts) == 7:
+                    out.applied.append(Applied(float(parts[1]), *(int(v) for v in parts[2:])))
+                elif kind in "WDRF" and len(parts) == 2:
+                    {"W": out.watchdog, "D": out.disconnects, "R": out.reconnects, "F": out.faults}[kind].append(
+                        float(parts[1]))
+            except ValueError:
+                continue    # a line cut by a flush in progress
+    return out

@@ -1,6 +1,6 @@
-"""Helpers for tests and benchmarks that run the driver against the emulator as processes.
+"""The board path under test: the driver against the emulator, as processes.
 
-Not used by the nodes themselves.  The emulator's --trace CSV (see emulator/trace.py) is the
+The emulator's --trace CSV (see emulator/trace.py) is the
 ground truth: the arm's true state at every sample, and every host frame the board applied,
 with time.monotonic() stamps, which every process on the machine shares.
 """
@@ -11,74 +11,11 @@ import signal
 import subprocess
 import threading
 import time
-from dataclasses import dataclass, field
 
+from underact_board_driver.emulator.trace import TraceData, read_trace
+from underact_board_driver.protocol import CMD_DRIVE
 
-@dataclass
-class Sample:
-    t: float
-    seq: int
-    x: tuple
-    counts: tuple
-    duty: int
-    flags: int
-
-
-@dataclass
-class Applied:
-    t: float
-    seq: int
-    command: int
-    flags: int
-    arg0: int
-    arg1: int
-
-    @property
-    def duty(self) -> int:
-        return self.arg0 - 0x10000 if self.arg0 & 0x8000 else self.arg0
-
-
-@dataclass
-class TraceData:
-    samples: list = field(default_factory=list)
-    applied: list = field(default_factory=list)
-    watchdog: list = field(default_factory=list)
-    disconnects: list = field(default_factory=list)
-    reconnects: list = field(default_factory=list)
-    faults: list = field(default_factory=list)
-
-    def state_at(self, t: float) -> Sample:
-        """The last sample latched at or before t."""
-        best = None
-        for s in self.samples:
-            if s.t > t:
-                break
-            best = s
-        if best is None:
-            raise ValueError(f"no sample at or before t={t}")
-        return best
-
-
-def read_trace(path: str) -> TraceData:
-    out = TraceData()
-    with open(path) as f:
-        for line in f:
-            parts = line.rstrip("\n").split(",")
-            kind = parts[0]
-            try:
-                if kind == "S" and len(parts) == 11:
-                    t, seq = float(parts[1]), int(parts[2])
-                    x = tuple(float(v) for v in parts[3:7])
-                    out.samples.append(Sample(t, seq, x, (int(parts[7]), int(parts[8])), int(parts[9]),
-                                              int(parts[10])))
-                elif kind == "C" and len(parts) == 7:
-                    out.applied.append(Applied(float(parts[1]), *(int(v) for v in parts[2:])))
-                elif kind in "WDRF" and len(parts) == 2:
-                    {"W": out.watchdog, "D": out.disconnects, "R": out.reconnects, "F": out.faults}[kind].append(
-                        float(parts[1]))
-            except ValueError:
-                continue    # a line cut by a flush in progress
-    return out
+from .waiting import wait_for
 
 
 def read_drive_log(path: str) -> list:
@@ -107,7 +44,6 @@ def match_commands(drive_log: list, trace: "TraceData", window: float = 0.05) ->
     `window`; likewise the sample.  (After a CPU stall of its own the emulator dates the
     bytes it finds early, see emulator.board.STALL, so an applied time can precede the send time.)"""
     import bisect
-    from .protocol import CMD_DRIVE
     applied = [a for a in trace.applied if a.command == CMD_DRIVE]
     a_times = [a.t for a in applied]
     samples = trace.samples
@@ -182,49 +118,47 @@ class EmulatorProcess:
         return next((l for l in reversed(self.lines) if "stopped:" in l), "")
 
 
-PROTOTYPE_ARM_FILE = "config/arm_prototype.yaml"     # Table 5.1, relative to the workspace
-DRIVER_FILE = "config/board_driver.yaml"
-
-
 class ClosedLoop:
-    """Emulator + driver + both controllers + supervisor, as separate processes.
+    """Emulator + driver + both controllers + supervisor, as separate processes: the board
+    graph of underact_bringup.graph (RunConfig with board_port), less its emulator, which
+    this starts itself with a trace (EmulatorProcess), and less the reference node (every
+    node is given desired_state).
 
     clock "lockstep" (the default) runs the emulator and the driver on board time
     (board_emulator --clock lockstep, driver clock_mode lockstep): results do not depend on
     how busy the machine is.  clock "realtime" runs them on the wall clock, for benchmarks.
-    The controllers get the Table 5.1 arm (arm.* from config/arm_prototype.yaml), the thesis
-    gains (their defaults) unless controller_params_files say otherwise, and control_rate =
-    the stream rate; every node gets desired_state.
-    Uses underact_bringup.processes for the ROS nodes (imported here, lazily, so the nodes
-    never depend on it).
+    The controllers get the Table 5.1 arm (config/arm_prototype.yaml), the thesis gains
+    unless controller_params_files say otherwise, and control_rate = the stream rate.
+    `workspace` is where config/ is (its files are given to the nodes by path).
     """
 
     def __init__(self, workspace: str, workdir: str, desired, stream_rate: float = 1000.0, baud: int = 115200,
                  emulator_args=(), driver_params=None, supervisor_params=None, output=None,
                  controller_params_files=(), clock: str = "lockstep"):
-        from underact_bringup.graph import BOARD_COMPENSATION_VELOCITY_SCALE
-        from underact_bringup.processes import NodeSpec, ProcessGroup
+        from underact_bringup.graph import RunConfig, sim_graph
+        from underact_bringup.processes import ProcessGroup
         self.desired = tuple(float(v) for v in desired)
         self.link = os.path.join(workdir, "board")
         self.trace_path = os.path.join(workdir, "emulator.csv")
         self.drive_log = os.path.join(workdir, "driver.csv")
         self.clock = clock
+        config = os.path.join(workspace, "config")
+        run = RunConfig(scenario="board_loop", desired_state=self.desired, duration=0.0, clock_mode=clock,
+                        control_rate=float(stream_rate), physics_rate=float(stream_rate),
+                        plant_arm=os.path.join(config, "arm_prototype.yaml"),
+                        board_port=self.link, board_baud=int(baud), emulate_board=True, form="graph")
+        specs = [s for s in sim_graph(run) if s.executable not in ("board_emulator", "reference")]
+        for spec in specs:
+            if spec.executable == "board_driver":
+                spec.params_files = [os.path.join(config, "board_driver.yaml")]
+                spec.params.update({"trace_file": self.drive_log, "log_period": 5.0})
+                spec.params.update(driver_params or {})
+            elif spec.executable == "supervisor":
+                spec.params.update(supervisor_params or {})
+            else:
+                spec.params_files = [*spec.params_files, *controller_params_files]
         self.emulator = EmulatorProcess(self.link, self.trace_path, "--baud", baud, "--clock", clock, *emulator_args)
         self.group = ProcessGroup(output=output if output is not None else open(os.path.join(workdir, "nodes.log"), "w"))
-        arm_file = os.path.join(workspace, PROTOTYPE_ARM_FILE)
-        params = {"port": self.link, "baud": int(baud), "stream_rate": float(stream_rate),
-                  "trace_file": self.drive_log, "log_period": 5.0, "clock_mode": clock,
-                  "lockstep_subscribers": 3}
-        params.update(driver_params or {})
-        specs = [NodeSpec("underact_board_driver", "board_driver", params_files=[os.path.join(workspace, DRIVER_FILE)],
-                          params=params)]
-        for exe in ("collocated_controller", "noncollocated_controller"):
-            specs.append(NodeSpec("underact_control", exe, params_files=[arm_file, *controller_params_files],
-                                  params={"desired_state": list(self.desired), "control_rate": float(stream_rate),
-                                          "compensation_velocity_scale": BOARD_COMPENSATION_VELOCITY_SCALE}))
-        sup = {"desired_state": list(self.desired)}
-        sup.update(supervisor_params or {})
-        specs.append(NodeSpec("underact_control", "supervisor", params=sup))
         self.specs = specs
         for spec in specs:
             self.group.start(spec)
@@ -235,14 +169,12 @@ class ClosedLoop:
 
     def wait_closed(self, timeout: float = 30.0) -> float:
         """Block until the board applies the first non-zero duty; returns that time (t0)."""
-        from .protocol import CMD_DRIVE
-
         def first():
             for a in self.trace().applied:
                 if a.command == CMD_DRIVE and a.duty != 0 and a.flags & 1:
                     return a.t
             return None
-        if not wait_until(lambda: first() is not None, timeout, 0.1):
+        if not wait_for(lambda: first() is not None, timeout, 0.1):
             raise RuntimeError("the loop never closed: no non-zero duty reached the board\n" + self.log())
         self.t0 = first()
         return self.t0
@@ -279,12 +211,3 @@ class ClosedLoop:
     def stop(self):
         self.group.stop()
         self.emulator.stop()
-
-
-def wait_until(predicate, timeout: float, period: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(period)
-    return predicate()

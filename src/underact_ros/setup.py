@@ -1,0 +1,23 @@
+from setuptools import find_packages, setup
+
+package_name = 'underact_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml', 'README.md']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='underact maintainers',
+    maintainer_email='maintainers@underact.invalid',
+    description='ROS 2 plumbing shared by every underact node: declarative parameter tables, one spin helper, messages and QoS',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+        ],
+    },
+)

@@ -1,0 +1,114 @@
+"""The one way every underact node starts, spins and stops.
+
+`spin_node(make_node)` is the whole life of a node process: rclpy up with our own signal
+handling, the node built (a ParameterError, or another error the caller names, is one line
+on stderr and exit code 2), spun until Ctrl-C, SIGTERM, node.done or the context ends, then
+`after_stop` (the recorder drains its queues there), node.close() however this ends, an
+exception included (the board driver: duty 0, bridge off), and rclpy down.  Returns the
+process exit code (node.exit_code, 0 if it has none).
+
+`ros_session()` is the part of it a program without a node class uses (the player): rclpy
+up, SIGINT/SIGTERM set the yielded Event instead of tearing the context down under running
+callbacks, rclpy down at the end.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+
+from underact_core.errors import ParameterError
+
+
+class stop_on_signals:
+    """Context manager: SIGINT and SIGTERM set the yielded threading.Event instead of
+    letting rclpy tear the context down under running callbacks."""
+
+    def __enter__(self):
+        self.stop = threading.Event()
+        self.previous = {sig: signal.signal(sig, lambda signum, frame: self.stop.set())
+                         for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self.stop
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        return False
+
+
+def make_executor():
+    """rclpy's EventsExecutor (its per-callback cost is a fraction of the
+    SingleThreadedExecutor's, which matters at 1-2 kHz); UNDERACT_EXECUTOR=single, or an
+    rclpy without it, gives the SingleThreadedExecutor."""
+    if os.environ.get("UNDERACT_EXECUTOR", "events") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:
+            pass
+    return single_threaded_executor()
+
+
+def single_threaded_executor():
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+@contextlib.contextmanager
+def ros_session(args=None):
+    """rclpy initialised with our signal handling; yields the stop Event."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    with stop_on_signals() as stop:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            yield stop
+        finally:
+            if rclpy.ok():
+                rclpy.shutdown()
+
+
+def run_until_done(node, executor, stop=None, after_stop=None) -> int:
+    """Spin until the context ends, node.done, or `stop` (SIGINT/SIGTERM) is set; then
+    after_stop(node, executor) if given; then node.close() if it has one, however this ends,
+    an exception in a callback included, which then propagates.  Returns node.exit_code."""
+    import rclpy
+    try:
+        while (rclpy.ok(context=node.context) and not getattr(node, "done", False)
+               and not (stop is not None and stop.is_set())):
+            executor.spin_once(timeout_sec=0.1)
+        if after_stop is not None:
+            after_stop(node, executor)
+        return getattr(node, "exit_code", 0)
+    finally:
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+
+
+def spin_node(make_node, args=None, *, errors=(ParameterError,), executor=make_executor, after_stop=None) -> int:
+    """Start rclpy, build the node, spin it until it is done (see the module); return the
+    exit code.  `errors`: the exceptions of building the node that are bad input (one line,
+    exit code 2); `executor`: a factory; `after_stop(node, executor)`: work after the stop."""
+    from rclpy.executors import ExternalShutdownException
+    node = None
+    code = 0
+    with ros_session(args) as stop:
+        try:
+            try:
+                node = make_node()
+            except errors as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            spinner = executor()
+            spinner.add_node(node)
+            code = run_until_done(node, spinner, stop, after_stop)
+            spinner.remove_node(node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if node is not None:
+                node.destroy_node()
+    return code

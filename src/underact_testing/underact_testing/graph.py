@@ -1,0 +1,39 @@
+"""A graph of underact_bringup.graph NodeSpecs as processes, for tests: run_specs, and the
+process_group fixture (a ProcessGroup that is stopped, every process, when the test ends).
+Processes inherit the test run's ROS_DOMAIN_ID (domain.isolate_this_run, conftest.py)."""
+from __future__ import annotations
+
+import pytest
+
+from underact_bringup.processes import ProcessGroup
+
+from .collector import Collector
+
+
+def run_specs(specs, topics=None, timeout=120.0):
+    """Run the graph until the required node exits; returns (returncodes, collector, group)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    collector = Collector(topics or {"joint_states": JointState, "torque_command": Float64})
+    group = ProcessGroup(output=None)
+    try:
+        for spec in specs:
+            group.start(spec)
+        ended = group.wait_required(timeout)
+        assert ended is not None, "graph run did not finish in time:\n" + "\n".join(
+            f"[{k}] " + "\n".join(v[-20:]) for k, v in group.lines.items())
+        # The plant ends once its samples are acknowledged by the readers' DDS layer; on a
+        # loaded machine the collector's callbacks can still be working through them.
+        collector.wait_quiet(1.0, 60.0)
+    finally:
+        group.stop()
+        collector.close()
+    return group.returncodes(), collector, group
+
+
+@pytest.fixture
+def process_group():
+    """A ProcessGroup for the test's processes (output kept in .lines), stopped at the end."""
+    group = ProcessGroup(output=None)
+    yield group
+    group.stop()
