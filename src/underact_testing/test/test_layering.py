@@ -186,3 +186,12 @@ def test_the_checker_passes_a_clean_tree(tmp_path):
              depends=("rclpy", "underact_core"), test_code="import pytest\nimport underact_ros\n")
     assert violations(tmp_path, {"underact_core": (0, set()), "underact_ros": (1, {"underact_core"})}) == [
         "underact_ros/test/test_x.py:1: import pytest: python3-pytest is not declared in underact_ros/package.xml (test_depend)"]
+
+
+def test_the_root_conftest_needs_neither_ros_nor_the_bringup():
+    """The model's unit tests run with underact_core alone: conftest.py and what it imports
+    (underact_testing.domain) use the standard library and nothing else."""
+    conftest = uses(ROOT / "conftest.py")
+    assert {key for key, _, _ in conftest} == {"underact_testing"}
+    domain = uses(SRC / "underact_testing" / "underact_testing" / "domain.py")
+    assert domain == set()
