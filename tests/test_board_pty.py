@@ -4,6 +4,7 @@ The emulator's trace is the truth (the arm's state at each sample, each host fra
 board applied, in time.monotonic seconds shared by all processes); a probe node in this
 process publishes torque commands and reads what the driver publishes.
 """
+import contextlib
 import math
 import os
 import signal
@@ -103,6 +104,23 @@ class Probe:
             k += 1
             time.sleep(max(0.0, t0 + k / rate - time.monotonic()))
         return True
+
+    @contextlib.contextmanager
+    def commanding(self, torque, period):
+        """Publish `torque` every `period` s from a thread while the block runs."""
+        stop = threading.Event()
+
+        def keep_commanding():
+            while not stop.is_set():
+                self.publish(torque)
+                time.sleep(period)
+        commander = threading.Thread(target=keep_commanding)
+        commander.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            commander.join()
 
     def latest(self):
         states = self.states
@@ -272,23 +290,11 @@ def test_board_watchdog_stops_the_motor_when_the_driver_dies(probe, rig_factory)
 def test_signal_to_the_driver_leaves_the_board_at_duty_zero(probe, rig_factory, sig):
     rig = rig_factory()
     wait_for_states(probe, rig)
-    stop = threading.Event()
-
-    def keep_commanding():
-        while not stop.is_set():
-            probe.publish(0.2)
-            time.sleep(0.002)
-
-    commander = threading.Thread(target=keep_commanding)
-    commander.start()
-    try:
+    with probe.commanding(0.2, 0.002):
         time.sleep(0.5)
         assert rig.trace().samples[-1].duty != 0
         rig.driver.send_signal(sig)
         code = rig.driver.wait(timeout=10)
-    finally:
-        stop.set()
-        commander.join()
     assert code == 0, rig.log()
     time.sleep(0.2)
     trace = rig.trace()
@@ -303,16 +309,7 @@ def test_signal_to_the_driver_leaves_the_board_at_duty_zero(probe, rig_factory, 
 def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_factory):
     rig = rig_factory(emulator_args=("--disconnect-after", "3.0", "--reconnect-after", "1.5"))
     wait_for_states(probe, rig)
-    stop = threading.Event()
-
-    def keep_commanding():
-        while not stop.is_set():
-            probe.publish(0.01)
-            time.sleep(0.005)
-
-    commander = threading.Thread(target=keep_commanding)
-    commander.start()
-    try:
+    with probe.commanding(0.01, 0.005):
         assert wait_for(lambda: rig.trace().disconnects, 10.0)
         t_cut = rig.trace().disconnects[0]
         assert wait_for(lambda: rig.trace().reconnects, 5.0)
@@ -320,9 +317,6 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
         assert wait_for(lambda: probe.states_since(t_back + 0.2), 5.0), "no joint_states after reconnect\n" + \
             rig.log()
         time.sleep(0.5)
-    finally:
-        stop.set()
-        commander.join()
     assert rig.driver.poll() is None, "the driver died\n" + rig.log()
     trace = rig.trace()
     outage = [s for s in trace.samples if t_cut + 0.1 + PERIOD < s.t < t_back]
@@ -447,19 +441,20 @@ def _break_and_check(probe, tmp_path, breaker):
         emulator.stop()
 
 
-def test_an_exception_in_the_io_thread_leaves_duty_zero(probe, tmp_path):
+def _raising(method: str):
+    """A breaker that makes the session's `method` raise."""
     def breaker(node):
         def broken(*args):
             raise RuntimeError("injected failure")
-        node.session.receive = broken
-    driver = _break_and_check(probe, tmp_path, breaker)
+        setattr(node.session, method, broken)
+    return breaker
+
+
+def test_an_exception_in_the_io_thread_leaves_duty_zero(probe, tmp_path):
+    driver = _break_and_check(probe, tmp_path, _raising("receive"))
     assert driver.result == 1 and driver.error is None
 
 
 def test_an_exception_in_a_callback_leaves_duty_zero(probe, tmp_path):
-    def breaker(node):
-        def broken(*args):
-            raise RuntimeError("injected failure")
-        node.session.command = broken
-    driver = _break_and_check(probe, tmp_path, breaker)
+    driver = _break_and_check(probe, tmp_path, _raising("command"))
     assert isinstance(driver.error, RuntimeError)
