@@ -178,12 +178,13 @@ def cmd_describe(args):
     from rcl_interfaces.srv import DescribeParameters
     with cli_node(args.ros_args) as node:
         full = _node(node, args.node_name, args)
+        declared = set(list_names(node, full, args.timeout))
+        missing = [n for n in args.parameter_names if n not in declared]
+        if missing:
+            raise CliError(f"Parameter not declared on {full}: {', '.join(missing)}")
         values = get_values(node, full, args.parameter_names, args.timeout)
         result = _call(node, DescribeParameters, f"{full}/describe_parameters",
                        DescribeParameters.Request(names=list(args.parameter_names)), args.timeout)
-        missing = [n for n, v in zip(args.parameter_names, values) if v.type == 0]
-        if missing:
-            raise CliError(f"Parameter not declared on {full}: {', '.join(missing)}")
         for descriptor, value in zip(result.descriptors, values):
             print("\n".join(describe_lines(descriptor, value.type)))
     return 0
