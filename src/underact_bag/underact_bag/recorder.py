@@ -1,28 +1,8 @@
 """recorder: record the graph's topics, as received (serialized), to a rosbag2 bag directory
 (metadata.yaml + <name>_0.mcap, ...) or, when `output` ends in .mcap, to one bare MCAP file.
 
-Parameters (all optional):
-  topics          [str]  names to record ('name' or 'name:pkg/msg/Type'); empty = every topic
-                         of the graph: the graph's own topics are subscribed at start, others
-                         as discovery finds them
-  output          str    full path of the bag (a directory; a path ending in .mcap: one bare
-                         file); default output_dir/<date>_<time>_<scenario>/
-  output_dir      str    default <workspace>/bags
-  scenario        str    part of the default file name ('run')
-  run_metadata    str    JSON: the run's conditions (docs/recording.md)
-  compression     str    zstd (default), lz4 or none
-  chunk_interval  float  s, a chunk is closed when its oldest message is this old (0.5)
-  chunk_size      int    bytes, a chunk is closed at this size (1 MiB)
-  min_free_mb     float  stop cleanly when less is free on the bag's disk (16)
-  max_bag_size    int    bytes: split the bag into a new file beyond this size (0: never)
-  max_bag_duration float s: split the bag into a new file after this long (0: never)
-  queue_depth     int    subscription history depth (10000: 10 s of a 1 kHz topic the
-                         recorder may fall behind without losing a message)
-  discovery_period float s between looks for new topics (0.2)
-  duration        float  s, stop by itself after this long; 0 = until Ctrl-C / SIGTERM
-  drain_time      float  after a stop request, keep taking queued messages until none came
-                         for this long (0.3 s) ...
-  drain_timeout   float  ... or this long has passed (4 s; the bringup escalates at 5 s)
+Parameters (all optional): the rows of PARAMETERS below, each with its description and
+bounds (`underact param describe /recorder NAME` on a running recorder).
 """
 from __future__ import annotations
 

@@ -11,12 +11,7 @@ server also carries two channels of its own:
   recording made while the bridge runs carries it. The layout's 3D panel draws the URDF
   and moves its joints from `/joint_states` (Foxglove's URDF layer in joint-states mode).
 
-Parameters:
-  host               str    interface to listen on (127.0.0.1: loopback only, as all our processes)
-  port               int    WebSocket port (8765, Foxglove's default; 0 = any free port, logged)
-  topics             [str]  topics to forward; empty = every topic the graph has
-  urdf               str    URDF file (default: the installed underact_description one)
-  discovery_period   float  s between looks for new topics (0.5)
+Parameters: the rows of PARAMETERS below (name, default, bounds, description).
 
 Open Foxglove, "Open connection", "Foxglove WebSocket", ws://localhost:8765; then import
 the layout src/underact_foxglove/layouts/underact.json.
