@@ -59,7 +59,7 @@ class Probe:
 
     def _converted(self, done, topic, convert):
         with self.lock:
-            new = self.collector.timed(topic)[len(done):]
+            new = self.collector.timed(topic, len(done))
             done.extend(convert(t, m) for t, m in new)
             return done
 
@@ -74,7 +74,7 @@ class Probe:
 
     @property
     def diagnostics(self):
-        received = self.collector.received("diagnostics")
+        received = self.collector.received("diagnostics", max(0, self.collector.count("diagnostics") - 1))
         return {kv.key: kv.value for kv in received[-1].status[0].values} if received else None
 
     def publish(self, torque):

@@ -89,15 +89,16 @@ class Collector:
                 return len(self.messages[topic])
             return sum(len(v) for v in self.messages.values())
 
-    def received(self, topic) -> list:
-        """A copy of the messages of `topic` so far."""
+    def received(self, topic, start: int = 0) -> list:
+        """A copy of the messages of `topic` so far, from the `start`-th on."""
         with self.lock:
-            return list(self.messages[topic])
+            return self.messages[topic][start:]
 
-    def timed(self, topic) -> list:
-        """[(arrival monotonic time, message)] of `topic` so far."""
+    def timed(self, topic, start: int = 0) -> list:
+        """[(arrival monotonic time, message)] of `topic` so far, from the `start`-th on (a
+        reader that polls keeps its place, so each look costs what is new, not all so far)."""
         with self.lock:
-            return list(zip(self.arrivals[topic], self.messages[topic]))
+            return list(zip(self.arrivals[topic][start:], self.messages[topic][start:]))
 
     def states(self):
         """[(stamp_ns, (q1, dq1, q2, dq2), effort1)] of joint_states in arrival order."""
