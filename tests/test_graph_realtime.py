@@ -9,18 +9,14 @@ from std_msgs.msg import Float64
 
 from underact_testing.collector import Collector
 from underact_testing.waiting import wait_for
-from underact_bringup.graph import RunConfig, sim_graph
-from underact_bringup.processes import ProcessGroup
+from underact_bringup.graph import RunConfig
 
 
-
-def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop():
+def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop(graph_processes):
     collector = Collector({"joint_states": JointState, "torque_command": Float64})
     run = RunConfig(initial_state=(2.0, 0.0, 2.0, 0.0), duration=3.0, clock_mode="realtime", extra_subscribers=1)
-    group = ProcessGroup(output=None)
+    group = graph_processes(run)
     try:
-        for spec in sim_graph(run):
-            group.start(spec)
         assert group.wait_required(60) == "plant_simulator", group.lines
         time.sleep(0.3)
     finally:
@@ -37,14 +33,12 @@ def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop():
     assert q1[0] == 2.0 and min(q1) < 1.0                      # the loop drives q1 towards 0
 
 
-def test_reference_set_at_run_time_reaches_every_control_node():
+def test_reference_set_at_run_time_reaches_every_control_node(graph_processes):
     collector = Collector({"joint_states": JointState, "supervisor/energy1": Float64,
                            "supervisor/energy2": Float64, "controller1/torque": Float64})
     run = RunConfig(initial_state=(0.0, 0.0, 0.0, 0.0), duration=8.0, clock_mode="realtime", extra_subscribers=1)
-    group = ProcessGroup(output=None)
+    group = graph_processes(run)
     try:
-        for spec in sim_graph(run):
-            group.start(spec)
         assert wait_for(lambda: len(collector.messages["joint_states"]) > 20), group.lines
         # at rest on target: no error energy, no torque
         assert collector.messages["supervisor/energy1"][-1].data == 0.0

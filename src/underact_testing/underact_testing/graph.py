@@ -1,5 +1,5 @@
 """A graph of underact_bringup.graph NodeSpecs as processes, for tests: run_specs, and the
-process_group fixture (a ProcessGroup that is stopped, every process, when the test ends).
+graph_processes fixture (a RunConfig's graph in a ProcessGroup, stopped when the test ends).
 Processes inherit the test run's ROS_DOMAIN_ID (domain.isolate_this_run, conftest.py)."""
 from __future__ import annotations
 
@@ -32,8 +32,19 @@ def run_specs(specs, topics=None, timeout=120.0):
 
 
 @pytest.fixture
-def process_group():
-    """A ProcessGroup for the test's processes (output kept in .lines), stopped at the end."""
-    group = ProcessGroup(output=None)
-    yield group
-    group.stop()
+def graph_processes():
+    """start(run) starts the NodeSpecs of underact_bringup.graph.sim_graph(run) (or a list of
+    NodeSpecs) in one ProcessGroup and returns it; every process is stopped when the test ends."""
+    from underact_bringup.graph import RunConfig, sim_graph
+    groups = []
+
+    def start(run_or_specs):
+        specs = sim_graph(run_or_specs) if isinstance(run_or_specs, RunConfig) else list(run_or_specs)
+        group = ProcessGroup(output=None)
+        groups.append(group)
+        for spec in specs:
+            group.start(spec)
+        return group
+    yield start
+    for group in groups:
+        group.stop()
