@@ -33,6 +33,9 @@ class Collector:
         self.messages = {topic: [] for topic in topics}
         self.arrivals = {topic: [] for topic in topics}       # time.monotonic() of each message
         self.lock = threading.Lock()
+        # entities are made only between two spins: making them while the executor waits on
+        # the node from another thread can deadlock rclpy
+        self.spin_lock = threading.Lock()
         self.subs = {}
         self.publishers = {}
         gated = states_last and STATES in self.topics
@@ -74,13 +77,16 @@ class Collector:
 
     def _spin(self):
         while not self.stop_flag:
-            self.executor.spin_once(timeout_sec=0.05)
+            with self.spin_lock:
+                self.executor.spin_once(timeout_sec=0.02)
+            time.sleep(0.001)
 
     # ------------------------------------------------------------------ publishing (a probe)
     def publisher(self, topic, msg_type, qos=None):
-        if topic not in self.publishers:
-            self.publishers[topic] = self.node.create_publisher(msg_type, topic, qos or reliable_qos())
-        return self.publishers[topic]
+        with self.spin_lock:
+            if topic not in self.publishers:
+                self.publishers[topic] = self.node.create_publisher(msg_type, topic, qos or reliable_qos())
+            return self.publishers[topic]
 
     # ------------------------------------------------------------------ reading
     def count(self, topic=None) -> int:
