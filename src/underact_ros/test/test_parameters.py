@@ -1,6 +1,7 @@
 """Parameter tables: what a row accepts and refuses, the rows of the model's dataclasses, and
 a table declared on a real rclpy node (descriptors as describe_parameters returns them, sets
 refused with the row's one-line reason)."""
+import array
 import math
 
 import pytest
@@ -33,6 +34,9 @@ def test_a_row_accepts_and_normalises_what_it_allows(row, good, expected):
     (Param("mode", "a", "m", choices=("a", "b")), "c", "parameter mode must be one of ['a', 'b'], got 'c'"),
     (Param("x", (0.0, 0.0), "v", kind="float_list", length=2), [1.0], "must be a list of 2 finite numbers"),
     (Param("x", (0.0, 0.0), "v", kind="float_list", length=2), [1.0, math.nan], "must be a list of 2 finite"),
+    # a set through the parameter service gives an array: shown as the list the user typed
+    (Param("x", (0.0, 0.0), "v", kind="float_list", length=2), array.array("d", [1.0]),
+     "parameter x must be a list of 2 finite numbers, got [1.0]"),
     (Param("limit", 1.0, "N m", low=0.0), math.inf, "parameter limit must be a finite number >= 0"),
     (Param("port", "p", "", nonempty=True), "", "parameter port must be a non-empty string"),
 ])
@@ -105,7 +109,7 @@ def test_a_declared_table_is_described_and_refuses_a_set_out_of_bounds(ros_node)
     assert not refused.successful and refused.reason == "parameter rate must be a finite number > 0, got -1.0"
     assert node.get_parameter("rate").value == 100.0
     refused = node.set_parameters([Parameter("x0", value=[1.0])])[0]
-    assert not refused.successful and "must be a list of 4 finite numbers" in refused.reason
+    assert not refused.successful and refused.reason == "parameter x0 must be a list of 4 finite numbers, got [1.0]"
     assert node.set_parameters([Parameter("rate", value=250)])[0].successful     # dynamic typing: an int is a rate
     assert node.get_parameter("rate").value == 250
 

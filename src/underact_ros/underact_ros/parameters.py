@@ -13,6 +13,7 @@ meant; the row does the type check itself and names the parameter when it fails.
 """
 from __future__ import annotations
 
+import array
 import math
 from dataclasses import dataclass, fields
 
@@ -65,7 +66,8 @@ class Param:
 
     def check(self, value):
         """The value, normalised to the kind (float, int, tuple, ...), or ParameterError."""
-        bad = ParameterError(f"parameter {self.name} must be {self.constraint()}, got {value!r}")
+        shown = list(value) if isinstance(value, (tuple, array.array)) else value   # rclpy gives arrays
+        bad = ParameterError(f"parameter {self.name} must be {self.constraint()}, got {shown!r}")
         if self.kind == "bool":
             if not isinstance(value, bool):
                 raise bad
