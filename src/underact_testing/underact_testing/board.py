@@ -12,31 +12,10 @@ import subprocess
 import threading
 import time
 
-from underact_board_driver.emulator.trace import TraceData, read_trace
+from underact_board_driver.emulator.trace import TraceData, last_sample_time, read_trace
 from underact_board_driver.protocol import CMD_DRIVE
 
 from .waiting import wait_for
-
-
-def last_sample_time(path: str, tail: int = 4096):
-    """The time of the newest sample in an emulator trace, from its last few KiB only (a
-    whole read of a 20 s trace costs the machine more than the loop being waited for)."""
-    try:
-        with open(path, "rb") as f:
-            f.seek(0, os.SEEK_END)
-            size = f.tell()
-            f.seek(max(0, size - tail))
-            lines = f.read().decode(errors="replace").splitlines()
-    except OSError:
-        return None
-    for line in reversed(lines[1:] if size > tail else lines):   # the first may be cut
-        parts = line.split(",")
-        if parts[0] == "S" and len(parts) == 11:
-            try:
-                return float(parts[1])
-            except ValueError:
-                continue
-    return None
 
 
 def read_drive_log(path: str) -> list:

@@ -1,6 +1,7 @@
 """The emulator's CSV event trace, for tests and benchmarks: Trace writes it, read_trace reads it."""
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 
@@ -97,3 +98,24 @@ def read_trace(path: str) -> TraceData:
             except ValueError:
                 continue    # a line cut by a flush in progress
     return out
+
+
+def last_sample_time(path: str, tail: int = 4096):
+    """The time of the newest sample in an emulator trace, from its last few KiB only (a
+    whole read of a 20 s trace costs the machine more than the loop being waited for)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - tail))
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines[1:] if size > tail else lines):   # the first may be cut
+        parts = line.split(",")
+        if parts[0] == "S" and len(parts) == 11:
+            try:
+                return float(parts[1])
+            except ValueError:
+                continue
+    return None
