@@ -245,3 +245,23 @@ def wait_for_frames(port, got, n, timeout=10.0):
     while len(got) < n and time.monotonic() < end:
         got += parser.feed(port.read(max(1, port.in_waiting)))
     return len(got) >= n
+
+
+def test_the_event_queue_gives_the_earliest_due_event_and_breaks_ties_by_kind():
+    from underact_board_driver.emulator.events import Event, EventQueue
+    deadlines = {"sample": 0.3}
+    q = EventQueue()
+    q.watch(Event.SAMPLE, lambda: deadlines["sample"])
+    q.watch(Event.WATCHDOG, lambda: None)                 # no deadline: never due
+    q.at(Event.FAULT, 0.3)
+    q.at(Event.DISCONNECT, 0.1)
+    assert q.pop_due(0.05) is None                        # nothing due yet
+    assert q.pop_due(1.0) == (0.1, Event.DISCONNECT)      # a timer is taken once ...
+    assert q.pop_due(1.0) == (0.3, Event.SAMPLE)          # ... a watched deadline stays until its owner moves it
+    deadlines["sample"] = 0.4
+    assert q.pop_due(1.0) == (0.3, Event.FAULT)
+    assert q.pop_due(1.0) == (0.4, Event.SAMPLE)
+    q.at(Event.RECONNECT, 0.2)
+    q.at(Event.RECONNECT, None)                           # cancelled
+    deadlines["sample"] = None
+    assert q.next() is None
