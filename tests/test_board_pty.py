@@ -42,10 +42,10 @@ class Probe:
     def __init__(self):
         self.collector = Collector(
             {"joint_states": JointState, "board/status": String, "diagnostics": DiagnosticArray},
-            name="board_test_probe", states_last=False,
+            name="board_test_probe", states_last=False, publish={"torque_command": Float64},
             qos={"joint_states": reliable_qos(), "board/status": reliable_qos(depth=10, latched=True),
                  "diagnostics": reliable_qos(depth=10)})
-        self.pub = self.collector.publisher("torque_command", Float64)
+        self.pub = self.collector.publisher("torque_command")
         self.lock = threading.Lock()
         self._states, self._status = [], []
         self.last_publish = None

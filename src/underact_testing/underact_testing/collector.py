@@ -21,7 +21,7 @@ STATES = "joint_states"
 
 class Collector:
     def __init__(self, topics: dict, name: str = "test_collector", match_timeout: float = 20.0,
-                 qos: dict | None = None, states_last: bool = True, depth: int = 100000):
+                 qos: dict | None = None, states_last: bool = True, depth: int = 100000, publish: dict | None = None):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         if not rclpy.ok():
@@ -33,11 +33,9 @@ class Collector:
         self.messages = {topic: [] for topic in topics}
         self.arrivals = {topic: [] for topic in topics}       # time.monotonic() of each message
         self.lock = threading.Lock()
-        # entities are made only between two spins: making them while the executor waits on
-        # the node from another thread can deadlock rclpy
-        self.spin_lock = threading.Lock()
         self.subs = {}
-        self.publishers = {}
+        self.publishers = {topic: self.node.create_publisher(msg_type, topic, self.qos.get(topic) or reliable_qos())
+                           for topic, msg_type in (publish or {}).items()}
         gated = states_last and STATES in self.topics
         for topic, msg_type in self.topics.items():
             if gated and topic == STATES:
@@ -77,16 +75,14 @@ class Collector:
 
     def _spin(self):
         while not self.stop_flag:
-            with self.spin_lock:
-                self.executor.spin_once(timeout_sec=0.02)
-            time.sleep(0.001)
+            self.executor.spin_once(timeout_sec=0.05)
 
     # ------------------------------------------------------------------ publishing (a probe)
-    def publisher(self, topic, msg_type, qos=None):
-        with self.spin_lock:
-            if topic not in self.publishers:
-                self.publishers[topic] = self.node.create_publisher(msg_type, topic, qos or reliable_qos())
-            return self.publishers[topic]
+    def publisher(self, topic):
+        """The publisher made for `topic` (given as `publish` when the collector was made:
+        entities are made before the spin thread starts, since making one while another thread
+        spins the node can deadlock rclpy)."""
+        return self.publishers[topic]
 
     # ------------------------------------------------------------------ reading
     def count(self, topic=None) -> int:
