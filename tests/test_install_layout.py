@@ -16,7 +16,8 @@ EXECUTABLES = {
 }
 
 
-@pytest.mark.parametrize("package", sorted(EXECUTABLES) + ["underact_core", "underact_cli", "underact_description", "underact_foxglove"])
+@pytest.mark.parametrize("package", sorted(EXECUTABLES) + ["underact_core", "underact_cli", "underact_description", "underact_foxglove",
+                                                         "underact_ros", "underact_testing"])
 def test_package_is_in_the_ament_index(package):
     prefix = get_package_prefix(package)
     assert package in get_packages_with_prefixes()
