@@ -16,15 +16,11 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from std_msgs.msg import Float64, String                     # noqa: E402
-from sensor_msgs.msg import JointState                       # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray              # noqa: E402
+from std_msgs.msg import Float64                             # noqa: E402
 
-from underact_ros.qos import reliable_qos          # noqa: E402
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER  # noqa: E402
 from underact_board_driver.emulator.trace import read_trace
-from underact_testing.board import EmulatorProcess, read_drive_log
-from underact_testing.collector import Collector
+from underact_testing.board import EmulatorProcess, board_probe_collector, read_drive_log
 from underact_testing.waiting import wait_for  # noqa: E402
 from underact_board_driver.protocol import CMD_DRIVE          # noqa: E402
 from underact_bringup.processes import NodeSpec, ProcessGroup  # noqa: E402
@@ -40,11 +36,7 @@ class Probe:
     which this reads as tuples (converted once each, as they come)."""
 
     def __init__(self):
-        self.collector = Collector(
-            {"joint_states": JointState, "board/status": String, "diagnostics": DiagnosticArray},
-            name="board_test_probe", states_last=False, publish={"torque_command": Float64},
-            qos={"joint_states": reliable_qos(), "board/status": reliable_qos(depth=10, latched=True),
-                 "diagnostics": reliable_qos(depth=10)})
+        self.collector = board_probe_collector("board_test_probe")
         self.pub = self.collector.publisher("torque_command")
         self.lock = threading.Lock()
         self._states, self._status = [], []

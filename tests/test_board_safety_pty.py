@@ -15,15 +15,14 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from std_msgs.msg import Float64, String                     # noqa: E402
-from sensor_msgs.msg import JointState                       # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from std_msgs.msg import Float64                             # noqa: E402
+from diagnostic_msgs.msg import DiagnosticStatus             # noqa: E402
 
 from underact_core.model import DCMotor                      # noqa: E402
-from underact_ros.qos import reliable_qos          # noqa: E402
 from underact_board_driver import protocol as p              # noqa: E402
 from underact_board_driver.drive import duty_for_torque      # noqa: E402
 from underact_board_driver.encoders import SHOULDER_ENCODER  # noqa: E402
+from underact_testing.board import board_probe_collector
 from underact_testing.waiting import wait_for          # noqa: E402
 from underact_bringup.processes import NodeSpec, ProcessGroup  # noqa: E402
 
@@ -36,30 +35,18 @@ RAD_PER_COUNT = SHOULDER_ENCODER.radians_per_count
 
 
 class Probe:
-    """Publishes torque_command at 200 Hz from a thread; records what the driver publishes."""
+    """Publishes torque_command at 200 Hz from a thread; a Collector keeps what the driver
+    publishes, which this reads as tuples (converted once each, as they come)."""
 
     def __init__(self):
-        self.node = rclpy.create_node("safety_test_probe")
-        self.pub = self.node.create_publisher(Float64, "torque_command", reliable_qos())
+        self.collector = board_probe_collector("safety_test_probe")
+        self.pub = self.collector.publisher("torque_command")
         self.lock = threading.Lock()
-        self.states = []          # (receive time, position, velocity, effort)
-        self.status = []          # board/status texts
-        self.diagnostics = []     # (level, values)
-        self.node.create_subscription(JointState, "joint_states", self.on_state, reliable_qos())
-        self.node.create_subscription(String, "board/status", self.on_status, reliable_qos(depth=10, latched=True))
-        self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, reliable_qos(depth=10))
-        self.executor = rclpy.executors.SingleThreadedExecutor()
-        self.executor.add_node(self.node)
+        self._seen = {"joint_states": [], "board/status": [], "diagnostics": []}
         self.torque = None
         self.running = True
-        self.threads = [threading.Thread(target=self.spin, daemon=True),
-                        threading.Thread(target=self.command_loop, daemon=True)]
-        for t in self.threads:
-            t.start()
-
-    def spin(self):
-        while self.running:
-            self.executor.spin_once(timeout_sec=0.05)
+        self.thread = threading.Thread(target=self.command_loop, daemon=True)
+        self.thread.start()
 
     def command_loop(self):
         while self.running:
@@ -67,36 +54,47 @@ class Probe:
                 self.pub.publish(Float64(data=float(self.torque)))
             time.sleep(0.005)
 
-    def on_state(self, msg):
-        with self.lock:
-            self.states.append((time.monotonic(), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort)))
+    _CONVERT = {
+        "joint_states": lambda t, m: (t, tuple(m.position), tuple(m.velocity), tuple(m.effort)),
+        "board/status": lambda t, m: m.data,
+        "diagnostics": lambda t, m: (m.status[0].level, {kv.key: kv.value for kv in m.status[0].values}),
+    }
 
-    def on_status(self, msg):
+    def _converted(self, topic):
         with self.lock:
-            self.status.append(msg.data)
+            done = self._seen[topic]
+            done.extend(self._CONVERT[topic](t, m) for t, m in self.collector.timed(topic, len(done)))
+            return done
 
-    def on_diag(self, msg):
-        with self.lock:
-            s = msg.status[0]
-            self.diagnostics.append((s.level, {kv.key: kv.value for kv in s.values}))
+    @property
+    def states(self):
+        """(receive time, position, velocity, effort) per joint_states."""
+        return self._converted("joint_states")
+
+    @property
+    def status(self):
+        """board/status texts."""
+        return self._converted("board/status")
+
+    @property
+    def diagnostics(self):
+        """(level, values) per diagnostics message."""
+        return self._converted("diagnostics")
 
     def states_since(self, t):
-        with self.lock:
-            return [s for s in self.states if s[0] >= t]
+        return [s for s in self.states if s[0] >= t]
 
     def last_diag(self):
-        with self.lock:
-            return self.diagnostics[-1][1] if self.diagnostics else {}
+        diagnostics = self.diagnostics
+        return diagnostics[-1][1] if diagnostics else {}
 
     def levels_since(self, n):
-        with self.lock:
-            return [lvl for lvl, _ in self.diagnostics[n:]]
+        return [lvl for lvl, _ in self.diagnostics[n:]]
 
     def close(self):
         self.running = False
-        for t in self.threads:
-            t.join(timeout=2)
-        self.node.destroy_node()
+        self.thread.join(timeout=2)
+        self.collector.close()
 
 
 @pytest.fixture(scope="module")

@@ -75,6 +75,22 @@ def match_commands(drive_log: list, trace: "TraceData", window: float = 0.05) ->
     return out
 
 
+def board_probe_collector(name: str):
+    """A Collector of what the driver publishes (joint_states, board/status latched,
+    diagnostics) that can publish torque_command: the probe of the board pty tests."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, String
+
+    from underact_ros.qos import reliable_qos
+
+    from .collector import Collector
+    return Collector({"joint_states": JointState, "board/status": String, "diagnostics": DiagnosticArray},
+                     name=name, states_last=False, publish={"torque_command": Float64},
+                     qos={"joint_states": reliable_qos(), "board/status": reliable_qos(depth=10, latched=True),
+                          "diagnostics": reliable_qos(depth=10)})
+
+
 def emulator_executable() -> str:
     from ament_index_python.packages import get_package_prefix
     pkg = "underact_board_driver"
