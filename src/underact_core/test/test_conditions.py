@@ -9,8 +9,9 @@ import yaml
 from underact_core.closed_loop import simulate
 from underact_core.conditions import CONDITION_SETS, REALISTIC, THESIS, condition_set
 from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains
+from underact_core.errors import ParameterError
 from underact_core.metrics import settling_time
-from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM, ParameterError
+from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM
 from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, Supervisor, SwitchingConfig
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "..", "..", "config")
