@@ -49,8 +49,9 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
     from underact_ros.messages import joint_state
-    from underact_ros.qos import reliable_qos
+    from underact_ros.qos import quick_acknowledgements, reliable_qos
 
+    quick_acknowledgements()
     rclpy.init()
     node = Node("synthetic_graph")
     # Every message of the run fits in the writers' history, so a reliable writer never

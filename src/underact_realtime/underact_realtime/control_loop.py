@@ -58,7 +58,7 @@ from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TO
                                       reference_from_arrays)
 from underact_core.errors import ParameterError
 from underact_ros.parameters import declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector
-from underact_ros.qos import reliable_qos
+from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.spin import make_executor, stop_on_signals
 from underact_control.controller_node import controller_model_from_parameters
 from underact_control.supervisor_node import SWITCHING_FIELDS, switching_config_from_parameters
@@ -553,6 +553,7 @@ def main(args=None):
 
     signals = stop_on_signals()
     stop = signals.__enter__()
+    quick_acknowledgements()      # lockstep's flow control waits for acknowledgements
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     process = None
     code = 0

@@ -1,4 +1,5 @@
-"""The QoS profile of the graph's topics."""
+"""The QoS profile of the graph's topics, and the Fast DDS writer profile that makes reliable
+acknowledgements quick."""
 from __future__ import annotations
 
 
@@ -11,3 +12,52 @@ def reliable_qos(depth: int = 5000, latched: bool = False):
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+HEARTBEAT_PERIOD_NS = 20_000_000
+_WRITER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<!-- written by underact (underact_ros.qos.quick_acknowledgements): Fast DDS's default writer,
+     with a heartbeat every {period_ms:g} ms instead of every 3 s -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="underact_default_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>{period_ns}</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+def quick_acknowledgements(environ=None) -> str | None:
+    """Before rclpy.init: give this process's Fast DDS writers a 20 ms heartbeat period.
+
+    A reliable reader acknowledges only when the writer's heartbeat asks, every 3 s by
+    default, so each Publisher.wait_for_all_acked() (the lockstep control process's flow
+    control, the end of a run) took up to 3 s: a 3000-sample lockstep run spent 18 of its
+    21 s waiting.  Nothing else changes.  A profiles file the user chose
+    (FASTRTPS_DEFAULT_PROFILES_FILE or FASTDDS_DEFAULT_PROFILES_FILE), or another RMW, is
+    left alone.  Returns the file now in use by this process, or None."""
+    import os
+    import tempfile
+    env = os.environ if environ is None else environ
+    if env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return None
+    if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        return None
+    text = _WRITER_PROFILE.format(period_ms=HEARTBEAT_PERIOD_NS / 1e6, period_ns=HEARTBEAT_PERIOD_NS)
+    path = os.path.join(tempfile.gettempdir(), f"underact-fastdds-{os.getuid()}-{HEARTBEAT_PERIOD_NS}.xml")
+    try:
+        with open(path) as f:
+            current = f.read()
+    except OSError:
+        current = None
+    if current != text:
+        try:
+            tmp = f"{path}.{os.getpid()}"
+            with open(tmp, "w") as f:
+                f.write(text)
+            os.replace(tmp, path)       # atomic: a process starting beside us reads a whole file
+        except OSError:
+            return None                 # no temp dir: Fast DDS's defaults, slower acks
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = path
+    return path

@@ -21,6 +21,8 @@ import threading
 
 from underact_core.errors import ParameterError
 
+from .qos import quick_acknowledgements
+
 
 class stop_on_signals:
     """Context manager: SIGINT and SIGTERM set the yielded threading.Event instead of
@@ -62,6 +64,7 @@ def ros_session(args=None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     with stop_on_signals() as stop:
+        quick_acknowledgements()
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         try:
             yield stop
