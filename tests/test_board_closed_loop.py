@@ -20,6 +20,7 @@ arm even on the ideal plant (exact state, 1 kHz: x_d1 0.035 rad, x_d2..x_d4 0.07
 shortfall of the published tuning, not the hardware path; bench/bench_board_loop.py
 measures them through the board.
 """
+import json
 import re
 from pathlib import Path
 
@@ -39,18 +40,23 @@ CASES = {"x_d1": (2.0, 0.0, 0.0, 0.0), "x_d2": (0.0, 0.0, 1.5, 0.0),
 
 
 def driver_counts(loop):
-    """(good, bad, dropped) frames from the driver's last log line."""
+    """(good, bad, dropped) frames from the driver's last log line (the board driver node), or
+    from the control process's timing report (its board_driver)."""
     for line in reversed(loop.group.lines.get("board_driver", [])):
         m = re.search(r"stopped: .*?; (\d+) frames, (\d+) bad, (\d+) dropped", line)
         if m:
             return tuple(int(v) for v in m.groups())
+    for line in reversed(loop.group.lines.get("control_loop", [])):
+        if "timing: {" in line:
+            board = json.loads(line.split("timing: ", 1)[1])["board"]
+            return board["frames"], board["bad_frames"], board["dropped_frames"]
     raise AssertionError("the driver did not report its counts on exit\n" + loop.log())
 
 
-def run_case(tmp_path, xd, emulator_args=(), gains_files=(), firmware="c"):
+def run_case(tmp_path, xd, emulator_args=(), gains_files=(), firmware="c", form="graph"):
     loop = ClosedLoop(str(ROOT), str(tmp_path), xd, stream_rate=RATE, baud=115200,
                       emulator_args=("--firmware", firmware, *emulator_args),
-                      controller_params_files=gains_files)
+                      controller_params_files=gains_files, form=form)
     try:
         t0 = loop.wait_closed()
         loop.run(DURATION)
@@ -78,10 +84,18 @@ def assert_the_link_carried_the_loop(loop, trace, t0, clean=True):
     assert moved > 0.5, "the arm never moved"
 
 
+# x_d1 through the node graph (driver, controllers and supervisor as processes), the others
+# through the control process that `bringup --board` runs by default (the same nodes and
+# parameters in one process; tests/test_realtime_process.py checks that on board time both
+# forms send the board the same duties): every case on the path users run, one on the other
+FORMS = {"x_d1": "graph", "x_d2": "realtime", "x_d3": "realtime", "x_d4": "realtime"}
+
+
 @pytest.mark.parametrize("case", list(CASES))
 def test_prototype_case_converges_through_the_board(tmp_path, case):
-    loop, error, trace, t0 = run_case(tmp_path, CASES[case], gains_files=[str(PROTOTYPE_GAINS)])
-    print(f"{case}: through the board, prototype gains, e = ({error[0]:+.4f}, {error[1]:+.4f}) rad at {DURATION:g} s")
+    loop, error, trace, t0 = run_case(tmp_path, CASES[case], gains_files=[str(PROTOTYPE_GAINS)], form=FORMS[case])
+    print(f"{case} ({FORMS[case]} form): through the board, prototype gains, e = ({error[0]:+.4f}, "
+          f"{error[1]:+.4f}) rad at {DURATION:g} s")
     assert_the_link_carried_the_loop(loop, trace, t0)
     assert within(error), f"{case} ends at e = {error}, outside {BAND} rad"
 

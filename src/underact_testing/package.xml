@@ -17,6 +17,7 @@
   <exec_depend>underact_ros</exec_depend>
   <exec_depend>underact_board_driver</exec_depend>
   <exec_depend>underact_bringup</exec_depend>
+  <exec_depend>underact_realtime</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

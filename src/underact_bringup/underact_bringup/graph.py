@@ -289,13 +289,11 @@ def realtime_params_file(run: RunConfig, directory: str | None = None) -> str:
     """One params file keyed by node name for the control process, composed from the same
     files and values the graph form gives each node (so both forms run the same set-up)."""
     import tempfile
-    import yaml
-    by_name = {spec.name or spec.executable: spec for spec in sim_graph(RunConfig(**{**asdict(run), "record": ""}))}
-    doc = {}
-    for name in REALTIME_NODES[1:]:
-        spec = by_name.get(name)
-        if spec is not None:
-            doc[name] = {"ros__parameters": _nested(node_parameters(spec.params_files, name, spec.params))}
+    specs = sim_graph(RunConfig(**{**asdict(run), "record": ""}))
+    if run.board_port:
+        for spec in specs:
+            if spec.executable == "board_driver":
+                spec.params = {**spec.params, "duration": float(run.duration)}
     loop = {"hardware": "board" if run.board_port else "sim", "publish_decimation": int(run.publish_decimation),
             "wait_for_subscribers": int(run.extra_subscribers), "timing_report": run.timing_report}
     if run.record:
@@ -307,15 +305,25 @@ def realtime_params_file(run: RunConfig, directory: str | None = None) -> str:
         loop["run_metadata"] = json.dumps(run_metadata(run))
         if run.record_topics:
             loop["record_topics"] = [t.lstrip("/") for t in run.record_topics]
-    if run.board_port:
-        doc["board_driver"]["ros__parameters"]["duration"] = float(run.duration)
-    doc["control_loop"] = {"ros__parameters": loop}
-    _PlainDumper = _plain_dumper()
     directory = directory or tempfile.mkdtemp(prefix="underact-realtime-")
-    path = os.path.join(directory, f"control_loop_{run.scenario}.yaml")
+    return compose_control_process_params(specs, loop, os.path.join(directory, f"control_loop_{run.scenario}.yaml"))
+
+
+def compose_control_process_params(specs, loop: dict, path: str) -> str:
+    """Write the control process's params file: each node of `specs` (the graph form's
+    NodeSpecs) that the process holds, keyed by its name, with the parameters its params
+    files and values give it, plus the control_loop node's own `loop` parameters."""
+    import yaml
+    by_name = {spec.name or spec.executable: spec for spec in specs}
+    doc = {}
+    for name in REALTIME_NODES[1:]:
+        spec = by_name.get(name)
+        if spec is not None:
+            doc[name] = {"ros__parameters": _nested(node_parameters(spec.params_files, name, spec.params))}
+    doc["control_loop"] = {"ros__parameters": loop}
     with open(path, "w") as f:
-        f.write("# Composed by underact_bringup.graph.realtime_params_file from config/*.yaml and the run's options\n")
-        yaml.dump(doc, f, Dumper=_PlainDumper, sort_keys=False)
+        f.write("# Composed by underact_bringup.graph from config/*.yaml and the run's options\n")
+        yaml.dump(doc, f, Dumper=_plain_dumper(), sort_keys=False)
     return path
 
 

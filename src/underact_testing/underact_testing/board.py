@@ -143,6 +143,9 @@ class ClosedLoop:
     clock "lockstep" (the default) runs the emulator and the driver on board time
     (board_emulator --clock lockstep, driver clock_mode lockstep): results do not depend on
     how busy the machine is.  clock "realtime" runs them on the wall clock, for benchmarks.
+    form "realtime" runs the same nodes, with the same parameters, inside one control process
+    (underact_realtime control_loop, hardware board: what `bringup --board` runs by default),
+    composed by underact_bringup.graph.compose_control_process_params.
     The controllers get the Table 5.1 arm (config/arm_prototype.yaml), the thesis gains
     unless controller_params_files say otherwise, and control_rate = the stream rate.
     `workspace` is where config/ is (its files are given to the nodes by path).
@@ -150,9 +153,12 @@ class ClosedLoop:
 
     def __init__(self, workspace: str, workdir: str, desired, stream_rate: float = 1000.0, baud: int = 115200,
                  emulator_args=(), driver_params=None, supervisor_params=None, output=None,
-                 controller_params_files=(), clock: str = "lockstep"):
-        from underact_bringup.graph import RunConfig, sim_graph
-        from underact_bringup.processes import ProcessGroup
+                 controller_params_files=(), clock: str = "lockstep", form: str = "graph"):
+        from underact_bringup.graph import RunConfig, compose_control_process_params, sim_graph
+        from underact_bringup.processes import NodeSpec, ProcessGroup
+        if form not in ("graph", "realtime"):
+            raise ValueError(f"form must be 'graph' or 'realtime', got {form!r}")
+        self.form = form
         self.desired = tuple(float(v) for v in desired)
         self.link = os.path.join(workdir, "board")
         self.trace_path = os.path.join(workdir, "emulator.csv")
@@ -173,6 +179,9 @@ class ClosedLoop:
                 spec.params.update(supervisor_params or {})
             else:
                 spec.params_files = [*spec.params_files, *controller_params_files]
+        if form == "realtime":
+            specs = [NodeSpec("underact_realtime", "control_loop", params_files=[compose_control_process_params(
+                specs, {"hardware": "board"}, os.path.join(workdir, "control_loop.yaml"))])]
         self.emulator = EmulatorProcess(self.link, self.trace_path, "--baud", baud, "--clock", clock, *emulator_args)
         self.group = ProcessGroup(output=output if output is not None else open(os.path.join(workdir, "nodes.log"), "w"))
         self.specs = specs
