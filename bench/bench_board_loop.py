@@ -17,7 +17,7 @@ a ROS domain of its own (not 0), and prints for each run:
     board rejected, board watchdog trips, and the final error.
 Times come from the emulator's and the driver's traces, both on time.monotonic().  When the
 emulator itself was starved of CPU ("stalls") it dates the host bytes it then finds early
-(emulator.STALL), which can make a few latencies read short, even negative.
+(emulator.board.STALL), which can make a few latencies read short, even negative.
 """
 import argparse
 import os
@@ -26,9 +26,9 @@ import statistics
 import sys
 import tempfile
 
-from underact_board_driver.harness import ClosedLoop, match_commands, read_drive_log
+from underact_testing.board import ClosedLoop, match_commands, read_drive_log
 from underact_board_driver.protocol import CMD_DRIVE, link_budget
-from underact_bringup.processes import isolate_this_run
+from underact_testing.domain import isolate_this_run
 
 WORKSPACE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -6,11 +6,11 @@ import pytest
 
 from underact_board_driver import protocol as p
 from underact_board_driver.drive import CommandError
-from underact_board_driver.emulator import ArmPlant
+from underact_board_driver.emulator.plant import ArmPlant
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER
 from underact_board_driver.firmware import BoardFirmware
 from underact_board_driver.session import CONFIGURE, RUN, BoardSession, SessionConfig
-from underact_core.model import ParameterError
+from underact_core.errors import ParameterError
 
 TICK = 1e-4
 

@@ -31,7 +31,8 @@ from .closed_loop import STALL_TORQUE, Rates, steps_for
 from .control_laws import OuterLoopGains
 from .interfaces import sample_time_ns
 from .metrics import DEFAULT_BAND
-from .model import ArmParameters, BatchArm, DCMotor, ParameterError, integrate_batch, saturate
+from .errors import ParameterError
+from .model import ArmParameters, BatchArm, DCMotor, integrate_batch, saturate
 from .switched_controller import SwitchedController
 from .switching import SwitchingConfig
 

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 from . import arraymath as am
 from .control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
-from .model import ArmParameters, ParameterError
+from .model import ArmParameters
+from .errors import ParameterError
 from .switching import Supervisor, SwitchingConfig
 
 MAX_PENDING = 1000
