@@ -6,12 +6,12 @@ import subprocess
 
 from underact_bag.analysis import analyze
 
-from underact_bringup.reproduce import THESIS_TABLE_4_2, case_figures
+from underact_experiments.reproduce import THESIS_TABLE_4_2, case_figures
 from underact_bringup.processes import executable_path
 
 
 def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
-    out = subprocess.run([executable_path("underact_bringup", "reproduce_thesis"), "--cases", "x1",
+    out = subprocess.run([executable_path("underact_experiments", "reproduce_thesis"), "--cases", "x1",
                           "--outer-loops", "pd", "--duration", "2", "--out-dir", str(tmp_path),
                           "--conditions", "thesis", "realistic"],
                          capture_output=True, text=True, timeout=300)
@@ -49,7 +49,7 @@ def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
 
 
 def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_path):
-    out = subprocess.run([executable_path("underact_bringup", "reproduce_thesis"), "--prototype", "--cases", "xd4",
+    out = subprocess.run([executable_path("underact_experiments", "reproduce_thesis"), "--prototype", "--cases", "xd4",
                           "--gains", "prototype", "--duration", "12", "--out-dir", str(tmp_path), "--no-figures"],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
@@ -69,7 +69,7 @@ def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_pa
 
 
 def test_a_simulation_case_name_is_refused_for_the_prototype():
-    out = subprocess.run([executable_path("underact_bringup", "reproduce_thesis"), "--prototype", "--cases", "x1"],
+    out = subprocess.run([executable_path("underact_experiments", "reproduce_thesis"), "--prototype", "--cases", "x1"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert out.stderr.strip() == "error: case x1 is not a prototype case (xd1, xd2, xd3, xd4)"
@@ -79,7 +79,7 @@ def test_a_bag_shorter_than_the_run_is_refused_not_reported():
     """A recorder that fell behind leaves a bag without the end of the run; its figures would
     be those of a shorter run."""
     import pytest
-    from underact_bringup.reproduce import CaseFailed, check_complete
+    from underact_experiments.reproduce import CaseFailed, check_complete
     check_complete({"duration_s": 30.000000000000004}, 30.0, "x1", "pd")
     with pytest.raises(CaseFailed) as excinfo:
         check_complete({"duration_s": 14.5}, 30.0, "x2", "pid")

@@ -87,6 +87,10 @@ def test_bad_arguments_are_one_line_errors():
     assert result.returncode == 2
     assert result.stderr.strip().startswith("bringup: parameter file 'nope.yaml' not found")
     assert len(result.stderr.strip().splitlines()) == 1
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--wait-for-readers", "-1"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip() == "bringup: --wait-for-readers must be 0 or more, got -1"
 
 
 @pytest.mark.parametrize("form", ["", "graph"])
@@ -101,7 +105,8 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     link = tmp_path / "board"
     try:
         result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
-                                 "--prototype-case", "xd4", "--duration", "12"] + (["--form", form] if form else []),
+                                 "--prototype-case", "xd4", "--duration", "12", "--wait-for-readers", "1"]
+                                + (["--form", form] if form else []),
                                 capture_output=True, text=True, timeout=600, env=graph_environment())
     finally:
         collector.close()
@@ -118,9 +123,11 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
                          r"disabled\)", out), out[-2000:]
     assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
     states = collector.states()
-    # the driver streamed at 1 kHz of board time (the collector is not a reader the run waits
-    # for, so it may match after the first seconds)
-    assert len(states) > 4000, len(states)
+    # the driver streamed every sample at 1 kHz of board time, and the run waited for the
+    # collector (--wait-for-readers 1), so it took all of them
+    stamps = [s[0] for s in states]
+    assert len(states) >= 12000, len(states)
+    assert all(b - a == 1_000_000 for a, b in zip(stamps, stamps[1:])), "a gap in the board's stamps"
     q1, _, q2, _ = states[-1][1]
     # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s of board time
     assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)

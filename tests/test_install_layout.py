@@ -11,7 +11,8 @@ from underact_bringup.processes import LaunchError, executable_path, graph_envir
 EXECUTABLES = {
     "underact_sim": ["plant_simulator"],
     "underact_control": ["collocated_controller", "noncollocated_controller", "supervisor", "reference"],
-    "underact_bringup": ["bringup", "demo", "reproduce_thesis"],
+    "underact_bringup": ["bringup", "demo"],
+    "underact_experiments": ["reproduce_thesis", "study"],
     "underact_realtime": ["control_loop"],
 }
 
@@ -30,7 +31,7 @@ def test_package_is_in_the_ament_index(package):
 def test_executable_is_where_ros2_run_looks_and_starts(package, executable):
     path = executable_path(package, executable)
     assert path == os.path.join(get_package_prefix(package), "lib", package, executable)
-    if executable in ("bringup", "demo", "reproduce_thesis"):
+    if executable in ("bringup", "demo", "reproduce_thesis", "study"):
         result = subprocess.run([path, "--help"], capture_output=True, text=True, timeout=30, env=graph_environment())
         assert result.returncode == 0 and "usage" in result.stdout
     else:
@@ -56,7 +57,7 @@ def test_workspace_config_is_installed_with_the_bringup():
 
 
 @pytest.mark.parametrize("package,executable", [("underact_cli", "underact"), ("underact_description", "make_urdf"),
-                                                ("underact_foxglove", "make_layout"), ("underact_experiments", "study")])
+                                                ("underact_foxglove", "make_layout")])
 def test_tools_of_the_new_packages_are_where_ros2_run_looks(package, executable):
     path = executable_path(package, executable)
     assert path == os.path.join(get_package_prefix(package), "lib", package, executable)

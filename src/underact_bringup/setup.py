@@ -26,7 +26,6 @@ setup(
         'console_scripts': [
             'bringup = underact_bringup.bringup:main',
             'demo = underact_bringup.demo:main',
-            'reproduce_thesis = underact_bringup.reproduce:main'
         ],
     },
 )

@@ -9,6 +9,13 @@
 
   <exec_depend>underact_core</exec_depend>
   <exec_depend>underact_board_driver</exec_depend>
+  <exec_depend>underact_bag</exec_depend>
+  <exec_depend>underact_bringup</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-dask-distributed</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -19,6 +19,7 @@ setup(
     entry_points={
         'console_scripts': [
             'study = underact_experiments.cli:main',
+            'reproduce_thesis = underact_experiments.reproduce:main',
         ],
     },
 )

@@ -70,6 +70,9 @@ def add_run_arguments(parser: argparse.ArgumentParser):
                              "process at the hardware rate (default with --board)")
     parser.add_argument("--publish-decimation", type=int, default=1,
                         help="realtime form: publish every Nth sample (recording takes every sample)")
+    parser.add_argument("--wait-for-readers", type=int, default=0, metavar="N",
+                        help="lockstep: start only when N readers of joint_states besides the run's own are "
+                             "matched (a ros2 topic echo, a test), so that they see the run from its first sample")
     hw = parser.add_argument_group("hardware path (the board driver replaces the simulator)")
     hw.add_argument("--board", metavar="PORT", default="",
                     help="serial device of the control board, or the link path of --emulate")
@@ -97,6 +100,8 @@ def run_config_from(args) -> RunConfig:
         scenario = f"{scenario}_{args.prototype_case}"
     elif args.emulate and not args.board:
         raise ParameterError("--emulate needs --board PATH (where the emulator's pty link goes)")
+    if args.wait_for_readers < 0:
+        raise ParameterError(f"--wait-for-readers must be 0 or more, got {args.wait_for_readers}")
     return RunConfig(scenario=scenario, initial_state=initial, desired_state=desired,
                      duration=args.duration, clock_mode=clock_mode, control_rate=rate,
                      physics_rate=args.physics_rate if not args.board else rate,
@@ -106,7 +111,8 @@ def run_config_from(args) -> RunConfig:
                      min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
                      emulate_board=args.emulate, conditions=args.conditions, switching_rule=args.switching_rule,
-                     foxglove_port=args.foxglove, form=args.form, publish_decimation=args.publish_decimation)
+                     foxglove_port=args.foxglove, form=args.form, publish_decimation=args.publish_decimation,
+                     extra_subscribers=args.wait_for_readers)
 
 
 class _Terminated(Exception):

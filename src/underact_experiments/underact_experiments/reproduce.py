@@ -58,7 +58,7 @@ CONDITION_SET_NAMES = ("thesis", "realistic")
 
 def sim_case_specs(case: str, outer_loop: str, duration: float, bag_path: str, control_rate: float = 100.0,
                    conditions: str = "thesis"):
-    from .graph import RunConfig, sim_graph
+    from underact_bringup.graph import RunConfig, sim_graph
     run = RunConfig(scenario=f"thesis_{case}_{outer_loop}_{conditions}", initial_state=THESIS_CASES[case],
                     duration=duration, outer_loop=outer_loop, control_rate=control_rate, record=bag_path,
                     conditions=conditions)
@@ -76,7 +76,7 @@ def _without_mcap(path: str) -> str:
 def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, control_rate: float = 1000.0,
                          conditions: str = ""):
     """The board graph with the emulator behind a pty link next to the bag."""
-    from .graph import RunConfig, sim_graph
+    from underact_bringup.graph import RunConfig, sim_graph
     run = RunConfig(scenario=f"prototype_{case}_{gains}", initial_state=(0.0, 0.0, 0.0, 0.0),
                     desired_state=PROTOTYPE_CASES[case], duration=duration, control_rate=control_rate,
                     physics_rate=control_rate, controller_arm="arm_prototype.yaml",
@@ -94,7 +94,7 @@ def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: st
 
     For the prototype kind `outer_loop` names the gains ("thesis" or "prototype"); the
     driver ends the run after `duration` seconds of board time (lockstep)."""
-    from .bringup import run_graph
+    from underact_bringup.bringup import run_graph
     builder = GRAPH_BUILDERS[kind]
     prefix = "thesis" if kind == "sim" else "prototype"
     name = f"{prefix}_{case}_{outer_loop}" + (f"_{conditions}" if kind == "sim" else "")
@@ -165,7 +165,7 @@ def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: 
     error), from simulate() under the same conditions (the graph equals it to 1e-9,
     tests/test_graph_lockstep.py).  None of them reaches the thesis's 350 % on x3; the
     closest is the sum of the joints' peak errors (docs/friction.md)."""
-    from .graph import PID_INTEGRAL_GAINS
+    from underact_bringup.graph import PID_INTEGRAL_GAINS
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
     from underact_core.control_laws import OuterLoopGains
@@ -263,7 +263,7 @@ def in_process_figures(case: str, outer_loop: str, duration: float, conditions: 
     The same metrics (underact_core.metrics.run_figures) on the same signals: sample times,
     angles, the torque applied after each sample, the controller chosen for each sample.  The
     lockstep graph equals simulate() to 1e-9 rad (tests/test_graph_lockstep.py)."""
-    from .graph import PID_INTEGRAL_GAINS
+    from underact_bringup.graph import PID_INTEGRAL_GAINS
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
     from underact_core.control_laws import OuterLoopGains
