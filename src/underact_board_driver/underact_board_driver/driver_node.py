@@ -390,12 +390,7 @@ class BoardDriverNode(Node):
         self.thread.join(timeout=2.0)
         with self.lock:
             if self.port.is_open:
-                try:
-                    self.port.write(self.session.shutdown_bytes())
-                    self.port.flush()
-                except PortLost:
-                    pass
-                self.port.close()
+                self.port.send_and_close(self.session.shutdown_bytes())
             st = self.session.stats
         text = (f"stopped: sent duty 0 and disabled the bridge; {st.frames} frames, {st.bad_frames} bad, "
                 f"{st.dropped_frames} dropped, {st.board_watchdog_trips} board watchdog trips, "

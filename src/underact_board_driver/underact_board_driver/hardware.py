@@ -97,12 +97,7 @@ class BoardHardware(Hardware):
             return
         self.closed = True
         if self.port.is_open:
-            try:
-                self.port.write(self.session.shutdown_bytes())
-                self.port.flush()
-            except PortLost:
-                pass
-            self.port.close()
+            self.port.send_and_close(self.session.shutdown_bytes())
         if self.trace:
             self.trace.close()
 

@@ -81,6 +81,16 @@ class SerialPort:
         except (serial.SerialException, OSError, TypeError, ValueError):
             pass
 
+    def send_and_close(self, data: bytes):
+        """The last bytes of a session (duty 0, bridge off, streaming off): write them, wait
+        until they are out, close.  A port lost on the way is only closed."""
+        try:
+            self.write(data)
+            self.flush()
+        except PortLost:
+            pass
+        self.close()
+
     def close(self):
         s, self.serial = self.serial, None
         if s is not None:
