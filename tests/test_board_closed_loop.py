@@ -104,8 +104,10 @@ def test_one_percent_corrupted_bytes_still_converge_and_are_counted(tmp_path):
     """With the gains tuned for the prototype (config/gains_prototype.yaml, wn 14 and 50 rad/s:
     through the board they end every case within 0.01 rad), x_d2, the elbow-only move, must
     still end within 0.05 rad when 1 % of the bytes are damaged in both directions."""
+    # through the control process (bringup --board's default); the graph form's driver node meets
+    # the same damage in test_lockstep_runs_are_identical, and both use one BoardSession
     loop, error, trace, t0 = run_case(tmp_path, CASES["x_d2"], emulator_args=("--flip-rate", "0.01", "--seed", "11"),
-                                      gains_files=[str(PROTOTYPE_GAINS)])
+                                      gains_files=[str(PROTOTYPE_GAINS)], form="realtime")
     frames, bad, dropped = driver_counts(loop)
     print(f"1 % flipped bytes, x_d2, prototype gains: e = ({error[0]:+.4f}, {error[1]:+.4f}) rad; driver got "
           f"{frames} frames, {bad} bad, {dropped} dropped; {loop.emulator.summary()}")
