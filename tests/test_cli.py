@@ -127,7 +127,10 @@ def test_topic_list_shows_the_graphs_topics_and_types(graph):
 
 
 def test_topic_info_verbose_lists_each_endpoint_with_its_qos(graph):
-    out = underact("topic", "info", "/torque_command", "-v").stdout
+    # a generous --spin-time: without a daemon the CLI learns the graph from discovery, which
+    # trickles in for seconds on a loaded machine (a hog beside the suite once left the
+    # plant's writer undiscovered after the default settle)
+    out = underact("topic", "info", "/torque_command", "-v", "--spin-time", "5").stdout
     publishers = graph.node.get_publishers_info_by_topic("/torque_command")
     subscriptions = graph.node.get_subscriptions_info_by_topic("/torque_command")
     assert out.startswith("Type: std_msgs/msg/Float64\n\nPublisher count: 1\n")
@@ -135,7 +138,7 @@ def test_topic_info_verbose_lists_each_endpoint_with_its_qos(graph):
     assert "Node name: supervisor\nNode namespace: /\nTopic type: std_msgs/msg/Float64\n" in out
     assert "Node name: plant_simulator" in out and "Endpoint type: SUBSCRIPTION" in out
     assert "  Reliability: RELIABLE" in out and str(publishers[0].topic_type_hash) in out
-    short = underact("topic", "info", "/joint_states").stdout.splitlines()
+    short = underact("topic", "info", "/joint_states", "--spin-time", "5").stdout.splitlines()
     assert short[0] == "Type: sensor_msgs/msg/JointState" and short[1] == "Publisher count: 1"
     missing = underact("topic", "info", "/no_such_topic", "--spin-time", "0.5", check=False)
     assert missing.returncode == 1 and missing.stderr.strip() == "error: Unknown topic '/no_such_topic'"
@@ -195,7 +198,7 @@ def test_param_describe_says_what_each_parameter_is_and_a_set_out_of_bounds_is_r
 def test_node_list_and_info_show_the_graph(graph):
     listed = underact("node", "list", "--spin-time", "3").stdout.splitlines()
     assert listed == GRAPH_NODES
-    out = underact("node", "info", "/supervisor").stdout
+    out = underact("node", "info", "/supervisor", "--spin-time", "5").stdout   # discovery margin, as in topic info
     assert out.startswith("/supervisor\n  Subscribers:\n")
     sections = out.split("\n  ")
     publishers = graph.node.get_publisher_names_and_types_by_node("supervisor", "/")
