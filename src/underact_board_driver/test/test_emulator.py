@@ -136,10 +136,14 @@ def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
             after += port._test_parser.feed(port.read(max(1, port.in_waiting)))
         tripped = [f for f in after if f.watchdog]
         assert tripped and all(f.duty == 0 for f in tripped)
-        wait_for_frames(port, after, len(after) + 5)         # the trip is in the trace by now
         # the board tripped 50 ms after the last DRIVE it applied (its own clock, in the trace;
-        # this process's receive times would say how busy the machine is, not the board)
+        # this process's receive times would say how busy the machine is, not the board).  The
+        # emulator flushes its trace now and then: wait until the trip is in it (a starved
+        # emulator once had not written it 5 frames later)
         from underact_board_driver.emulator.trace import read_trace
+        end = time.monotonic() + 30.0
+        while not read_trace(emu.trace).watchdog and time.monotonic() < end:
+            after += port._test_parser.feed(port.read(max(1, port.in_waiting)))
         board = read_trace(emu.trace)
         last_applied = [a.t for a in board.applied if a.command == p.CMD_DRIVE][-1]
         assert board.watchdog and board.watchdog[-1] - last_applied == pytest.approx(0.05, abs=2e-6)
