@@ -332,8 +332,10 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     # the count continued across the gap: the driver still agrees with the arm.  The arm may be
     # spinning fast here, and the probe's receive time is late by however long the driver or
     # the probe were starved: compare with the true samples within +-50 ms, to 0.2 rad (a lost
-    # or re-zeroed count would be off by the whole angle travelled, ~10 rad)
-    stamp, angles = probe.latest()[:2]
+    # or re-zeroed count would be off by the whole angle travelled, ~10 rad).  Matched by the
+    # driver's stamp: this process's receive time is late by however long it was starved
+    latest = probe.latest()
+    stamp, angles = latest[5], latest[1]
     # the emulator's trace is read while it runs: wait until it covers the window
     assert wait_for(lambda: rig.trace().samples[-1].t > stamp + 0.05, 3.0)
     near = [s for s in rig.trace().samples if abs(s.t - stamp) < 0.05]

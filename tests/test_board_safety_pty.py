@@ -55,7 +55,10 @@ class Probe:
             time.sleep(0.005)
 
     _CONVERT = {
-        "joint_states": lambda t, m: (t, tuple(m.position), tuple(m.velocity), tuple(m.effort)),
+        # last: the driver's stamp on the monotonic clock (when the driver published it; this
+        # process may take a message late when its threads are starved)
+        "joint_states": lambda t, m: (t, tuple(m.position), tuple(m.velocity), tuple(m.effort),
+                                      m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - (time.time() - time.monotonic())),
         "board/status": lambda t, m: m.data,
         "diagnostics": lambda t, m: (m.status[0].level, {kv.key: kv.value for kv in m.status[0].values}),
     }
@@ -68,7 +71,7 @@ class Probe:
 
     @property
     def states(self):
-        """(receive time, position, velocity, effort) per joint_states."""
+        """(receive time, position, velocity, effort, driver stamp) per joint_states."""
         return self._converted("joint_states")
 
     @property
@@ -311,7 +314,10 @@ def test_commands_beyond_max_command_are_refused_and_within_it_clamped(rig):
     # effort = the torque of the duty the board applied: never beyond the limit (unclamped, duty
     # 2047 at this speed is 3.03 N m), and at it while the board applies the driver's duty (on a
     # starved machine the board's watchdog may zero some)
-    efforts = [s[3][0] for s in probe.states_since(time.monotonic() - 0.2)]
+    # the states the driver stamped after that (this process may take older ones late)
+    mark = time.monotonic()
+    assert wait_for(lambda: len([s for s in probe.states if s[4] >= mark]) >= 100, 10.0)
+    efforts = [s[3][0] for s in probe.states if s[4] >= mark]
     assert efforts and max(efforts) < 2.68 + 0.01, max(efforts)
     assert sum(1 for e in efforts if abs(e - 2.68) < 0.01) > len(efforts) / 2, efforts[:10]
     r.wait_diag(lambda d: int(d.get("commands_clamped", 0)) >= 1)
