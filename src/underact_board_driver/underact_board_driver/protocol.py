@@ -100,7 +100,7 @@ class HostFrame:
         return bool(self.flags & DRIVE_ENABLE)
 
     def signed_args(self) -> tuple:
-        return (_signed16(self.arg0), _signed16(self.arg1))
+        return (signed16(self.arg0), signed16(self.arg1))
 
 
 class BoardFlags:
@@ -134,7 +134,7 @@ class BoardFrame(BoardFlags):
     flags: int           # FLAG_* bits
 
 
-def _signed16(v: int) -> int:
+def signed16(v: int) -> int:
     return v - 0x10000 if v & 0x8000 else v
 
 

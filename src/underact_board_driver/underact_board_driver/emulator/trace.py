@@ -4,6 +4,8 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
+from ..protocol import signed16
+
 
 class Trace:
     """CSV events (times are time.monotonic seconds; board seconds with --clock lockstep):
@@ -54,7 +56,7 @@ class Applied:
 
     @property
     def duty(self) -> int:
-        return self.arg0 - 0x10000 if self.arg0 & 0x8000 else self.arg0
+        return signed16(self.arg0)
 
 
 @dataclass
