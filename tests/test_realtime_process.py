@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_testing.collector import Collector
+from underact_testing.graph import run_specs
 from underact_testing.waiting import wait_for
 from underact_bringup.graph import RunConfig, realtime_graph
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
@@ -36,19 +37,8 @@ def run_until_collected(specs, topics, expected: dict, timeout=240.0):
     """Run until the required process exits, then until the collector has taken `expected`
     messages per topic (the process runs faster than a Python reader; what it published is
     acknowledged, but a reader may still be taking it when the process ends)."""
-    collector = Collector(topics)
-    group = ProcessGroup(output=None)
-    try:
-        for spec in specs:
-            group.start(spec)
-        ended = group.wait_required(timeout)
-        assert ended is not None, "the run did not end:\n" + "\n".join(
-            f"[{k}] " + "\n".join(v[-20:]) for k, v in group.lines.items())
-        wait_for(lambda: all(len(collector.messages[t]) >= n for t, n in expected.items()), 60)
-    finally:
-        group.stop()
-        collector.close()
-    return group.returncodes(), collector, group
+    return run_specs(specs, topics, timeout, collected=lambda collector: all(
+        len(collector.messages[t]) >= n for t, n in expected.items()))
 
 
 @pytest.mark.parametrize("case", ["x1", "x2", "x3"])

@@ -8,10 +8,13 @@ import pytest
 from underact_bringup.processes import ProcessGroup
 
 from .collector import Collector
+from .waiting import wait_for
 
 
-def run_specs(specs, topics=None, timeout=120.0):
-    """Run the graph until the required node exits; returns (returncodes, collector, group)."""
+def run_specs(specs, topics=None, timeout=120.0, collected=None):
+    """Run the graph until the required node exits; returns (returncodes, collector, group).
+    Then wait until the collector has been quiet for 1 s, or, with `collected`, until
+    collected(collector) is true (at most 60 s either way)."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
     collector = Collector(topics or {"joint_states": JointState, "torque_command": Float64})
@@ -24,7 +27,10 @@ def run_specs(specs, topics=None, timeout=120.0):
             f"[{k}] " + "\n".join(v[-20:]) for k, v in group.lines.items())
         # The plant ends once its samples are acknowledged by the readers' DDS layer; on a
         # loaded machine the collector's callbacks can still be working through them.
-        collector.wait_quiet(1.0, 60.0)
+        if collected is None:
+            collector.wait_quiet(1.0, 60.0)
+        else:
+            wait_for(lambda: collected(collector), 60)
     finally:
         group.stop()
         collector.close()
