@@ -88,8 +88,10 @@ def test_a_gain_change_takes_effect_at_one_cycle_boundary(tmp_path):
         future = client.set_parameters([Parameter("kp", value=100.0)])
         assert wait_for(future.done, 20), "set_parameters did not answer"
         assert future.result().results[0].successful
+        # the loop may be up to ~1000 samples ahead of this reader (it waits for acknowledgements
+        # every 500): collect well past that, so samples after the change are among those taken
         n = len(collector.messages["joint_states"])
-        assert wait_for(lambda: len(collector.messages["controller1/torque"]) >= n + 500, 60)
+        assert wait_for(lambda: len(collector.messages["controller1/torque"]) >= n + 3000, 60)
     finally:
         group.stop()
         collector.close()
