@@ -27,7 +27,6 @@ from underact_bringup.processes import NodeSpec, ProcessGroup  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DRIVER_CONFIG = ROOT / "config" / "board_driver.yaml"
-COMMAND_TIMEOUT = 0.05
 PERIOD = 1e-3
 
 
@@ -231,46 +230,26 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
     assert wraps >= 2
 
 
-def test_command_watchdog_sets_duty_zero_within_timeout_plus_one_frame(probe, rig_factory):
-    rig = rig_factory()
-    wait_for_states(probe, rig)
-    probe.stream(lambda t: 0.05, 0.4)
-    # non-finite commands are refused: they neither reach the board nor keep the motor going
-    probe.stream(lambda t: (math.nan, math.inf, -math.inf)[int(t * 200) % 3], 0.3)
-    trace = rig.trace()
-    commands = [r for r in read_drive_log(rig.drive_log) if r[1] is not None]
-    last_command = commands[-1][1]          # when the driver received the last torque_command
-    drives = [a for a in trace.applied if a.command == CMD_DRIVE]
-    before = [a for a in drives if a.t <= last_command + COMMAND_TIMEOUT - PERIOD]
-    assert before[-1].duty != 0              # it was driving until shortly before the timeout
-    zero = next(a for a in drives if a.t > last_command and a.duty == 0)
-    late = zero.t - last_command
-    # never early; late by at most a few scheduling delays of the driver on a loaded machine
-    # (the precise figure, one period on a quiet machine, is measured in bench/bench_board_loop.py)
-    assert COMMAND_TIMEOUT - PERIOD <= late <= COMMAND_TIMEOUT + 0.03, late
-    after = [s for s in trace.samples if s.t > zero.t + PERIOD]
-    assert after and all(s.duty == 0 for s in after)
-    # keep-alive frames: the board's own watchdog stays quiet while the driver drives (a trip
-    # during a slow handshake, with the bridge still off, is the board doing its job)
-    assert [w for w in trace.watchdog if w > first_enabled_drive(trace)] == []
-    assert wait_for(lambda: probe.diagnostics and int(probe.diagnostics["commands_rejected"]) >= 50, 3.0), \
-        probe.diagnostics
-    assert 800 < float(probe.diagnostics["frame_rate_hz"]) < 1200 and probe.diagnostics["bad_frames"] == "0"
-
-
 def test_board_watchdog_stops_the_motor_when_the_driver_dies(probe, rig_factory):
+    # (the driver's own command watchdog, timed exactly, is in test_board_safety_pty.py)
     rig = rig_factory()
     wait_for_states(probe, rig)
-    t_end = time.monotonic() + 0.5
-    while time.monotonic() < t_end:
-        probe.publish(0.05)
-        time.sleep(0.005)
+    t_start = time.monotonic()
+
+    def driven():
+        return any(a.command == CMD_DRIVE and a.flags & 1 and a.duty != 0 and a.t > t_start
+                   for a in rig.trace().applied)
+    # command until the board has applied a duty other than 0 (a starved driver may send duty
+    # 0 for a while: no fresh sample), then a little longer, then kill the driver
+    assert probe.stream_until(lambda t: 0.05, driven, timeout=30.0), rig.log()
+    probe.stream(lambda t: 0.05, 0.1)
     rig.driver.send_signal(signal.SIGKILL)      # no chance to clean up
     rig.driver.wait(timeout=5)
     time.sleep(0.3)
+    assert wait_for(lambda: rig.trace().watchdog and rig.trace().watchdog[-1] > t_start, 10.0), \
+        "the board watchdog never tripped"
     trace = rig.trace()
     last = [a for a in trace.applied if a.command == CMD_DRIVE][-1]
-    assert last.duty != 0 and last.flags & 1
     trips = [w for w in trace.watchdog if w > last.t]
     assert trips, "the board watchdog never tripped"
     assert 0.1 - 2e-6 <= trips[0] - last.t <= 0.1 + PERIOD   # trace times have 1 us resolution

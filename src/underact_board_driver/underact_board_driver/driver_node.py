@@ -144,8 +144,14 @@ def config_from_parameters(node) -> SessionConfig:
 
 
 class BoardDriverNode(Node):
-    def __init__(self, **node_options):
+    """`clock` gives the session's time in seconds (time.monotonic on a real board).  With
+    io_thread=False nothing reads the port by itself: whoever made the node opens it with
+    try_open() and hands it what it reads with handle_bytes(data, now), on a clock of its own
+    (tests/test_board_safety_pty.py steps the driver and a scripted board in virtual time)."""
+
+    def __init__(self, clock=time.monotonic, io_thread: bool = True, **node_options):
         super().__init__("board_driver", **node_options)
+        self.clock = clock
         self.config = config_from_parameters(self)
         c = self.config
         p = declare_parameters(self, NODE_PARAMETERS)
@@ -172,9 +178,9 @@ class BoardDriverNode(Node):
         self.status = None
         self.last_stamp = -1
         self.sample_offset_ns = int(c.board_frame_time * 1e9)   # the board latched the counts this earlier
-        self.rate_mark = (time.monotonic(), 0)
+        self.rate_mark = (self.clock(), 0)
         self.frame_rate = 0.0
-        self.last_log = time.monotonic()
+        self.last_log = self.clock()
         self.last_open_error = None
         self.lockstep_subscribers = p["lockstep_subscribers"]
         self.start_delay = p["start_delay"]
@@ -195,8 +201,10 @@ class BoardDriverNode(Node):
                                f"velocity filter {c.velocity_cutoff_hz:g} Hz, counts/rev "
                                f"{c.shoulder.counts_per_revolution:g} and {c.elbow.counts_per_revolution:g}")
         self.set_status("connecting", f"opening {self.port.path}")
-        self.thread = threading.Thread(target=self.io_loop, name="board-io", daemon=True)
-        self.thread.start()
+        self.thread = None
+        if io_thread:
+            self.thread = threading.Thread(target=self.io_loop, name="board-io", daemon=True)
+            self.thread.start()
 
     # ------------------------------------------------------------------ status and logs
     def set_status(self, status: str, detail: str = ""):
@@ -229,7 +237,7 @@ class BoardDriverNode(Node):
 
     # ------------------------------------------------------------------ commands
     def on_command(self, msg):
-        now = time.monotonic()
+        now = self.clock()
         with self.lock:
             try:
                 out = self.session.command(msg.data, now)
@@ -268,7 +276,7 @@ class BoardDriverNode(Node):
                     self.io_step()
                 except PortLost as exc:
                     with self.lock:
-                        self.session.disconnect(time.monotonic())
+                        self.session.disconnect(self.clock())
                         self.port.close()
                     self.get_logger().error(f"serial port lost ({exc}); motor off, reconnecting every "
                                             f"{self.reconnect_interval:g} s")
@@ -293,17 +301,21 @@ class BoardDriverNode(Node):
             return
         self.last_open_error = None
         with self.lock:
-            out = self.session.connect(time.monotonic())
+            out = self.session.connect(self.clock())
             self.port.write(out)
         self.get_logger().info(f"opened {self.port.path}; configuring the board")
         self.set_status("connecting", f"configuring the board on {self.port.path}")
 
     def io_step(self):
-        now = time.monotonic()
+        now = self.clock()
         with self.lock:
             wait = self.session.next_deadline(now) - now
         data = self.port.read(min(max(wait, 0.0), 0.01))
-        now = time.monotonic()
+        self.handle_bytes(data, self.clock())
+
+    def handle_bytes(self, data: bytes, now: float):
+        """What was read from the port at `now` (maybe nothing): into the session, the
+        session's due frames out, samples published, events logged, status updated."""
         with self.lock:
             samples = self.session.receive(data, now) if data else []
             out = self.session.poll(now)
@@ -342,7 +354,7 @@ class BoardDriverNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self):
-        now = time.monotonic()
+        now = self.clock()
         with self.lock:
             st = self.session.stats.as_dict()
             state = self.session.state
@@ -387,7 +399,8 @@ class BoardDriverNode(Node):
             return
         self.closed = True
         self.stopping.set()
-        self.thread.join(timeout=2.0)
+        if self.thread is not None:
+            self.thread.join(timeout=2.0)
         with self.lock:
             if self.port.is_open:
                 self.port.send_and_close(self.session.shutdown_bytes())
