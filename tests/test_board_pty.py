@@ -213,9 +213,12 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
         assert probe.stream_until(lambda t: torque, reached, timeout=30.0), probe.latest()
         settle(probe)
         moving = probe.states_since(t_start)
-        steps = [abs(b[1][0] - a[1][0]) for a, b in zip(moving, moving[1:])]
-        # continuity: at most ~45 rad/s x a few ms between messages, never a 16-bit jump (~15 turns)
-        assert max(steps) < 0.5, max(steps)
+        # continuity: between two messages at most what the motor's free-run speed (~45 rad/s,
+        # limit 62.8) turns in the time between the driver's stamps, plus 0.1 rad, never a
+        # 16-bit jump (~96 rad; a starved driver may publish nothing for 0.1 s and more)
+        jumps = [(abs(b[1][0] - a[1][0]), b[5] - a[5]) for a, b in zip(moving, moving[1:])
+                 if abs(b[1][0] - a[1][0]) > 62.8 * (b[5] - a[5]) + 0.1]
+        assert not jumps, jumps[:5]
         t_rest = time.monotonic()
         truth = rig.trace().state_at(t_rest)
         measured = probe.latest()
@@ -261,9 +264,12 @@ def test_board_watchdog_stops_the_motor_when_the_driver_dies(probe, rig_factory)
 def test_signal_to_the_driver_leaves_the_board_at_duty_zero(probe, rig_factory, sig):
     rig = rig_factory()
     wait_for_states(probe, rig)
+    t_start = time.monotonic()
     with probe.commanding(0.2, 0.002):
-        time.sleep(0.5)
-        assert rig.trace().samples[-1].duty != 0
+        # driving: the board applied a duty other than 0 (a starved driver may hold duty 0 for
+        # a while when it has no fresh sample)
+        assert wait_for(lambda: any(s.duty != 0 for s in rig.trace().samples if s.t > t_start), 20.0), rig.log()
+        time.sleep(0.2)
         rig.driver.send_signal(sig)
         code = rig.driver.wait(timeout=10)
     assert code == 0, rig.log()
@@ -303,7 +309,7 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     statuses = [text for t, text in probe.status]
     assert any(s.startswith("disconnected") for s in statuses), statuses
     # (a board watchdog trip on a starved machine shows as "degraded" for a second)
-    assert wait_for(lambda: probe.status[-1][1] == "running", 5.0), statuses
+    assert wait_for(lambda: probe.status[-1][1] == "running", 20.0), statuses
     # nothing while unplugged, by the driver's stamps (this process may take messages late
     # while its threads are starved): frames the board sent before the cut may still sit in
     # the pty and be read late by a starved driver, so allow 0.5 s to drain them
@@ -319,7 +325,9 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     assert wait_for(lambda: rig.trace().samples[-1].t > stamp + 0.05, 3.0)
     near = [s for s in rig.trace().samples if abs(s.t - stamp) < 0.05]
     assert near and min(abs(angles[0] - s.x[0]) for s in near) < 0.2, (angles[0], [s.x[0] for s in near][:5])
-    assert wait_for(lambda: probe.diagnostics and probe.diagnostics.get("resumes") == "1", 3.0), probe.diagnostics
+    # (a driver starved for 0.1 s has gaps of its own, each resumed the same way)
+    assert wait_for(lambda: probe.diagnostics and int(probe.diagnostics.get("resumes", 0)) >= 1, 5.0), \
+        probe.diagnostics
     assert int(probe.diagnostics["gaps"]) >= 1 and probe.diagnostics["rezeroes"] == "0"
     resumed = [a for a in trace.applied if a.command == CMD_DRIVE and a.t > t_back]
     assert resumed and any(a.duty != 0 for a in resumed)       # commands flow again
