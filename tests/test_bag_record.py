@@ -269,13 +269,22 @@ def tiny_disk(tmp_path):
 def test_a_full_disk_is_one_line_exit_1_and_an_honest_count(tmp_path, tiny_disk):
     bag = tiny_disk / "full"
     rec = start_recorder(tmp_path, output=str(bag), min_free_mb=0.0)
-    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
-                            "--duration", "40"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # publishers, one after another, until the recorder has stopped (a loaded machine fills the
+    # 2 MiB slower than one 40 s publisher does)
+    pubs = []
+    deadline = time.monotonic() + 600
     try:
-        code = rec.wait(timeout=90)        # it stops by itself when the disk is full
+        while rec.poll() is None and time.monotonic() < deadline:
+            if not pubs or pubs[-1].poll() is not None:
+                pubs.append(subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate",
+                                              "1000", "--duration", "40"],
+                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            time.sleep(0.2)
+        code = rec.poll()                  # it stops by itself when the disk is full
     finally:
-        pub.kill()
-        pub.wait()
+        for pub in pubs:
+            pub.kill()
+            pub.wait()
         if rec.poll() is None:
             rec.kill()
     err = (tmp_path / "recorder.err").read_text()

@@ -105,7 +105,8 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     link = tmp_path / "board"
     try:
         result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
-                                 "--prototype-case", "xd4", "--duration", "12", "--wait-for-readers", "1"]
+                                 "--prototype-case", "xd4", "--duration", "12", "--wait-for-readers", "1",
+                                 "--record", str(tmp_path / "run.mcap"), "--record-topics", "joint_states"]
                                 + (["--form", form] if form else []),
                                 capture_output=True, text=True, timeout=600, env=graph_environment())
     finally:
@@ -115,21 +116,28 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     assert "Traceback" not in out and "FATAL" not in out
     started = set(re.findall(r"\[bringup\] started (\S+) \(pid", out))
     if form == "graph":
-        assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference"}
+        assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference",
+                           "recorder"}
         assert re.search(r"\[board_driver\] .*run of 12 s complete", out), out[-2000:]
     else:
-        assert started == {"board_emulator", "control_loop", "reference"}
+        assert started == {"board_emulator", "control_loop", "reference"}       # it records in-process
         assert re.search(r"\[control_loop\] .*stopped after 12000 samples: motor off \(duty 0 sent and the bridge "
                          r"disabled\)", out), out[-2000:]
     assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
-    states = collector.states()
-    # the driver streamed every sample at 1 kHz of board time, and the run waited for the
-    # collector (--wait-for-readers 1), so it took them from the first one on, without a gap (a
-    # starved collector may still miss the last ones: the writer waits 2 s for it, then exits)
-    stamps = [s[0] for s in states]
-    assert stamps[0] == 0 and len(states) > 10000, (stamps[:1], len(states))
+    # the driver streamed every sample at 1 kHz of board time, and the run's recording has
+    # each of them, from the first one on, without a gap
+    from underact_bag.reader import iter_decoded
+    recorded = [m for _, _, _, m in iter_decoded(str(tmp_path / "run.mcap"), ["/joint_states"])]
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in recorded]
+    assert stamps[0] == 0 and len(stamps) >= 12000, (stamps[:1], len(stamps))
     assert all(b - a == 1_000_000 for a, b in zip(stamps, stamps[1:])), "a gap in the board's stamps"
-    q1, _, q2, _ = states[-1][1]
+    # and outside readers saw them live: the run waited for this one (--wait-for-readers 1), so
+    # it took them from the first one on (a starved collector may miss the last ones: the
+    # writer waits 2 s for it, then exits)
+    states = collector.states()
+    assert states and states[0][0] == 0 and len(states) > 1000, len(states)
+    assert [s[0] for s in states] == stamps[:len(states)]
+    q1, q2 = recorded[-1].position
     # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s of board time
     assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)
 

@@ -222,8 +222,8 @@ def test_topic_pub_reaches_a_subscriber(graph):
 
 
 def test_topic_hz_measures_the_rate_in_the_nodes_time(graph):
-    """A publisher whose /clock advances 10 ms per message: with use_sim_time the rate is 100 Hz
-    of ROS time, whatever the wall clock does."""
+    """A publisher whose /clock advances 10 ms per message, one message per 20 ms of wall
+    time: with use_sim_time the rate is 100 Hz of ROS time, not the wall clock's 50 Hz."""
     clock_pub = graph.publisher(Clock, "/clock", reliable_qos(10))
     pub = graph.publisher(Float64, "/cli_test/sampled", reliable_qos(10))
     proc = subprocess.Popen([executable_path("underact_cli", "underact"), "topic", "hz", "/cli_test/sampled",
@@ -236,16 +236,18 @@ def test_topic_hz_measures_the_rate_in_the_nodes_time(graph):
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = divmod(k * 10_000_000, 1_000_000_000)
             clock_pub.publish(msg)
-            time.sleep(0.002)
+            time.sleep(0.01)
             pub.publish(Float64(data=float(k)))
-            time.sleep(0.008)
+            time.sleep(0.01)
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err
     rates = [float(line.split(": ")[1]) for line in out.splitlines() if line.startswith("average rate: ")]
-    assert len(rates) == 3 and all(abs(r - 100.0) < 10.0 for r in rates), out
+    # (a starved reader may take a message before the /clock message published ahead of it,
+    # which moves a report by ~10 %: the wall clock's rate is half the ROS time's)
+    assert len(rates) == 3 and all(75.0 < r < 133.0 for r in rates), out
     assert "\tmin: " in out and " window: " in out
 
 
