@@ -10,6 +10,8 @@ from underact_bringup.bringup import run_graph
 from underact_bringup.graph import RunConfig, sim_graph
 from underact_core.cases import THESIS_CASES
 from underact_bringup.processes import NodeSpec, ProcessGroup
+from underact_testing.collector import Collector
+from underact_testing.waiting import wait_for
 
 OUTPUTS = ["torque_command", "supervisor/active_controller", "controller1/command", "controller2/command"]
 
@@ -38,18 +40,26 @@ def test_replaying_joint_states_into_fresh_nodes_reproduces_the_recorded_command
                         params={"output": str(replayed), "topics": OUTPUTS})
     player = NodeSpec("underact_bag", "player", "player", required=True,
                       args=[str(original), "--topics", "/joint_states", "--wait-subscribers", "3",
-                            "--pace-by", "/torque_command", "--delay", "1.0", "--no-clock"])
+                            "--pace-by", "/torque_command", "--delay", "2.0", "--no-clock"])
     group = ProcessGroup(output=None)
+    probe = Collector({}, name="replay_probe")
     try:
         group.start(recorder)
         for spec in nodes:
             group.start(spec)
+        # the recorder subscribes to a topic once discovery shows it: the player starts only
+        # when it has subscribed to all four (a loaded machine once let it miss the first
+        # 268 commands), and then waits 2 s more for the writers to match it
+        assert wait_for(lambda: all(any(i.node_name == "replay_recorder"
+                                        for i in probe.node.get_subscriptions_info_by_topic("/" + t))
+                                    for t in OUTPUTS), 120), group.lines.get("replay_recorder")
         group.start(player)
         ended = group.wait_required(60)
         assert ended == "player" and group.returncodes()["player"] == 0, group.lines["player"]
         time.sleep(1.0)  # the last states are still being answered
     finally:
         group.stop(order=["controller1", "controller2", "supervisor"])
+        probe.close()
     assert group.returncodes()["replay_recorder"] == 0, group.lines["replay_recorder"]
 
     recorded = values(original, "/torque_command")
