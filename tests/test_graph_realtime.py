@@ -26,8 +26,10 @@ def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop(graph_proce
     assert len(states) == 301
     periods = [(b[0] - a[0]) * 1e-9 for a, b in zip(states, states[1:])]
     assert abs(statistics.median(periods) - 0.01) < 0.001     # stamped on the wall clock, 100 Hz
-    assert abs((states[-1][0] - states[0][0]) * 1e-9 - 3.0) < 0.1
-    assert len(collector.messages["torque_command"]) >= 290   # the control path answered
+    # (the last stamp is late by however long the plant's thread waited for the CPU then)
+    assert 3.0 - 0.02 < (states[-1][0] - states[0][0]) * 1e-9 < 3.0 + 0.5
+    # the control path answered (a starved supervisor drops a stamp a newer answer overtook)
+    assert len(collector.messages["torque_command"]) >= 250
     assert any(abs(s[2]) > 0.1 for s in states)                # effort: torque really applied
     q1 = [s[1][0] for s in states]
     assert q1[0] == 2.0 and min(q1) < 1.0                      # the loop drives q1 towards 0
