@@ -130,12 +130,14 @@ def wait_for_drive(trace_path, timeout=30.0):
     raise RuntimeError("the board loop never closed: no non-zero duty reached the emulator")
 
 
-def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1, emulator_priority=90):
+def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1, emulator_priority=90,
+              emulator_physics_rate=None):
     link = os.path.join(tmp, f"board_{form}_{int(rate)}")
     trace_path = os.path.join(tmp, f"emulator_{form}_{int(rate)}.csv")
     send_log = os.path.join(tmp, f"sent_{form}_{int(rate)}.csv")
     bag = os.path.join(tmp, f"board_{form}_{int(rate)}.mcap")
-    emulator = EmulatorProcess(link, trace_path, "--baud", baud)
+    physics = ("--physics-rate", str(emulator_physics_rate)) if emulator_physics_rate else ()
+    emulator = EmulatorProcess(link, trace_path, "--baud", baud, *physics)
     try:
         os.sched_setscheduler(emulator.proc.pid, os.SCHED_FIFO, os.sched_param(emulator_priority))
     except OSError:
@@ -284,17 +286,24 @@ def inprocess_parts(rate, n=4000):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="measured window of each run (s)")
+    parser.add_argument("--emulator-physics-rate", type=float, default=None,
+                        help="the emulated arm's integration rate, Hz (default: board_emulator's, 8192); "
+                             "a real arm's physics costs the host nothing, the emulator's shares its 2 cores")
     args = parser.parse_args()
+    if args.emulator_physics_rate is not None and not args.emulator_physics_rate > 0:
+        sys.exit("bench_hardware_rate: --emulator-physics-rate must be positive")
     if not args.seconds > 0:
         sys.exit("bench_hardware_rate: --seconds must be positive")
     domain = isolate_this_run()
-    print(f"ROS_DOMAIN_ID={domain}; {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start", flush=True)
+    print(f"ROS_DOMAIN_ID={domain}; {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start; "
+          f"emulator physics {args.emulator_physics_rate or 8192:g} Hz", flush=True)
     counter = Counter()
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for rate, baud in ((2048.0, 230400), (1000.0, 115200)):
             for form in ("realtime", "graph"):
-                results[("board", form, rate)] = r = board_run(form, rate, baud, args.seconds, tmp, counter)
+                results[("board", form, rate)] = r = board_run(form, rate, baud, args.seconds, tmp, counter,
+                                                               emulator_physics_rate=args.emulator_physics_rate)
                 print(f"board {form:8s} {rate:6.0f} Hz / {baud}: late share {r['late_share']:.4f}, actuation p50 "
                       f"{r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, dropped {r['dropped']}, "
                       f"{r['samples']} samples" + (f"; {r['why']}" if r["why"] else ""), flush=True)
