@@ -99,6 +99,10 @@ def test_a_client_receives_live_joint_states_with_their_ros2msg_schema(graph):
                                                          data=states["schema"].encode()))
     live = [decode(payload) for payload in received["/joint_states"]]
     assert len(live) >= 30
+    # this process's own subscriber may take the graph's samples later than the bridge did
+    wanted = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in live}
+    assert wait_for(lambda: wanted <= {(m.header.stamp.sec, m.header.stamp.nanosec) for m in list(published)}, 60), \
+        "the bridge sent samples the graph's joint_states never carried"
     by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in list(published)}
     for sample in live:
         assert list(sample.name) == ["shoulder", "elbow"]
