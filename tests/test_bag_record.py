@@ -268,7 +268,8 @@ def tiny_disk(tmp_path):
 
 def test_a_full_disk_is_one_line_exit_1_and_an_honest_count(tmp_path, tiny_disk):
     bag = tiny_disk / "full"
-    rec = start_recorder(tmp_path, output=str(bag), min_free_mb=0.0)
+    # uncompressed: the synthetic signals compress well, and 2 MiB of zstd chunks took 90 s to fill
+    rec = start_recorder(tmp_path, output=str(bag), min_free_mb=0.0, compression="none")
     # publishers, one after another, until the recorder has stopped (a loaded machine fills the
     # 2 MiB slower than one 40 s publisher does)
     pubs = []
