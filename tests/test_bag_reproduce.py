@@ -49,6 +49,8 @@ def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):
 
 
 def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_path):
+    # the default form, the realtime control process, as bringup --board runs it (the node
+    # graph's board path is the bringup test's and the board closed-loop tests')
     out = subprocess.run([executable_path("underact_experiments", "reproduce_thesis"), "--prototype", "--cases", "xd4",
                           "--gains", "prototype", "--duration", "12", "--out-dir", str(tmp_path), "--no-figures"],
                          capture_output=True, text=True, timeout=600)
@@ -66,6 +68,13 @@ def test_a_prototype_case_runs_through_the_emulated_board_and_is_reported(tmp_pa
     assert max(abs(v) for v in finals) < 0.05, finals
     assert list(fig["desired_state"]) == [1.0, 0.0, 1.0, 0.0]
     assert fig["duration_s"] > 8.0 and fig["switches"] > 0
+
+
+def test_form_is_refused_without_prototype():
+    out = subprocess.run([executable_path("underact_experiments", "reproduce_thesis"), "--form", "graph"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert out.stderr.strip() == "error: --form is for --prototype runs (the simulation cases run through the node graph)"
 
 
 def test_a_simulation_case_name_is_refused_for_the_prototype():

@@ -10,11 +10,15 @@ The thesis gives one figure per case; ours are per joint, and the case's figure 
 worse joint's (largest overshoot in percent, latest settling, largest steady-state error).
 
 `--prototype` runs the prototype cases of chapter V instead: x_d1..x_d4 from rest, 20 s
-of board time, through board_emulator + board_driver (the bringup's --board --emulate
-graph, in lockstep: the emulator runs on board time, so the figures do not depend on how
-busy the machine is) at 1 kHz / 115200 baud, with the thesis gains and with the gains
-tuned for the prototype (config/gains_prototype.yaml).  The thesis gives these only as
-plots, so the report lists our figures.  Only the topics the analysis needs are recorded.
+of board time, at 1 kHz / 115200 baud, with the thesis gains and with the gains tuned for
+the prototype (config/gains_prototype.yaml).  They run through board_emulator and what
+`bringup --board --emulate` runs beside it, in lockstep (the emulator runs on board time, so
+the figures do not depend on how busy the machine is): by default, as there, the realtime
+control process; with `--form graph` the board_driver, controller and supervisor nodes.
+On board time both forms drive the board alike (tests/test_realtime_process.py), so the
+figures are the same; the control process gets them about four times faster (a 12 s case:
+6.4 s against 26 s, quiet machine).  The thesis gives these only as plots, so the report
+lists our figures.  Only the topics the analysis needs are recorded.
 
 Both condition sets (underact_core.conditions) are run through the graph: `thesis` (no torque
 limit, the command applied as is) and `realistic` (1.41 N m limit, the Table 5.2 motor with its
@@ -23,10 +27,12 @@ back-EMF), and the report puts Table 4.2 beside both.
 usage: reproduce_thesis [--cases x1 x2 x3] [--outer-loops pd pid] [--duration 30] [--conditions thesis realistic]
                         [--band 0.05] [--steady-window 1] [--out-dir bags/] [--no-figures]
        reproduce_thesis --prototype [--cases xd1 .. xd4] [--gains thesis prototype] [--duration 20]
+                        [--form realtime|graph]
 """
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import json
 import os
 import sys
@@ -74,32 +80,39 @@ def _without_mcap(path: str) -> str:
 
 
 def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, control_rate: float = 1000.0,
-                         conditions: str = ""):
-    """The board graph with the emulator behind a pty link next to the bag."""
-    from underact_bringup.graph import RunConfig, sim_graph
+                         conditions: str = "", form: str = ""):
+    """The board run in `form` ("" = the bringup's default for a board: realtime) with the
+    emulator behind a pty link next to the bag."""
+    from underact_bringup.graph import RunConfig, graph_for, resolved_form
     run = RunConfig(scenario=f"prototype_{case}_{gains}", initial_state=(0.0, 0.0, 0.0, 0.0),
                     desired_state=PROTOTYPE_CASES[case], duration=duration, control_rate=control_rate,
                     physics_rate=control_rate, controller_arm="arm_prototype.yaml",
                     controller_gains=PROTOTYPE_GAINS[gains], board_port=_without_mcap(bag_path) + ".board",
-                    emulate_board=True, record=bag_path, record_topics=PROTOTYPE_TOPICS)
-    return sim_graph(run)
+                    emulate_board=True, record=bag_path, record_topics=PROTOTYPE_TOPICS, form=form)
+    if resolved_form(run) == "realtime":
+        # the control process records its own topics; the analysis takes the desired state
+        # from the run's metadata, which the control process writes into the bag
+        run = replace(run, record_topics=tuple(t for t in PROTOTYPE_TOPICS if t != "reference"))
+    return graph_for(run)
 
 
 GRAPH_BUILDERS = {"sim": sim_case_specs, PROTOTYPE_KIND: prototype_case_specs}
 
 
 def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: str = "sim",
-             timeout: float = 600.0, control_rate: float = 100.0, conditions: str = "thesis") -> str:
+             timeout: float = 600.0, control_rate: float = 100.0, conditions: str = "thesis", form: str = "") -> str:
     """Run one case through the bringup, recording it; returns the bag's path.
 
     For the prototype kind `outer_loop` names the gains ("thesis" or "prototype"); the
-    driver ends the run after `duration` seconds of board time (lockstep)."""
+    driver ends the run after `duration` seconds of board time (lockstep), in `form` (see
+    prototype_case_specs)."""
     from underact_bringup.bringup import run_graph
     builder = GRAPH_BUILDERS[kind]
     prefix = "thesis" if kind == "sim" else "prototype"
     name = f"{prefix}_{case}_{outer_loop}" + (f"_{conditions}" if kind == "sim" else "")
     bag = os.path.join(out_dir, default_bag_name(name, suffix=""))   # a bag directory
-    specs = builder(case, outer_loop, duration, bag, control_rate, conditions)
+    specs = builder(case, outer_loop, duration, bag, control_rate, conditions,
+                    **({"form": form} if kind == PROTOTYPE_KIND else {}))
     code, group = run_graph(specs, output=None, timeout=timeout)
     if code != 0 or not os.path.exists(bag):
         tail = "\n".join(f"  [{k}] {line}" for k, lines in group.lines.items() for line in lines[-3:])
@@ -335,14 +348,15 @@ def prototype_report_markdown(results: list, band: float, steady_window: float, 
 
 def reproduce_prototype(cases=tuple(PROTOTYPE_CASES), gains=tuple(PROTOTYPE_GAINS), duration: float = 20.0,
                         out_dir: str | None = None, band: float = DEFAULT_BAND,
-                        steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True, log=print) -> dict:
+                        steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True, log=print,
+                        form: str = "") -> dict:
     out_dir = os.path.abspath(out_dir or default_bag_dir())
     os.makedirs(out_dir, exist_ok=True)
     results = []
     for g in gains:
         for case in cases:
             log(f"reproduce_thesis: prototype case {case} with the {g} gains ({duration:g} s, board emulator)")
-            bag = run_case(case, g, duration, out_dir, kind=PROTOTYPE_KIND, control_rate=1000.0)
+            bag = run_case(case, g, duration, out_dir, kind=PROTOTYPE_KIND, control_rate=1000.0, form=form)
             fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
             worst = max(j["final_error"] for j in fig["joints"].values())
             log(f"reproduce_thesis:   {os.path.basename(bag)}: final error {worst:.4f} rad")
@@ -372,7 +386,14 @@ def main(argv=None) -> int:
                         help="compute the simulation cases with simulate() instead of recorded graph runs")
     parser.add_argument("--prototype", action="store_true",
                         help="the prototype cases of chapter V through the board driver and the emulator")
+    parser.add_argument("--form", choices=("realtime", "graph"), default=None,
+                        help="with --prototype: the realtime control process (default, as bringup --board) or "
+                             "the node graph")
     args = parser.parse_args(argv)
+    if args.form and not args.prototype:
+        print("error: --form is for --prototype runs (the simulation cases run through the node graph)",
+              file=sys.stderr)
+        return 2
     allowed = tuple(PROTOTYPE_CASES) if args.prototype else SIM_CASES
     cases = args.cases or list(allowed)
     wrong = [c for c in cases if c not in allowed]
@@ -387,7 +408,7 @@ def main(argv=None) -> int:
     try:
         if args.prototype:
             out = reproduce_prototype(cases, args.gains, duration, args.out_dir, args.band, args.steady_window,
-                                      not args.no_figures)
+                                      not args.no_figures, form=args.form or "")
         else:
             out = reproduce(cases, args.outer_loops, duration, args.out_dir, args.band, args.steady_window,
                             not args.no_figures, condition_sets=args.conditions, in_process=args.in_process)
