@@ -10,6 +10,8 @@ topics) in four variants, each run --repeats times:
                 host nothing; the emulator's shares its two cores)
   decimate8     every 8th sample published (every sample still recorded, in-process)
   both          the two together
+  quiet         no recording and every 1000th sample published: what the loop's read, laws
+                and write cost with (almost) nothing else in its interpreter
 
 One JSON line per run: variant, late_share, actuation p50 and p99 (ms), dropped frames,
 samples, what the loop skipped, and the load average after it.
@@ -24,7 +26,8 @@ import bench_hardware_rate as hw
 from underact_testing.domain import isolate_this_run
 
 VARIANTS = (("as-bench", {}), ("physics2048", {"emulator_physics_rate": 2048.0}),
-            ("decimate8", {"decimation": 8}), ("both", {"emulator_physics_rate": 2048.0, "decimation": 8}))
+            ("decimate8", {"decimation": 8}), ("both", {"emulator_physics_rate": 2048.0, "decimation": 8}),
+            ("quiet", {"record": False, "decimation": 1000}))
 
 
 def main():
