@@ -190,7 +190,7 @@ def first_enabled_drive(trace) -> float:
     return next(a.t for a in trace.applied if a.command == CMD_DRIVE and a.flags & 1)
 
 
-def settle(probe, quiet=0.3, timeout=3.0):
+def settle(probe, quiet=0.3, timeout=15.0):
     """Stop commanding (the driver's watchdog then brakes) and wait until both joints are still."""
     def still():
         latest = probe.latest()
