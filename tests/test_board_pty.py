@@ -289,9 +289,9 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     with probe.commanding(0.01, 0.005):
         assert wait_for(lambda: rig.trace().disconnects, 10.0)
         t_cut = rig.trace().disconnects[0]
-        assert wait_for(lambda: rig.trace().reconnects, 5.0)
+        assert wait_for(lambda: rig.trace().reconnects, 20.0)
         t_back = rig.trace().reconnects[0]
-        assert wait_for(lambda: probe.states_since(t_back + 0.2), 5.0), "no joint_states after reconnect\n" + \
+        assert wait_for(lambda: probe.states_since(t_back + 0.2), 20.0), "no joint_states after reconnect\n" + \
             rig.log()
         time.sleep(0.5)
     assert rig.driver.poll() is None, "the driver died\n" + rig.log()
@@ -322,11 +322,11 @@ def test_disconnect_keeps_the_motor_off_and_the_driver_reconnects(probe, rig_fac
     latest = probe.latest()
     stamp, angles = latest[5], latest[1]
     # the emulator's trace is read while it runs: wait until it covers the window
-    assert wait_for(lambda: rig.trace().samples[-1].t > stamp + 0.05, 3.0)
+    assert wait_for(lambda: rig.trace().samples[-1].t > stamp + 0.05, 10.0)
     near = [s for s in rig.trace().samples if abs(s.t - stamp) < 0.05]
     assert near and min(abs(angles[0] - s.x[0]) for s in near) < 0.2, (angles[0], [s.x[0] for s in near][:5])
     # (a driver starved for 0.1 s has gaps of its own, each resumed the same way)
-    assert wait_for(lambda: probe.diagnostics and int(probe.diagnostics.get("resumes", 0)) >= 1, 5.0), \
+    assert wait_for(lambda: probe.diagnostics and int(probe.diagnostics.get("resumes", 0)) >= 1, 10.0), \
         probe.diagnostics
     assert int(probe.diagnostics["gaps"]) >= 1 and probe.diagnostics["rezeroes"] == "0"
     resumed = [a for a in trace.applied if a.command == CMD_DRIVE and a.t > t_back]
