@@ -66,6 +66,16 @@ def test_replaying_joint_states_into_fresh_nodes_reproduces_the_recorded_command
     again = values(replayed, "/torque_command")
     assert len(recorded) >= 300
     assert again == recorded                      # the same floats, one for one
-    assert values(replayed, "/supervisor/active_controller") == values(original, "/supervisor/active_controller")
+    active = values(original, "/supervisor/active_controller")
+    assert values(replayed, "/supervisor/active_controller") == active
     for which in (1, 2):
-        assert commands(replayed, which) == commands(original, which)
+        again_which = commands(replayed, which)
+        assert len(again_which) == len(recorded)            # one command per state, from each controller
+        # where this controller was the active one, its command is the torque the plant got
+        assert ([u for (_, u), a in zip(again_which, active) if a == which]
+                == [u for u, a in zip(recorded, active) if a == which])
+        # and what the original recorder has of this controller's own topic is the same; it
+        # may have matched that writer late on a loaded machine (a fresh clone with a hog
+        # once recorded none of controller1/command), so it can be a tail of the run
+        original_which = commands(original, which)
+        assert original_which == again_which[len(again_which) - len(original_which):]
