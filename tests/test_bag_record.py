@@ -302,3 +302,34 @@ def test_a_full_disk_is_one_line_exit_1_and_an_honest_count(tmp_path, tiny_disk)
     import yaml
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["message_count"] == on_disk
+
+
+def test_in_lockstep_the_recorder_takes_joint_states_only_once_its_ready_topics_have_a_writer(tmp_path):
+    """The lockstep barrier (bringup's recorder_spec sets ready_topics): the plant starts a run
+    when it sees its joint_states readers, so a recorder that subscribes to joint_states only
+    after it matched a writer on every other topic it records loses no first messages."""
+    import rclpy
+    from std_msgs.msg import Float64
+    from underact_testing.collector import Collector
+    from underact_testing.waiting import wait_for
+    from underact_ros.qos import reliable_qos
+    bag = tmp_path / "ready"
+    rec = start_recorder(tmp_path, output=str(bag), topics=["joint_states", "ready_probe:std_msgs/msg/Float64"],
+                         ready_topics=["ready_probe"], ready_timeout=600.0)
+    probe = Collector({}, name="ready_test_probe")
+
+    def recorder_reads(topic):
+        return any(i.node_name == "recorder" for i in probe.node.get_subscriptions_info_by_topic(topic))
+    try:
+        assert wait_for(lambda: recorder_reads("/ready_probe"), 60), (tmp_path / "recorder.err").read_text()
+        time.sleep(2.0)                                # no writer on ready_probe: joint_states stays unsubscribed
+        assert not recorder_reads("/joint_states")
+        pub = probe.node.create_publisher(Float64, "/ready_probe", reliable_qos(10))
+        assert wait_for(lambda: recorder_reads("/joint_states"), 60), (tmp_path / "recorder.err").read_text()
+        assert pub.get_subscription_count() >= 1
+    finally:
+        rec.send_signal(signal.SIGINT)
+        rec.wait(timeout=30)
+        probe.close()
+    err = (tmp_path / "recorder.err").read_text()
+    assert "1 topics matched; subscribing to /joint_states" in err, err

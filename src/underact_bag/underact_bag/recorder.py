@@ -15,6 +15,7 @@ import time
 from rclpy.node import Node
 
 from underact_core.errors import ParameterError
+from underact_core.interfaces import STATE_TOPIC
 from underact_ros.messages import message_class
 from underact_ros.parameters import Param, declare_parameters
 from underact_ros.spin import single_threaded_executor, spin_node
@@ -46,6 +47,11 @@ PARAMETERS = (
     Param("drain_time", 0.3, "s: after a stop request, keep taking queued messages until none came for this long",
           low=0.0),
     Param("drain_timeout", 4.0, "s: ... or this long has passed", low=0.0),
+    Param("ready_topics", [], "lockstep barrier: subscribe to joint_states only once every one of these "
+          "recorded topics has a matched publisher (the plant starts a lockstep run when it sees its "
+          "joint_states readers, so the run then waits for the recorder); empty = at once", kind="string_list"),
+    Param("ready_timeout", 30.0, "s: subscribe to joint_states after this long even if a ready topic has no "
+          "publisher yet (with a warning)", low=0.0),
 )
 
 
@@ -78,6 +84,9 @@ class Recorder(Node):
         self.duration = p["duration"]
         self.drain_time = p["drain_time"]
         self.drain_timeout = p["drain_timeout"]
+        self.ready_topics = [self._resolve(t) for t in p["ready_topics"]]
+        self.ready_timeout = p["ready_timeout"]
+        self.held = None                   # (resolved joint_states, type, qos) until the ready topics match
         self.last_message = time.monotonic()
         try:
             sections = parse_run_metadata(run_metadata_text)
@@ -113,6 +122,8 @@ class Recorder(Node):
         for name, section in sections.items():
             self.bag.add_metadata(RUN_RECORD_PREFIX + name, section)
         self._subscribe_at_start(entries)
+        if self.held is not None:
+            self.ready_timer = self.create_timer(0.02, self._check_ready)
         self.create_timer(min(0.05, self.chunk_interval / 10.0), self._tick)
         if self.record_all or self.pending:
             self.create_timer(discovery_period, self._discover)
@@ -136,7 +147,30 @@ class Recorder(Node):
             if type_name is None:
                 self.pending[resolved] = None
                 continue
-            self._subscribe(resolved, type_name, subscription_qos(self.depth, True, latched))
+            qos = subscription_qos(self.depth, True, latched)
+            if self.ready_topics and resolved == self._resolve(STATE_TOPIC):
+                self.held = (resolved, type_name, qos)     # subscribed by _check_ready
+                continue
+            self._subscribe(resolved, type_name, qos)
+
+    def _check_ready(self):
+        """The lockstep barrier: joint_states is subscribed once every ready topic has a
+        matched publisher, so the plant, which waits for its joint_states readers, starts
+        the run only when this recorder takes every writer's first message."""
+        waiting = [t for t in self.ready_topics
+                   if t not in self.subscriptions_by_topic or self.subscriptions_by_topic[t][0] is None
+                   or self.subscriptions_by_topic[t][0].get_publisher_count() < 1]
+        timed_out = time.monotonic() - self.started >= self.ready_timeout
+        if waiting and not timed_out:
+            return
+        if waiting:
+            self.get_logger().warn(f"no publisher matched on {', '.join(waiting)} after {self.ready_timeout:g} s; "
+                                   f"recording {self.held[0]} anyway")
+        else:
+            self.get_logger().info(f"{len(self.ready_topics)} topics matched; subscribing to {self.held[0]}")
+        self.ready_timer.cancel()
+        held, self.held = self.held, None
+        self._subscribe(*held)
 
     def _subscribe(self, topic: str, type_name: str, qos):
         cls = message_class(type_name)
@@ -154,6 +188,8 @@ class Recorder(Node):
         except Exception:  # the context is going down
             return
         for topic, types in graph:
+            if self.held is not None and topic == self.held[0]:
+                continue                   # held back until the ready topics match (_check_ready)
             if self.record_all:
                 if topic in self.subscriptions_by_topic or "/_" in topic:
                     pass

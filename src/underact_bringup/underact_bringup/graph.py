@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import Rates
 from underact_core.control_laws import THESIS_GAINS
+from underact_core import interfaces as itf
 from underact_core.errors import ParameterError
 
 from .processes import NodeSpec
@@ -218,10 +219,21 @@ def sim_graph(run: RunConfig) -> list:
     return specs
 
 
+# the topics every graph (plant or board driver, both controllers, supervisor, reference)
+# publishes from its start; in lockstep the recorder takes joint_states, and so lets the run
+# begin, only when it has matched a writer on each of them that it records
+ALWAYS_PUBLISHED = (itf.COMMAND_TOPIC, itf.CONTROLLER_TORQUE_TOPIC.format(1), itf.CONTROLLER_TORQUE_TOPIC.format(2),
+                    itf.CONTROLLER_COMMAND_TOPIC.format(1), itf.CONTROLLER_COMMAND_TOPIC.format(2), itf.ACTIVE_TOPIC,
+                    itf.ENERGY_TOPIC.format(1), itf.ENERGY_TOPIC.format(2), itf.REFERENCE_TOPIC)
+
+
 def recorder_spec(run: RunConfig) -> NodeSpec:
     params = {"scenario": run.scenario, "run_metadata": json.dumps(run_metadata(run))}
     if run.record_topics:
         params["topics"] = [str(t) for t in run.record_topics]
+    if run.clock_mode == "lockstep":
+        recorded = {t.lstrip("/") for t in run.record_topics} if run.record_topics else set(ALWAYS_PUBLISHED)
+        params["ready_topics"] = [t for t in ALWAYS_PUBLISHED if t in recorded]
     if run.record != "auto":
         params["output"] = os.path.abspath(run.record)
     return NodeSpec("underact_bag", "recorder", "recorder", params=params)
