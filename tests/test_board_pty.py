@@ -213,12 +213,12 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
         assert probe.stream_until(lambda t: torque, reached, timeout=30.0), probe.latest()
         settle(probe)
         moving = probe.states_since(t_start)
-        # continuity: between two messages at most what the motor's free-run speed (~45 rad/s,
-        # limit 62.8) turns in the time between the driver's stamps, plus 0.1 rad, never a
-        # 16-bit jump (~96 rad; a starved driver may publish nothing for 0.1 s and more)
-        jumps = [(abs(b[1][0] - a[1][0]), b[5] - a[5]) for a, b in zip(moving, moving[1:])
-                 if abs(b[1][0] - a[1][0]) > 62.8 * (b[5] - a[5]) + 0.1]
-        assert not jumps, jumps[:5]
+        # continuity: never a 16-bit jump between two messages (2 pi x 15.3 turns = 96 rad).
+        # A starved driver reads queued frames in a burst and stamps them close together, so
+        # neither stamps nor receive times say how far the arm may have turned between two
+        # messages; 30 rad allows a gap of ~0.5 s at the motor's speed limit (62.8 rad/s)
+        steps = [abs(b[1][0] - a[1][0]) for a, b in zip(moving, moving[1:])]
+        assert max(steps) < 30.0, max(steps)
         t_rest = time.monotonic()
         truth = rig.trace().state_at(t_rest)
         measured = probe.latest()
