@@ -290,13 +290,12 @@ class SteppedDriver:
         data = _read_exactly(self.node.port.read, len(out), "board -> driver") if out else b""
         self.node.handle_bytes(data, self.now)
         self._deliver_to_board()
-        if self.torque is not None and self.now >= self.next_command:
-            self.commands.append((self.now, float(self.torque)))
-            self.node.on_command(self.Float64(data=float(self.torque)))
-            self._deliver_to_board()
         if self.now >= self.next_command:
-            self.next_command += self.command_period * max(1, int((self.now - self.next_command)
-                                                                   / self.command_period) + 1)
+            if self.torque is not None:
+                self.commands.append((self.now, float(self.torque)))
+                self.node.on_command(self.Float64(data=float(self.torque)))
+                self._deliver_to_board()
+            self.next_command += self.command_period * (int((self.now - self.next_command) / self.command_period) + 1)
         if self.now >= self.next_diagnostics:
             self.node.publish_diagnostics()
             self.next_diagnostics += self.diagnostics_period
@@ -338,7 +337,6 @@ class SteppedDriver:
     def close(self):
         try:
             self.node.close()
-            self._to_board = 0
         finally:
             self.node.destroy_node()
             self.board.close()

@@ -317,19 +317,23 @@ def test_in_lockstep_the_recorder_takes_joint_states_only_once_its_ready_topics_
     rec = start_recorder(tmp_path, output=str(bag), topics=["joint_states", "ready_probe:std_msgs/msg/Float64"],
                          ready_topics=["ready_probe"], ready_timeout=600.0)
     probe = Collector({}, name="ready_test_probe")
-
-    def recorder_reads(topic):
-        return any(i.node_name == "recorder" for i in probe.node.get_subscriptions_info_by_topic(topic))
+    writer = None
     try:
-        assert wait_for(lambda: recorder_reads("/ready_probe"), 60), (tmp_path / "recorder.err").read_text()
+        assert wait_for(lambda: probe.reads("recorder", "/ready_probe"), 60), (tmp_path / "recorder.err").read_text()
         time.sleep(2.0)                                # no writer on ready_probe: joint_states stays unsubscribed
-        assert not recorder_reads("/joint_states")
-        pub = probe.node.create_publisher(Float64, "/ready_probe", reliable_qos(10))
-        assert wait_for(lambda: recorder_reads("/joint_states"), 60), (tmp_path / "recorder.err").read_text()
+        assert not probe.reads("recorder", "/joint_states")
+        # the writer on a node of its own, which nobody spins (making entities on the probe's
+        # node while its thread spins it can deadlock rclpy)
+        writer = rclpy.create_node("ready_test_writer")
+        pub = writer.create_publisher(Float64, "/ready_probe", reliable_qos(10))
+        assert wait_for(lambda: probe.reads("recorder", "/joint_states"), 60), \
+            (tmp_path / "recorder.err").read_text()
         assert pub.get_subscription_count() >= 1
     finally:
         rec.send_signal(signal.SIGINT)
         rec.wait(timeout=30)
+        if writer is not None:
+            writer.destroy_node()
         probe.close()
     err = (tmp_path / "recorder.err").read_text()
     assert "1 topics matched; subscribing to /joint_states" in err, err

@@ -50,9 +50,8 @@ def test_replaying_joint_states_into_fresh_nodes_reproduces_the_recorded_command
         # the recorder subscribes to a topic once discovery shows it: the player starts only
         # when it has subscribed to all four (a loaded machine once let it miss the first
         # 268 commands), and then waits 2 s more for the writers to match it
-        assert wait_for(lambda: all(any(i.node_name == "replay_recorder"
-                                        for i in probe.node.get_subscriptions_info_by_topic("/" + t))
-                                    for t in OUTPUTS), 120), group.lines.get("replay_recorder")
+        assert wait_for(lambda: all(probe.reads("replay_recorder", "/" + t) for t in OUTPUTS), 120), \
+            group.lines.get("replay_recorder")
         group.start(player)
         ended = group.wait_required(60)
         assert ended == "player" and group.returncodes()["player"] == 0, group.lines["player"]

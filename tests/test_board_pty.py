@@ -6,7 +6,6 @@ process publishes torque commands and reads what the driver publishes.
 """
 import contextlib
 import math
-import os
 import signal
 import threading
 import time
@@ -20,7 +19,7 @@ from std_msgs.msg import Float64                             # noqa: E402
 
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER  # noqa: E402
 from underact_board_driver.emulator.trace import read_trace
-from underact_testing.board import EmulatorProcess, board_probe_collector, read_drive_log
+from underact_testing.board import EmulatorProcess, board_probe_collector
 from underact_testing.waiting import wait_for  # noqa: E402
 from underact_board_driver.protocol import CMD_DRIVE          # noqa: E402
 from underact_bringup.processes import NodeSpec, ProcessGroup  # noqa: E402

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import Rates
 from underact_core.control_laws import THESIS_GAINS
+from underact_bag.graph_topics import GRAPH_TOPICS
 from underact_core import interfaces as itf
 from underact_core.errors import ParameterError
 
@@ -219,12 +220,11 @@ def sim_graph(run: RunConfig) -> list:
     return specs
 
 
-# the topics every graph (plant or board driver, both controllers, supervisor, reference)
-# publishes from its start; in lockstep the recorder takes joint_states, and so lets the run
-# begin, only when it has matched a writer on each of them that it records
-ALWAYS_PUBLISHED = (itf.COMMAND_TOPIC, itf.CONTROLLER_TORQUE_TOPIC.format(1), itf.CONTROLLER_TORQUE_TOPIC.format(2),
-                    itf.CONTROLLER_COMMAND_TOPIC.format(1), itf.CONTROLLER_COMMAND_TOPIC.format(2), itf.ACTIVE_TOPIC,
-                    itf.ENERGY_TOPIC.format(1), itf.ENERGY_TOPIC.format(2), itf.REFERENCE_TOPIC)
+# the graph's topics that every graph (plant or board driver, both controllers, supervisor,
+# reference) publishes from its start: all but joint_states itself and the lockstep plant's
+# /clock.  In lockstep the recorder takes joint_states, and so lets the run begin, only when
+# it has matched a writer on each of them that it records
+ALWAYS_PUBLISHED = tuple(t for t in GRAPH_TOPICS if t not in (itf.STATE_TOPIC, "/clock"))
 
 
 def recorder_spec(run: RunConfig) -> NodeSpec:

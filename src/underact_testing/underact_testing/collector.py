@@ -84,6 +84,12 @@ class Collector:
         spins the node can deadlock rclpy)."""
         return self.publishers[topic]
 
+    # ------------------------------------------------------------------ the graph
+    def reads(self, node_name: str, topic: str) -> bool:
+        """Whether the graph, as this node has discovered it, shows `node_name` subscribed to
+        `topic` (an absolute name)."""
+        return any(i.node_name == node_name for i in self.node.get_subscriptions_info_by_topic(topic))
+
     # ------------------------------------------------------------------ reading
     def count(self, topic=None) -> int:
         with self.lock:
