@@ -372,7 +372,9 @@ def test_driver_waits_for_a_port_that_is_not_there_yet(probe, tmp_path):
 
 
 class InProcessDriver:
-    """The driver node in this process (to break it on purpose), run as its main() runs it."""
+    """The driver node in this process (to break it on purpose), run as its main() runs it.
+    A context manager: however the test ends, the node is stopped and destroyed on the way
+    out, so a failed check never leaves a live board_driver in the graph of later tests."""
 
     def __init__(self, link):
         from rclpy.parameter import Parameter
@@ -392,36 +394,50 @@ class InProcessDriver:
         self.thread = threading.Thread(target=run, daemon=True)
         self.thread.start()
 
-    def finish(self):
-        self.thread.join(timeout=10)
-        assert not self.thread.is_alive()
+    def running(self) -> bool:
+        return self.thread.is_alive()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.thread.is_alive():          # a check failed before the node stopped itself
+            self.node.done = True
+        self.thread.join(timeout=30)
         self.executor.remove_node(self.node)
         self.node.destroy_node()
+        self.executor.shutdown(timeout_sec=1.0)
+        return False
+
+
+def _applied_nonzero_duty(trace_path) -> bool:
+    return any(a.command == CMD_DRIVE and a.duty != 0 for a in read_trace(trace_path).applied)
+
+
+def _left_safe(trace_path) -> bool:
+    """The board's last host frame is a duty-0 DRIVE with the bridge off, and its newest
+    sample shows duty 0 with the bridge off."""
+    trace = read_trace(trace_path)
+    drives = [a for a in trace.applied if a.command == CMD_DRIVE]
+    return (bool(drives) and drives[-1].duty == 0 and not drives[-1].flags & 1
+            and bool(trace.samples) and trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1)
 
 
 def _break_and_check(probe, tmp_path, breaker):
+    """Drive the board through an in-process driver until it has applied a duty, break the
+    driver, and check it stopped by itself leaving the board at duty 0 with the bridge off.
+    Every step waits for what it checks (a starved driver only takes longer)."""
     link = str(tmp_path / "board")
     trace_path = str(tmp_path / "emulator.csv")
     emulator = EmulatorProcess(link, trace_path)
     try:
-        driver = InProcessDriver(link)
-        assert wait_for(lambda: len(probe.states) > 50, 15.0)
-        t_end = time.monotonic() + 0.3
-        while time.monotonic() < t_end:
-            probe.publish(0.2)
-            time.sleep(0.005)
-        assert read_trace(trace_path).samples[-1].duty != 0
-        breaker(driver.node)
-        t_end = time.monotonic() + 0.3
-        while time.monotonic() < t_end:
-            probe.publish(0.2)
-            time.sleep(0.005)
-        driver.finish()
-        time.sleep(0.1)
-        trace = read_trace(trace_path)
-        drives = [a for a in trace.applied if a.command == CMD_DRIVE]
-        assert drives[-1].duty == 0 and not drives[-1].flags & 1
-        assert trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1
+        with InProcessDriver(link) as driver:
+            assert wait_for(lambda: len(probe.states) > 50, 30.0)
+            with probe.commanding(0.2, 0.005):
+                assert wait_for(lambda: _applied_nonzero_duty(trace_path), 60.0, poll=0.1)
+                breaker(driver.node)
+                assert wait_for(lambda: not driver.running(), 30.0)
+            assert wait_for(lambda: _left_safe(trace_path), 15.0)
         return driver
     finally:
         emulator.stop()
