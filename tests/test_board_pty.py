@@ -184,6 +184,14 @@ def wait_for_states(probe, rig, timeout=15.0):
     assert wait_for(lambda: len(probe.states) > 50, timeout), "no joint_states from the driver\n" + rig.log()
 
 
+def left_safe(trace) -> bool:
+    """The board's last host frame is a duty-0 DRIVE with the bridge off, and its newest
+    sample shows duty 0 with the bridge off."""
+    drives = [a for a in trace.applied if a.command == CMD_DRIVE]
+    return (bool(drives) and drives[-1].duty == 0 and not drives[-1].flags & 1
+            and bool(trace.samples) and trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1)
+
+
 def first_enabled_drive(trace) -> float:
     """When the board first applied a DRIVE with ENABLE: the driver was running from then on."""
     return next(a.t for a in trace.applied if a.command == CMD_DRIVE and a.flags & 1)
@@ -272,11 +280,8 @@ def test_signal_to_the_driver_leaves_the_board_at_duty_zero(probe, rig_factory, 
         rig.driver.send_signal(sig)
         code = rig.driver.wait(timeout=10)
     assert code == 0, rig.log()
-    time.sleep(0.2)
-    trace = rig.trace()
-    drives = [a for a in trace.applied if a.command == CMD_DRIVE]
-    assert drives[-1].duty == 0 and not drives[-1].flags & 1          # last word: duty 0, bridge off
-    assert trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1
+    # last word: duty 0, bridge off (the emulator may take a while to log it on a busy machine)
+    assert wait_for(lambda: left_safe(rig.trace()), 15.0), rig.log()
     assert rig.emulator.stop() == 0
     assert "bridge disabled, duty 0" in rig.emulator.summary()
     assert "Traceback" not in rig.log()
@@ -414,15 +419,6 @@ def _applied_nonzero_duty(trace_path) -> bool:
     return any(a.command == CMD_DRIVE and a.duty != 0 for a in read_trace(trace_path).applied)
 
 
-def _left_safe(trace_path) -> bool:
-    """The board's last host frame is a duty-0 DRIVE with the bridge off, and its newest
-    sample shows duty 0 with the bridge off."""
-    trace = read_trace(trace_path)
-    drives = [a for a in trace.applied if a.command == CMD_DRIVE]
-    return (bool(drives) and drives[-1].duty == 0 and not drives[-1].flags & 1
-            and bool(trace.samples) and trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1)
-
-
 def _break_and_check(probe, tmp_path, breaker):
     """Drive the board through an in-process driver until it has applied a duty, break the
     driver, and check it stopped by itself leaving the board at duty 0 with the bridge off.
@@ -437,7 +433,7 @@ def _break_and_check(probe, tmp_path, breaker):
                 assert wait_for(lambda: _applied_nonzero_duty(trace_path), 60.0, poll=0.1)
                 breaker(driver.node)
                 assert wait_for(lambda: not driver.running(), 30.0)
-            assert wait_for(lambda: _left_safe(trace_path), 15.0)
+            assert wait_for(lambda: left_safe(read_trace(trace_path)), 15.0)
         return driver
     finally:
         emulator.stop()
