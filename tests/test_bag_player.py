@@ -10,6 +10,7 @@ from std_msgs.msg import Float64
 from underact_bag.bagfile import BagWriter
 from underact_bringup.processes import executable_path
 from underact_testing.collector import Collector
+from underact_testing.waiting import wait_for
 
 BASE = 1_700_000_000 * 10**9
 PERIOD_NS = 10_000_000   # 100 Hz
@@ -54,22 +55,23 @@ def player(*args):
 
 def test_rate_offset_remap_and_clock(tmp_path):
     bag = tmp_path / "p.mcap"
-    write_bag(bag)
+    write_bag(bag, n=300)
     listener = Listener("/replayed/torque_command")
     try:
         out = subprocess.run(player(str(bag), "--rate", "2", "--start-offset", "0.5", "--remap",
                                     "/torque_command:=/replayed/torque_command", "--wait-subscribers", "1"),
-                             capture_output=True, text=True, timeout=30)
-        time.sleep(0.3)
+                             capture_output=True, text=True, timeout=60)
+        wait_for(lambda: len(listener.values) >= 250, 10.0)
     finally:
         listener.close()
     assert out.returncode == 0, out.stderr
-    assert listener.values == [float(k) for k in range(50, 100)]
-    # 49 recorded periods of 10 ms, played twice as fast
+    assert listener.values == [float(k) for k in range(50, 300)]
+    # 249 recorded periods of 10 ms (2.49 s), played twice as fast: 1.245 s.  A player that
+    # is starved can only be late, so the upper bound is wide; it still rules out rate 1.
     span = listener.arrivals[-1] - listener.arrivals[0]
-    assert 0.2 <= span <= 0.45, span
+    assert 1.1 <= span <= 2.0, span
     assert listener.clock == sorted(listener.clock)
-    assert BASE + 50 * PERIOD_NS - PERIOD_NS <= listener.clock[0] and listener.clock[-1] <= BASE + 100 * PERIOD_NS + PERIOD_NS
+    assert BASE + 50 * PERIOD_NS - PERIOD_NS <= listener.clock[0] and listener.clock[-1] <= BASE + 300 * PERIOD_NS + PERIOD_NS
 
 
 def test_loop_plays_until_stopped_and_bad_arguments_are_one_line(tmp_path):
@@ -104,7 +106,7 @@ def test_a_split_bag_directory_plays_every_file_in_order(tmp_path):
     try:
         out = subprocess.run(player(str(bag), "--rate", "2", "--wait-subscribers", "1", "--no-clock"),
                              capture_output=True, text=True, timeout=30)
-        time.sleep(0.3)
+        wait_for(lambda: len(listener.values) >= 60, 10.0)
     finally:
         listener.close()
     assert out.returncode == 0, out.stderr
