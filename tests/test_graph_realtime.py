@@ -18,7 +18,7 @@ def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop(graph_proce
     group = graph_processes(run)
     try:
         assert group.wait_required(60) == "plant_simulator", group.lines
-        time.sleep(0.3)
+        wait_for(lambda: len(collector.messages["joint_states"]) >= 301, 10.0)   # the last ones in flight
     finally:
         group.stop()
         collector.close()
