@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from underact_core import arraymath as am
+from underact_core import jit, model
 from underact_core.batch import BatchGains, simulate_batch
 from underact_core.closed_loop import Rates, simulate
 from underact_core.conditions import CONDITION_SETS, THESIS
@@ -96,6 +97,41 @@ def test_integrate_batch_handles_events_per_arm():
     for i in range(3):
         assert tuple(v[i] for v in batch) == integrate(SIMULATION_ARM, x[i], tau[i], 1e-3, 10)
     assert batch[3][0] == 0.0 and batch[3][1] == 0.0    # the elbow stays stuck, the second stops
+
+
+def _random_arms(n, seed):
+    """States that stick, slip and move freely: a third of the velocities exactly 0."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-3.0, 3.0, (n, 4))
+    x[:, 1] *= rng.integers(0, 3, n) > 0
+    x[:, 3] *= rng.integers(0, 3, n) > 0
+    tau = rng.uniform(-0.05, 0.05, n)
+    return x, tau
+
+
+def test_the_stick_slip_step_of_a_batch_is_compiled_by_numba():
+    # numba is a dependency: a batch that silently fell back to the Python kernel would be
+    # a hundred times slower
+    assert jit.available()
+    assert jit.stick_slip_arms() is not model._stick_slip_arms
+    assert type(jit.stick_slip_arms()).__module__.startswith("numba")
+
+
+@pytest.mark.parametrize("plant", [SIMULATION_ARM, ArmParameters(fs1=0.002, fv1=0.001)], ids=["elbow", "both joints"])
+def test_compiled_and_python_stick_slip_arms_equal_the_scalar_step_to_the_bit(plant):
+    x, tau = _random_arms(300, 7)
+    x[5] = (np.nan, 0.0, 0.0, 0.0)                     # a diverged arm stays NaN
+    constants = model._batch_constants(plant, len(x))
+    drive = np.stack([tau, np.full(len(x), 0.3)])   # the motor's back-EMF term too
+    compiled, python = np.empty((4, len(x))), np.empty((4, len(x)))
+    jit.stick_slip_arms()(constants, np.ascontiguousarray(x.T), drive, 1e-3, 3, compiled)
+    model._stick_slip_arms(constants, np.ascontiguousarray(x.T), drive, 1e-3, 3, python)
+    assert np.array_equal(compiled, python, equal_nan=True)
+    for i in range(len(x)):
+        y = tuple(float(v) for v in x[i])
+        for _ in range(3):
+            y = model.stick_slip_step(plant, y, (float(tau[i]), 0.3), 1e-3) if i != 5 else (math.nan,) * 4
+        assert tuple(compiled[:, i]) == y or (i == 5 and np.all(np.isnan(compiled[:, i]))), i
 
 
 def test_bad_batch_input_is_one_clear_error():

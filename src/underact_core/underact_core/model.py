@@ -10,10 +10,11 @@ of eqs. 2.7, 2.14, 2.15 and 2.21 corrected by deriving again from the Lagrangian
     theta2 = m2 r2^2 + I2
     theta3 = m2 l1 r2
 
-Everything here runs on plain floats, so that one control step costs microseconds, and the
-same definitions run on numpy arrays of N arms at once (`arraymath`: the scalar code is the
-batch code with N = 1, the same operations in the same order; `integrate_batch` is the
-per-arm-masked driver of the same steps, used by underact_core.batch).  Coulomb friction is the exact stick-slip law by default
+Everything here runs on plain floats, so that one control step costs microseconds.  The
+same definitions serve N arms at once (underact_core.batch, through `integrate_batch`): the
+smooth parts run on numpy arrays (`arraymath`: the same operations in the same order), and
+the stick-slip step, whose control flow differs per arm, is numba's compilation of the very
+float functions the scalar path runs (underact_core.jit).  Coulomb friction is the exact stick-slip law by default
 (coulomb_velocity_scale = 0): `integrate` locates the friction events inside each step
 (`stick_slip_step`, docs/friction.md).  coulomb_velocity_scale = eps > 0 selects the
 regularised sign fs * tanh(dq / eps) with plain RK4 steps instead.  `joint_friction` and
@@ -257,141 +258,157 @@ EVENT_TIME_TOL = 1e-12   # s; event location tolerance inside one step
 MAX_EVENTS_PER_STEP = 16
 
 
-def _mode_accelerations(p: ArmParameters, x: State, drive: tuple, coulomb: tuple, stuck: tuple) -> tuple:
-    """(ddq1, ddq2, f1, f2): accelerations, and the friction torques that stuck joints need.
+def _stick_slip_constants(p) -> tuple:
+    """(theta1, theta2, theta3, fv1, fv2, fs1, fs2): what the stick-slip step reads of an arm."""
+    return (p.theta1, p.theta2, p.theta3, p.fv1, p.fv2, p.fs1, p.fs2)
 
-    coulomb = the Coulomb torques of sliding joints (fs_i s_i); stuck = (bool, bool).
-    """
-    _, dq1, q2, dq2 = x
-    m11, m12, m22 = mass_matrix(p, q2)
-    h1, h2 = coriolis_centripetal(p, q2, dq1, dq2)
-    r1 = drive[0] - drive[1] * dq1 - h1 - p.fv1 * dq1
-    r2 = -h2 - p.fv2 * dq2
-    s1, s2 = stuck
+
+# The functions from here to _stick_slip_arms are the plant's inner loop.  They take plain
+# floats and bools and are written in the part of Python that numba compiles: the scalar
+# path (integrate, the plant node, simulate()) runs them as they are, and the batch path
+# (integrate_batch) runs numba's compilation of this same code (underact_core.jit), so there
+# is one definition of the physics and each arm of a batch is the scalar result to the bit.
+# k is _stick_slip_constants(p); (a, b) the drive, tau1 = a - b dq1; (c1, c2) the Coulomb
+# torques of sliding joints (fs_i s_i); (s1, s2) whether each joint is stuck.
+
+def _mode_accelerations(k, q2, dq1, dq2, a, b, c1, c2, s1, s2) -> tuple:
+    """(ddq1, ddq2, f1, f2): accelerations, and the friction torques that stuck joints need."""
+    t1, t2, t3, fv1, fv2 = k[0], k[1], k[2], k[3], k[4]
+    t3c = t3 * math.cos(q2)
+    m11, m12, m22 = t1 + t2 + 2.0 * t3c, t2 + t3c, t2
+    t3s = t3 * math.sin(q2)
+    h1, h2 = -t3s * (2.0 * dq1 * dq2 + dq2 * dq2), t3s * dq1 * dq1
+    r1 = a - b * dq1 - h1 - fv1 * dq1
+    r2 = -h2 - fv2 * dq2
     if not s1 and not s2:
-        r1 -= coulomb[0]
-        r2 -= coulomb[1]
+        r1 -= c1
+        r2 -= c2
         det = m11 * m22 - m12 * m12
         return ((m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det, 0.0, 0.0)
     if s2 and not s1:
-        a1 = (r1 - coulomb[0]) / m11
+        a1 = (r1 - c1) / m11
         return (a1, 0.0, 0.0, r2 - m12 * a1)
     if s1 and not s2:
-        a2 = (r2 - coulomb[1]) / m22
+        a2 = (r2 - c2) / m22
         return (0.0, a2, r1 - m12 * a2, 0.0)
     return (0.0, 0.0, r1, r2)
 
 
-def _rk4_mode(p: ArmParameters, x: State, drive: tuple, coulomb: tuple, stuck: tuple, dt: float) -> State:
-    """One RK4 step with the mode frozen.  The same equations as _mode_accelerations, written
-    out with local constants: this is the plant's inner loop."""
-    a, b = drive
-    c1, c2 = coulomb
-    s1, s2 = stuck
-    t1, t2, t3 = p.theta1, p.theta2, p.theta3
-    fv1, fv2 = p.fv1, p.fv2
-    if isinstance(x[2], _ndarray):
-        cos, sin = np.cos, np.sin
-    else:
-        cos, sin = math.cos, math.sin
+def _mode_derivative(k, q2, dq1, dq2, a, b, c1, c2, s1, s2) -> tuple:
+    """(ddq1, ddq2) with the mode frozen: _mode_accelerations without the needed friction,
+    written out with local constants (RK4 calls it four times a step)."""
+    t1, t2, t3, fv1, fv2 = k[0], k[1], k[2], k[3], k[4]
+    t3c = t3 * math.cos(q2)
+    m11 = t1 + t2 + 2.0 * t3c
+    m12 = t2 + t3c
+    t3s = t3 * math.sin(q2)
+    r1 = a - b * dq1 + t3s * (2.0 * dq1 * dq2 + dq2 * dq2) - fv1 * dq1
+    r2 = -t3s * dq1 * dq1 - fv2 * dq2
+    if not s1 and not s2:
+        r1 -= c1
+        r2 -= c2
+        det = m11 * t2 - m12 * m12
+        return ((t2 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det)
+    if s2 and not s1:
+        return ((r1 - c1) / m11, 0.0)
+    if s1 and not s2:
+        return (0.0, (r2 - c2) / t2)
+    return (0.0, 0.0)
 
-    def f(q2, dq1, dq2):
-        cq, sq = cos(q2), sin(q2)
-        t3c = t3 * cq
-        m11 = t1 + t2 + 2.0 * t3c
-        m12 = t2 + t3c
-        t3s = t3 * sq
-        r1 = a - b * dq1 + t3s * (2.0 * dq1 * dq2 + dq2 * dq2) - fv1 * dq1
-        r2 = -t3s * dq1 * dq1 - fv2 * dq2
-        if not s1 and not s2:
-            r1 -= c1
-            r2 -= c2
-            det = m11 * t2 - m12 * m12
-            return ((t2 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det)
-        if s2 and not s1:
-            return ((r1 - c1) / m11, 0.0)
-        if s1 and not s2:
-            return (0.0, (r2 - c2) / t2)
-        return (0.0, 0.0)
 
-    q1, v1, q2, v2 = x
+def _rk4_mode(k, q1, v1, q2, v2, a, b, c1, c2, s1, s2, dt) -> State:
+    """One RK4 step of length dt with the mode frozen."""
     h = 0.5 * dt
-    a11, a12 = f(q2, v1, v2)
-    w1 = 0.0 if s1 else v1
+    a11, a12 = _mode_derivative(k, q2, v1, v2, a, b, c1, c2, s1, s2)
     w2 = 0.0 if s2 else v2
-    k1 = (w1, a11, w2, a12)
     y1, y3 = v1 + h * a11, v2 + h * a12
-    a21, a22 = f(q2 + h * k1[2], y1, y3)
-    k2 = (0.0 if s1 else y1, a21, 0.0 if s2 else y3, a22)
+    a21, a22 = _mode_derivative(k, q2 + h * w2, y1, y3, a, b, c1, c2, s1, s2)
+    k2q1, k2q2 = 0.0 if s1 else y1, 0.0 if s2 else y3
     y1, y3 = v1 + h * a21, v2 + h * a22
-    a31, a32 = f(q2 + h * k2[2], y1, y3)
-    k3 = (0.0 if s1 else y1, a31, 0.0 if s2 else y3, a32)
+    a31, a32 = _mode_derivative(k, q2 + h * k2q2, y1, y3, a, b, c1, c2, s1, s2)
+    k3q1, k3q2 = 0.0 if s1 else y1, 0.0 if s2 else y3
     y1, y3 = v1 + dt * a31, v2 + dt * a32
-    a41, a42 = f(q2 + dt * k3[2], y1, y3)
-    k4 = (0.0 if s1 else y1, a41, 0.0 if s2 else y3, a42)
+    a41, a42 = _mode_derivative(k, q2 + dt * k3q2, y1, y3, a, b, c1, c2, s1, s2)
+    k4q1, k4q2 = 0.0 if s1 else y1, 0.0 if s2 else y3
+    w1 = 0.0 if s1 else v1
     s = dt / 6.0
-    return (q1 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+    return (q1 + s * (w1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1),
             0.0 if s1 else v1 + s * (a11 + 2.0 * a21 + 2.0 * a31 + a41),
-            q2 + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            q2 + s * (w2 + 2.0 * k2q2 + 2.0 * k3q2 + k4q2),
             0.0 if s2 else v2 + s * (a12 + 2.0 * a22 + 2.0 * a32 + a42))
 
 
-def stick_slip_mode(p: ArmParameters, x: State, drive: tuple = (0.0, 0.0)) -> tuple:
-    """The consistent mode at state x: (stuck, coulomb) per joint.
+def _mode_at(k, q1, v1, q2, v2, a, b) -> tuple:
+    """(s1, s2, c1, c2): the consistent mode at a state.
 
     A joint with fs > 0 and velocity exactly 0 is held if the friction it needs is within fs;
     of the joints that cannot be held, the one needing most (relative to its fs) is released
     first, sliding in the direction of its needed friction, and the rest are tested again.
     """
-    fs = (p.fs1, p.fs2)
-    vel = (x[1], x[3])
-    stuck = [fs[i] > 0.0 and vel[i] == 0.0 for i in (0, 1)]
-    coulomb = [fs[i] * ((vel[i] > 0.0) - (vel[i] < 0.0)) for i in (0, 1)]
-    while any(stuck):
-        _, _, f1, f2 = _mode_accelerations(p, x, drive, tuple(coulomb), tuple(stuck))
-        need = (f1, f2)
-        excess = [abs(need[i]) / fs[i] if stuck[i] else 0.0 for i in (0, 1)]
-        i = 0 if excess[0] >= excess[1] else 1
-        if excess[i] <= 1.0:
-            break
-        stuck[i] = False
-        coulomb[i] = math.copysign(fs[i], need[i])
-    return tuple(stuck), tuple(coulomb)
-
-
-def _event_margin(p: ArmParameters, y: State, drive: tuple, coulomb: tuple, stuck: tuple) -> float:
-    """Smallest event function over the joints: negative once an event has passed."""
-    g = math.inf
-    fs = (p.fs1, p.fs2)
-    need = None
-    batch = isinstance(y[1], _ndarray)
-    for i, v in ((0, y[1]), (1, y[3])):
-        if not batch and fs[i] <= 0.0:
-            continue
-        if stuck[i]:            # a stuck joint has fs > 0
-            if need is None:
-                need = _mode_accelerations(p, y, drive, coulomb, stuck)[2:]
-            gi = (fs[i] - abs(need[i])) / fs[i]
-        else:                   # a sliding joint: its velocity along its sliding direction
-            gi = v * (1.0 if coulomb[i] > 0.0 else -1.0) if not batch else v * np.where(coulomb[i] > 0.0, 1.0, -1.0)
-        if batch:               # per arm: a joint without dry friction has no event
-            g = np.where(fs[i] > 0.0, np.minimum(g, gi), g)
+    fs1, fs2 = k[5], k[6]
+    s1 = fs1 > 0.0 and v1 == 0.0
+    s2 = fs2 > 0.0 and v2 == 0.0
+    c1 = fs1 * ((v1 > 0.0) - (v1 < 0.0))
+    c2 = fs2 * ((v2 > 0.0) - (v2 < 0.0))
+    while s1 or s2:
+        f = _mode_accelerations(k, q2, v1, v2, a, b, c1, c2, s1, s2)
+        e1 = abs(f[2]) / fs1 if s1 else 0.0
+        e2 = abs(f[3]) / fs2 if s2 else 0.0
+        if e1 >= e2:
+            if e1 <= 1.0:
+                break
+            s1 = False
+            c1 = math.copysign(fs1, f[2])
         else:
-            g = min(g, gi)
+            if e2 <= 1.0:
+                break
+            s2 = False
+            c2 = math.copysign(fs2, f[3])
+    return s1, s2, c1, c2
+
+
+def _event_margin(k, q1, v1, q2, v2, a, b, c1, c2, s1, s2) -> float:
+    """Smallest event function over the joints with dry friction: negative once an event has
+    passed (a stuck joint: (fs - |needed friction|) / fs; a sliding one: its velocity along
+    its sliding direction)."""
+    fs1, fs2 = k[5], k[6]
+    g = math.inf
+    need_f1, need_f2, needed = 0.0, 0.0, False
+    if fs1 > 0.0:
+        if s1:
+            f = _mode_accelerations(k, q2, v1, v2, a, b, c1, c2, s1, s2)
+            need_f1, need_f2, needed = f[2], f[3], True
+            gi = (fs1 - abs(need_f1)) / fs1
+        else:
+            gi = v1 * (1.0 if c1 > 0.0 else -1.0)
+        if gi < g:
+            g = gi
+    if fs2 > 0.0:
+        if s2:
+            if not needed:
+                f = _mode_accelerations(k, q2, v1, v2, a, b, c1, c2, s1, s2)
+                need_f2 = f[3]
+            gi = (fs2 - abs(need_f2)) / fs2
+        else:
+            gi = v2 * (1.0 if c2 > 0.0 else -1.0)
+        if gi < g:
+            g = gi
     return g
 
 
-def stick_slip_step(p: ArmParameters, x: State, drive: tuple, dt: float) -> State:
-    """One step of length dt under the stick-slip law; drive = (a, b): tau1 = a - b dq1."""
+def _stick_slip_step(k, q1, v1, q2, v2, a, b, dt) -> State:
+    """stick_slip_step on floats."""
+    fs1, fs2 = k[5], k[6]
     remaining = dt
     for _ in range(MAX_EVENTS_PER_STEP):
-        stuck, coulomb = stick_slip_mode(p, x, drive)
-        y = _rk4_mode(p, x, drive, coulomb, stuck, remaining)
-        if _event_margin(p, y, drive, coulomb, stuck) >= 0.0:
+        s1, s2, c1, c2 = _mode_at(k, q1, v1, q2, v2, a, b)
+        y = _rk4_mode(k, q1, v1, q2, v2, a, b, c1, c2, s1, s2, remaining)
+        g_hi = _event_margin(k, y[0], y[1], y[2], y[3], a, b, c1, c2, s1, s2)
+        if g_hi >= 0.0:
             return y
         # Locate the first event in (0, remaining] by regula falsi (Illinois variant).
-        lo, g_lo = 0.0, _event_margin(p, x, drive, coulomb, stuck)
-        hi, g_hi, y_hi = remaining, _event_margin(p, y, drive, coulomb, stuck), y
+        lo, g_lo = 0.0, _event_margin(k, q1, v1, q2, v2, a, b, c1, c2, s1, s2)
+        hi, y_hi = remaining, y
         if g_lo < 0.0:      # the mode chosen at x is already violated (numerical edge): bisect from 0
             g_lo = 0.0
         side = 0
@@ -399,8 +416,8 @@ def stick_slip_step(p: ArmParameters, x: State, drive: tuple, dt: float) -> Stat
             t = hi - g_hi * (hi - lo) / (g_hi - g_lo) if g_hi != g_lo else 0.5 * (lo + hi)
             if not lo < t < hi:
                 t = 0.5 * (lo + hi)
-            yt = _rk4_mode(p, x, drive, coulomb, stuck, t)
-            gt = _event_margin(p, yt, drive, coulomb, stuck)
+            yt = _rk4_mode(k, q1, v1, q2, v2, a, b, c1, c2, s1, s2, t)
+            gt = _event_margin(k, yt[0], yt[1], yt[2], yt[3], a, b, c1, c2, s1, s2)
             if gt < 0.0:
                 hi, g_hi, y_hi = t, gt, yt
                 if side == -1:
@@ -413,32 +430,66 @@ def stick_slip_step(p: ArmParameters, x: State, drive: tuple, dt: float) -> Stat
                 side = 1
         # Continue from the event's far side (where the event has just happened): a sliding
         # joint whose velocity crossed zero is set to rest exactly; a stuck joint whose needed
-        # friction passed fs is released by stick_slip_mode.
-        y = list(y_hi)
-        for i, k in ((0, 1), (1, 3)):
-            if (p.fs1, p.fs2)[i] > 0.0 and not stuck[i] and y[k] * coulomb[i] <= 0.0:
-                y[k] = 0.0
-        x = tuple(y)
+        # friction passed fs is released by _mode_at.
+        q1, v1, q2, v2 = y_hi
+        if fs1 > 0.0 and not s1 and v1 * c1 <= 0.0:
+            v1 = 0.0
+        if fs2 > 0.0 and not s2 and v2 * c2 <= 0.0:
+            v2 = 0.0
         remaining -= hi
         if remaining <= 0.0:
-            return x
-    stuck, coulomb = stick_slip_mode(p, x, drive)
-    return _rk4_mode(p, x, drive, coulomb, stuck, remaining)
+            return (q1, v1, q2, v2)
+    s1, s2, c1, c2 = _mode_at(k, q1, v1, q2, v2, a, b)
+    return _rk4_mode(k, q1, v1, q2, v2, a, b, c1, c2, s1, s2, remaining)
+
+
+_arm_range = range    # numba.prange in the compiled kernel (underact_core.jit)
+
+
+def _stick_slip_arms(constants, x, drive, dt, substeps, out):
+    """`substeps` stick-slip steps of every arm: constants (7, N) (_stick_slip_constants per
+    arm), x (4, N) the states, drive (2, N); the new states into out (4, N).  An arm whose
+    state is not finite is all NaN (as integrate() says it) and is not integrated."""
+    for i in _arm_range(x.shape[1]):
+        q1, v1, q2, v2 = float(x[0, i]), float(x[1, i]), float(x[2, i]), float(x[3, i])
+        if not (math.isfinite(q1) and math.isfinite(v1) and math.isfinite(q2) and math.isfinite(v2)):
+            out[0, i], out[1, i], out[2, i], out[3, i] = math.nan, math.nan, math.nan, math.nan
+            continue
+        k = (float(constants[0, i]), float(constants[1, i]), float(constants[2, i]), float(constants[3, i]),
+             float(constants[4, i]), float(constants[5, i]), float(constants[6, i]))
+        a, b = float(drive[0, i]), float(drive[1, i])
+        for _ in range(substeps):
+            q1, v1, q2, v2 = _stick_slip_step(k, q1, v1, q2, v2, a, b, dt)
+        out[0, i], out[1, i], out[2, i], out[3, i] = q1, v1, q2, v2
+
+
+STICK_SLIP_FUNCTIONS = ("_mode_accelerations", "_mode_derivative", "_rk4_mode", "_mode_at", "_event_margin",
+                        "_stick_slip_step", "_stick_slip_arms")
+
+
+def stick_slip_mode(p: ArmParameters, x: State, drive: tuple = (0.0, 0.0)) -> tuple:
+    """The consistent mode at state x: ((stuck1, stuck2), (coulomb1, coulomb2)); see _mode_at."""
+    s1, s2, c1, c2 = _mode_at(_stick_slip_constants(p), x[0], x[1], x[2], x[3], drive[0], drive[1])
+    return (s1, s2), (c1, c2)
+
+
+def stick_slip_step(p: ArmParameters, x: State, drive: tuple, dt: float) -> State:
+    """One step of length dt under the stick-slip law; drive = (a, b): tau1 = a - b dq1."""
+    return _stick_slip_step(_stick_slip_constants(p), x[0], x[1], x[2], x[3], drive[0], drive[1], dt)
 
 
 # ----------------------------------------------------------------------------------------
-# N arms at once: the same steps, with the per-arm decisions as masks
+# N arms at once
 # ----------------------------------------------------------------------------------------
 #
 # A batch state is a tuple of four arrays (q1, dq1, q2, dq2), each of shape (N,), so that
 # x[1] is the shoulder speed of every arm, as it is of the one arm of a tuple of floats.
-# The physics above (_mode_accelerations, _rk4_mode, _event_margin, rk4_step, the motor)
-# runs on such tuples unchanged.  What differs per arm is control flow: the stick-slip mode,
-# whether a step holds an event, how many regula falsi iterations locate it.  The driver
-# below follows stick_slip_step's control flow arm by arm with index sets: arms that share a
-# mode are integrated together by the same _rk4_mode call (the mode stays a Python bool
-# there, as in the scalar step), and each arm takes exactly the scalar step's sequence of
-# operations, so its result is the scalar result to the bit.
+# The smooth-friction physics (rk4_step, the motor, what the controllers use) runs on such
+# tuples unchanged (arraymath).  The stick-slip step differs per arm in control flow (its
+# mode, whether a step holds an event, how many regula falsi iterations locate it), so the
+# batch runs it arm by arm: _stick_slip_arms over the float functions above, compiled by
+# numba (underact_core.jit).  Each arm takes exactly the scalar step's operations, so its
+# result is the scalar result to the bit.
 
 
 class BatchArm:
@@ -483,149 +534,11 @@ def _take_arm(p, index):
     return p.take(index) if isinstance(p, BatchArm) else p
 
 
-def _by_mode(fn, p, x, drive, coulomb, stuck, *rest):
-    """fn(p, x, drive, coulomb, (s1, s2), *rest) with a Python-bool mode, called once per group
-    of arms that share the mode (stuck: two bool arrays); the results as arrays of shape (N,)."""
-    s1, s2 = stuck
-    n = len(s1)
-    code = s1.astype(np.int8) * 2 + s2.astype(np.int8)
-    counts = np.bincount(code, minlength=4)
-    groups = [m for m in range(4) if counts[m]]
-    if len(groups) == 1:
-        m = groups[0]
-        res = fn(p, x, drive, coulomb, (bool(m & 2), bool(m & 1)), *rest)
-        return tuple(r if isinstance(r, np.ndarray) and r.shape == (n,) else np.full(n, r, dtype=np.float64)
-                     for r in res)
-    out = None
-    for m in groups:
-        idx = np.flatnonzero(code == m)
-        res = fn(_take_arm(p, idx), _take(x, idx), _take(drive, idx), _take(coulomb, idx),
-                 (bool(m & 2), bool(m & 1)), *_take(rest, idx))
-        if out is None:
-            out = tuple(np.empty(n, dtype=np.float64) for _ in res)
-        for o, r in zip(out, res):
-            o[idx] = r
-    return out
-
-
-def _margin_by_mode(p, y, drive, coulomb, stuck):
-    return _by_mode(lambda *a: (_event_margin(*a),), p, y, drive, coulomb, stuck)[0]
-
-
-def _stick_slip_mode_batch(p, x, drive):
-    """stick_slip_mode for every arm: (stuck, coulomb), each a pair of arrays."""
-    n = len(x[0])
-    fs = (np.broadcast_to(np.asarray(p.fs1, dtype=np.float64), (n,)),
-          np.broadcast_to(np.asarray(p.fs2, dtype=np.float64), (n,)))
-    vel = (x[1], x[3])
-    stuck = [(fs[i] > 0.0) & (vel[i] == 0.0) for i in (0, 1)]
-    coulomb = [fs[i] * am.sign(vel[i]) for i in (0, 1)]
-    looping = stuck[0] | stuck[1]
-    with np.errstate(all="ignore"):
-        for _ in range(2):           # each pass releases one joint or ends the arm's loop
-            idx = np.flatnonzero(looping)
-            if idx.size == 0:
-                break
-            st = (stuck[0][idx], stuck[1][idx])
-            _, _, f1, f2 = _by_mode(_mode_accelerations, _take_arm(p, idx), _take(x, idx), _take(drive, idx),
-                                    (coulomb[0][idx], coulomb[1][idx]), st)
-            need = (f1, f2)
-            excess = [np.where(st[i], np.abs(need[i]) / fs[i][idx], 0.0) for i in (0, 1)]
-            first = excess[0] >= excess[1]
-            worst = np.where(first, excess[0], excess[1])
-            release = ~(worst <= 1.0)
-            for i, which in ((0, first), (1, ~first)):
-                r = release & which
-                ri = idx[r]
-                stuck[i][ri] = False
-                coulomb[i][ri] = np.copysign(fs[i][ri], need[i][r])
-            looping[idx] = release & (stuck[0][idx] | stuck[1][idx])
-    return (stuck[0], stuck[1]), (coulomb[0], coulomb[1])
-
-
-def _stick_slip_step_batch(p, x, drive, dt: float):
-    """stick_slip_step for every arm of the batch state x (arrays), masked per arm."""
-    n = len(x[0])
-    x = tuple(np.asarray(v, dtype=np.float64) for v in x)
-    out = None
-    drive = tuple(np.broadcast_to(np.asarray(d, dtype=np.float64), (n,)) if isinstance(d, np.ndarray) else d
-                  for d in drive)
-    pending = np.arange(n)
-    remaining = np.full(n, float(dt))
-    fs = (np.broadcast_to(np.asarray(p.fs1, dtype=np.float64), (n,)),
-          np.broadcast_to(np.asarray(p.fs2, dtype=np.float64), (n,)))
-    with np.errstate(all="ignore"):
-        for first in [True] + [False] * (MAX_EVENTS_PER_STEP - 1):
-            if pending.size == 0:
-                return out
-            if first:               # every arm, none moved yet: no copies
-                P, X, D, R = p, x, drive, remaining
-            else:
-                P, X, D, R = _take_arm(p, pending), _take(x, pending), _take(drive, pending), remaining[pending]
-            stuck, coulomb = _stick_slip_mode_batch(P, X, D)
-            Y = _by_mode(_rk4_mode, P, X, D, coulomb, stuck, R)
-            g_y = _margin_by_mode(P, Y, D, coulomb, stuck)
-            done = g_y >= 0.0
-            if first:
-                if done.all():      # the common step: no event in any arm
-                    return Y
-                out = tuple(np.empty(n, dtype=np.float64) for _ in range(4))
-                x = tuple(v.copy() for v in x)      # the arms with events are updated in place
-            if done.any():
-                for o, y in zip(out, Y):
-                    o[pending[done]] = y[done]
-            ev = np.flatnonzero(~done)
-            if ev.size == 0:
-                return out
-            # the arms with an event: locate it by regula falsi (Illinois), as stick_slip_step
-            arms = pending[ev]
-            P, X, D = _take_arm(P, ev), _take(X, ev), _take(D, ev)
-            stuck, coulomb = _take(stuck, ev), _take(coulomb, ev)
-            lo = np.zeros(ev.size)
-            g_lo = _margin_by_mode(P, X, D, coulomb, stuck)
-            hi, g_hi, y_hi = R[ev].copy(), g_y[ev].copy(), [y[ev].copy() for y in Y]
-            g_lo = np.where(g_lo < 0.0, 0.0, g_lo)
-            side = np.zeros(ev.size, dtype=np.int8)
-            iterating = hi - lo > EVENT_TIME_TOL
-            while iterating.any():
-                a = np.flatnonzero(iterating)
-                la, ha, gla, gha = lo[a], hi[a], g_lo[a], g_hi[a]
-                t = np.where(gha != gla, ha - gha * (ha - la) / (gha - gla), 0.5 * (la + ha))
-                t = np.where((la < t) & (t < ha), t, 0.5 * (la + ha))
-                sa = _take(stuck, a)
-                yt = _by_mode(_rk4_mode, _take_arm(P, a), _take(X, a), _take(D, a), _take(coulomb, a), sa, t)
-                gt = _margin_by_mode(_take_arm(P, a), yt, _take(D, a), _take(coulomb, a), sa)
-                neg = gt < 0.0
-                an, ap = a[neg], a[~neg]
-                hi[an], g_hi[an] = t[neg], gt[neg]
-                for yh, yv in zip(y_hi, yt):
-                    yh[an] = yv[neg]
-                g_lo[an[side[an] == -1]] *= 0.5
-                side[an] = -1
-                lo[ap], g_lo[ap] = t[~neg], gt[~neg]
-                g_hi[ap[side[ap] == 1]] *= 0.5
-                side[ap] = 1
-                iterating[a] = hi[a] - lo[a] > EVENT_TIME_TOL
-            # the event's far side: a sliding joint whose velocity crossed zero rests exactly
-            for i, k in ((0, 1), (1, 3)):
-                rest = (fs[i][arms] > 0.0) & ~stuck[i] & (y_hi[k] * coulomb[i] <= 0.0)
-                y_hi[k][rest] = 0.0
-            left = R[ev] - hi
-            for v, y in zip(x, y_hi):
-                v[arms] = y
-            remaining[arms] = left
-            over = left <= 0.0
-            if over.any():
-                for o, y in zip(out, y_hi):
-                    o[arms[over]] = y[over]
-            pending = arms[~over]
-        if pending.size:
-            P, X, D, R = _take_arm(p, pending), _take(x, pending), _take(drive, pending), remaining[pending]
-            stuck, coulomb = _stick_slip_mode_batch(P, X, D)
-            Y = _by_mode(_rk4_mode, P, X, D, coulomb, stuck, R)
-            for o, y in zip(out, Y):
-                o[pending] = y
-    return out
+def _batch_constants(p, n: int) -> np.ndarray:
+    """_stick_slip_constants of N arms as a (7, N) array."""
+    if isinstance(p, BatchArm):
+        return np.stack([np.asarray(v, dtype=np.float64) for v in _stick_slip_constants(p)])
+    return np.repeat(np.array(_stick_slip_constants(p), dtype=np.float64)[:, None], n, axis=1)
 
 
 def integrate_batch(p, x, tau1, dt: float, substeps: int, motor: "DCMotor | None" = None) -> tuple:
@@ -655,8 +568,12 @@ def integrate_batch(p, x, tau1, dt: float, substeps: int, motor: "DCMotor | None
             for _ in range(substeps):
                 x = rk4_step(p, x, tau1, dt) if motor is None else _rk4_smooth_drive(p, x, drive, dt)
         else:
-            for _ in range(substeps):
-                x = _stick_slip_step_batch(p, x, drive, dt)
+            from .jit import stick_slip_arms
+            out = np.empty((4, n))
+            stick_slip_arms()(_batch_constants(p, n), np.stack(x),
+                              np.stack([np.broadcast_to(np.asarray(d, dtype=np.float64), (n,)) for d in drive]),
+                              float(dt), int(substeps), out)
+            x = tuple(out)
         x = tuple(np.asarray(v, dtype=np.float64) for v in x)
         bad = ~(np.isfinite(x[0]) & np.isfinite(x[1]) & np.isfinite(x[2]) & np.isfinite(x[3]))
         if bad.any():

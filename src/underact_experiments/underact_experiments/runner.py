@@ -45,7 +45,12 @@ class Job:
     kwargs: dict = field(default_factory=dict)
 
 
-def run_job(job: Job) -> dict:
+def run_job(job: Job, threads: int | None = None) -> dict:
+    """The chunk's figures; threads: at most this many for the batch kernel (a Dask worker
+    is one process per core already), None for all cores."""
+    if threads is not None:
+        from underact_core import jit
+        jit.limit_threads(threads)
     res = simulate_batch(x0=job.x0, **job.kwargs)
     return {name: getattr(res, name) for name in FIGURES}
 
@@ -69,7 +74,12 @@ def software_version() -> dict:
             commit += "+dirty" if dirty else ""
     except (OSError, subprocess.SubprocessError):
         pass
-    return {"underact_experiments": VERSION, "git": commit, "numpy": np.__version__}
+    from underact_core import jit
+    numba_version = None
+    if jit.available():
+        import numba
+        numba_version = numba.__version__
+    return {"underact_experiments": VERSION, "git": commit, "numpy": np.__version__, "numba": numba_version}
 
 
 def _progress(total: int, desc: str, enabled: bool):
@@ -126,7 +136,7 @@ class Runner:
                     bar.update(1)
             else:
                 from dask.distributed import as_completed
-                futures = self.client.map(run_job, jobs, pure=False)
+                futures = self.client.map(run_job, jobs, threads=1, pure=False)
                 index = {f.key: i for i, f in enumerate(futures)}
                 for future in as_completed(futures):
                     results[index[future.key]] = future.result()

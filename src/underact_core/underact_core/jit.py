@@ -1,0 +1,66 @@
+"""numba's compilation of model.py's stick-slip inner loop, made from that very code.
+
+model.py writes the plant's inner loop (`model.STICK_SLIP_FUNCTIONS`) once, on plain floats,
+in the part of Python that numba compiles.  The scalar path runs those functions as Python;
+`stick_slip_arms()` gives the batch path the same functions compiled: each is copied with
+its globals pointing at the compiled copies of the others (and `_arm_range` at
+numba.prange, so the arms of a batch run on every core), then handed to numba.njit.  No
+second copy of the physics is written anywhere, and the scalar code stays free of numba
+(the nodes never import it).
+
+Compiled without fastmath, numba keeps IEEE double arithmetic as written (no reordering,
+no fused multiply-add) and takes cos and sin from the C library that Python's math module
+uses, so each arm of a batch equals the scalar step to the bit (test_batch.py checks it).
+numpy's error model: a division by zero gives inf or NaN, as the numpy batch code did,
+instead of raising.
+
+Without numba installed, the batch path runs the Python kernel itself, arm by arm: the same
+numbers, at the scalar path's speed.  UNDERACT_JIT=0 asks for that explicitly.
+"""
+from __future__ import annotations
+
+import os
+import types
+
+from . import model
+
+_kernel = None
+
+
+def available() -> bool:
+    """Whether the batch path runs compiled (numba importable and not switched off)."""
+    if os.environ.get("UNDERACT_JIT", "1") == "0":
+        return False
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def stick_slip_arms():
+    """model._stick_slip_arms, compiled once per process (Python if numba is not there)."""
+    global _kernel
+    if _kernel is None:
+        _kernel = _compile() if available() else model._stick_slip_arms
+    return _kernel
+
+
+def limit_threads(n: int):
+    """At most n threads for the compiled kernel's arms from this thread (a study's Dask
+    worker is one process per core already); nothing without numba."""
+    if available():
+        import numba
+        numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
+
+
+def _compile():
+    import numba
+    namespace = dict(vars(model))
+    namespace["_arm_range"] = numba.prange
+    for name in model.STICK_SLIP_FUNCTIONS:
+        fn = getattr(model, name)
+        clone = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
+        options = {"parallel": True} if name == "_stick_slip_arms" else {}
+        namespace[name] = numba.njit(error_model="numpy", **options)(clone)
+    return namespace["_stick_slip_arms"]
