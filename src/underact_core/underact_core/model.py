@@ -23,6 +23,7 @@ the value the caller gives for a joint at rest.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field, fields
 
@@ -515,9 +516,11 @@ class BatchArm:
         for name in ("theta1", "theta2", "theta3"):
             setattr(self, name, np.array([getattr(a, name) for a in arms], dtype=np.float64))
         self.n = len(arms)
+        self.constants = None     # _batch_constants, made on first use
 
     def take(self, index) -> "BatchArm":
         sub = object.__new__(BatchArm)
+        sub.constants = None
         sub.coulomb_velocity_scale = self.coulomb_velocity_scale
         for name in self.FIELDS + ("theta1", "theta2", "theta3"):
             setattr(sub, name, getattr(self, name)[index])
@@ -535,10 +538,19 @@ def _take_arm(p, index):
 
 
 def _batch_constants(p, n: int) -> np.ndarray:
-    """_stick_slip_constants of N arms as a (7, N) array."""
+    """_stick_slip_constants of N arms as a (7, N) array (made once per plant and size)."""
     if isinstance(p, BatchArm):
-        return np.stack([np.asarray(v, dtype=np.float64) for v in _stick_slip_constants(p)])
-    return np.repeat(np.array(_stick_slip_constants(p), dtype=np.float64)[:, None], n, axis=1)
+        if p.constants is None:
+            p.constants = np.stack([np.asarray(v, dtype=np.float64) for v in _stick_slip_constants(p)])
+        return p.constants
+    return _shared_constants(p, n)
+
+
+@functools.lru_cache(maxsize=16)
+def _shared_constants(p: ArmParameters, n: int) -> np.ndarray:
+    c = np.repeat(np.array(_stick_slip_constants(p), dtype=np.float64)[:, None], n, axis=1)
+    c.flags.writeable = False
+    return c
 
 
 def integrate_batch(p, x, tau1, dt: float, substeps: int, motor: "DCMotor | None" = None) -> tuple:
@@ -549,6 +561,23 @@ def integrate_batch(p, x, tau1, dt: float, substeps: int, motor: "DCMotor | None
     x = tuple(np.asarray(v, dtype=np.float64) for v in x)
     n = len(x[0])
     tau1 = np.broadcast_to(np.asarray(tau1, dtype=np.float64), (n,))
+    with np.errstate(all="ignore"):
+        if motor is None:
+            drive = (tau1, 0.0)
+        else:
+            n_kt_ra = motor.gear_ratio * motor.kt / motor.Ra
+            drive = (n_kt_ra * motor.voltage_for_torque(tau1, x[1]), n_kt_ra * motor.ke * motor.gear_ratio)
+        if p.coulomb_velocity_scale == 0.0:
+            # the stick-slip kernel, which leaves a diverged arm NaN by itself
+            from .jit import stick_slip_arms
+            out = np.empty((4, n))
+            stick_slip_arms()(_batch_constants(p, n), np.stack(x),
+                              np.stack([np.broadcast_to(np.asarray(d, dtype=np.float64), (n,)) for d in drive]),
+                              float(dt), int(substeps), out)
+            bad = ~np.isfinite(out).all(axis=0)
+            if bad.any():
+                out[:, bad] = np.nan
+            return tuple(out)
     finite = np.isfinite(x[0]) & np.isfinite(x[1]) & np.isfinite(x[2]) & np.isfinite(x[3])
     if not finite.all():
         idx = np.flatnonzero(finite)
@@ -559,21 +588,8 @@ def integrate_batch(p, x, tau1, dt: float, substeps: int, motor: "DCMotor | None
                 o[idx] = s
         return out
     with np.errstate(all="ignore"):
-        if motor is None:
-            drive = (tau1, 0.0)
-        else:
-            n_kt_ra = motor.gear_ratio * motor.kt / motor.Ra
-            drive = (n_kt_ra * motor.voltage_for_torque(tau1, x[1]), n_kt_ra * motor.ke * motor.gear_ratio)
-        if p.coulomb_velocity_scale > 0.0:
-            for _ in range(substeps):
-                x = rk4_step(p, x, tau1, dt) if motor is None else _rk4_smooth_drive(p, x, drive, dt)
-        else:
-            from .jit import stick_slip_arms
-            out = np.empty((4, n))
-            stick_slip_arms()(_batch_constants(p, n), np.stack(x),
-                              np.stack([np.broadcast_to(np.asarray(d, dtype=np.float64), (n,)) for d in drive]),
-                              float(dt), int(substeps), out)
-            x = tuple(out)
+        for _ in range(substeps):
+            x = rk4_step(p, x, tau1, dt) if motor is None else _rk4_smooth_drive(p, x, drive, dt)
         x = tuple(np.asarray(v, dtype=np.float64) for v in x)
         bad = ~(np.isfinite(x[0]) & np.isfinite(x[1]) & np.isfinite(x[2]) & np.isfinite(x[3]))
         if bad.any():
