@@ -38,6 +38,14 @@ def available() -> bool:
     return True
 
 
+def numba_version() -> str | None:
+    """numba's version where the batch path runs compiled, else None (stated in study JSON)."""
+    if not available():
+        return None
+    import numba
+    return numba.__version__
+
+
 def stick_slip_arms():
     """model._stick_slip_arms, compiled once per process (Python if numba is not there)."""
     global _kernel

@@ -75,11 +75,7 @@ def software_version() -> dict:
     except (OSError, subprocess.SubprocessError):
         pass
     from underact_core import jit
-    numba_version = None
-    if jit.available():
-        import numba
-        numba_version = numba.__version__
-    return {"underact_experiments": VERSION, "git": commit, "numpy": np.__version__, "numba": numba_version}
+    return {"underact_experiments": VERSION, "git": commit, "numpy": np.__version__, "numba": jit.numba_version()}
 
 
 def _progress(total: int, desc: str, enabled: bool):
