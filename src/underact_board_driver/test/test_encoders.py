@@ -113,3 +113,50 @@ def test_joint_channel_resume_keeps_the_count_and_restarts_the_velocity():
     ch.resume(5000)
     assert ch.angle == pytest.approx(5000 * ELBOW_ENCODER.radians_per_count)
     assert ch.filter.velocity == 0.0
+
+
+@pytest.mark.parametrize("cutoff", [0.0, 50.0])
+@pytest.mark.parametrize("delay", [0, 1])
+def test_the_batch_sensor_sees_what_the_driver_reports(cutoff, delay):
+    """underact_core.batch.Sensor, the robustness study's board path, gives the controllers
+    the angles the thesis encoders count and the velocities this driver's filter makes of
+    them, to the bit, one sample late with delay 1."""
+    import numpy as np
+    from underact_core.batch import Sensor
+    dt = 1.0 / 2048.0
+    sensor = Sensor((SHOULDER_ENCODER.radians_per_count, ELBOW_ENCODER.radians_per_count), delay, cutoff)
+    reader = sensor.reader(2, dt)
+    t = np.arange(400) * dt
+    arms = [(0.9 * np.sin(7.0 * t), 1.7 * np.cos(3.0 * t) - 1.0), (0.2 * t, -0.05 * t * t)]   # (q1, q2) of 2 arms
+    expected = []
+    for k in range(len(t)):
+        row = []
+        for arm in arms:
+            q1, q2 = arm[0][k], arm[1][k]
+            a1 = SHOULDER_ENCODER.angle(SHOULDER_ENCODER.counts(q1))
+            a2 = ELBOW_ENCODER.angle(ELBOW_ENCODER.counts(q2))
+            row.append((a1, a2))
+        expected.append(row)
+    driver = [[None, None] for _ in range(len(t))]
+    for j, arm in enumerate(arms):
+        f1, f2 = VelocityFilter(cutoff), VelocityFilter(cutoff)
+        f1.reset(expected[0][j][0])
+        f2.reset(expected[0][j][1])
+        for k in range(len(t)):
+            a1, a2 = expected[k][j]
+            driver[k][j] = (a1, f1.update(a1, dt) if k else 0.0, a2, f2.update(a2, dt) if k else 0.0)
+    moved = 0.0
+    for k in range(len(t)):
+        x = tuple(np.array([arm[i // 2][k] if i % 2 == 0 else 0.0 for arm in arms]) for i in range(4))
+        y = reader(x)
+        want = driver[max(0, k - delay)]
+        for j in range(2):
+            assert tuple(float(v[j]) for v in y) == want[j], (k, j)
+        moved = max(moved, abs(float(y[1][0])))
+    assert moved > 1.0                           # the velocities are not all 0
+
+
+def test_a_bad_sensor_cutoff_is_one_clear_error():
+    from underact_core.batch import Sensor
+    with pytest.raises(ParameterError, match="velocity_cutoff_hz"):
+        Sensor((0.0, 0.0), 0, -1.0)

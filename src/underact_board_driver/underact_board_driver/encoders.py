@@ -6,8 +6,9 @@ exact as long as a joint moves less than half the counter range (32768 counts: 7
 of the shoulder at 4288 counts/rev) between two readings that reach the host.
 
 VelocityFilter is a first-order low-pass filter applied to the difference quotient of
-successive angles: v_k = a v_(k-1) + (1 - a) (q_k - q_(k-1)) / dt_k, a = exp(-2 pi fc dt_k),
-so a frame lost on the link (dt_k = two periods) is weighted correctly.  fc = 0 turns the
+successive angles: v_k = a v_(k-1) + (1 - a) (q_k - q_(k-1)) / dt_k, a = exp(-2 pi fc dt_k)
+(underact_core.sensing, which the batch simulator's Sensor uses too), so a frame lost on
+the link (dt_k = two periods) is weighted correctly.  fc = 0 turns the
 filter off (raw difference).  Its delay is about 1 / (2 pi fc) for slow signals.
 """
 from __future__ import annotations
@@ -16,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 from underact_core.errors import ParameterError
+from underact_core.sensing import filtered_velocity, low_pass_coefficient
 
 COUNTER_BITS = 16
 COUNTER_MODULUS = 1 << COUNTER_BITS
@@ -112,11 +114,7 @@ class VelocityFilter:
             return self.velocity
         raw = (angle - self.last_angle) / dt
         self.last_angle = angle
-        if self.cutoff_hz == 0.0:
-            self.velocity = raw
-        else:
-            a = math.exp(-2.0 * math.pi * self.cutoff_hz * dt)
-            self.velocity = a * self.velocity + (1.0 - a) * raw
+        self.velocity = filtered_velocity(self.velocity, raw, low_pass_coefficient(self.cutoff_hz, dt))
         return self.velocity
 
 

@@ -33,6 +33,7 @@ from .interfaces import sample_time_ns
 from .metrics import DEFAULT_BAND
 from .errors import ParameterError
 from .model import ArmParameters, BatchArm, DCMotor, integrate_batch, saturate
+from .sensing import filtered_velocity, low_pass_coefficient
 from .switched_controller import SwitchedController
 from .switching import SwitchingConfig
 
@@ -68,12 +69,15 @@ class Sensor:
 
     Angles are quantised like an incremental encoder (floor of angle / radians_per_count,
     as underact_board_driver.encoders counts edges); velocities are the difference quotient
-    of successive quantised angles over the control period (0 at the first sample); with
-    delay_samples 1 the controllers at sample k get the measurement of sample k - 1 (the
-    first sample's at k = 0).  radians_per_count 0 leaves a joint unquantised.
+    of successive quantised angles over the control period (0 at the first sample), through
+    the board driver's first-order low-pass (underact_core.sensing) when
+    velocity_cutoff_hz > 0; with delay_samples 1 the controllers at sample k get the
+    measurement of sample k - 1 (the first sample's at k = 0).  radians_per_count 0 leaves
+    a joint unquantised.
     """
     radians_per_count: tuple = (0.0, 0.0)
     delay_samples: int = 0
+    velocity_cutoff_hz: float = 0.0
 
     def __post_init__(self):
         if len(self.radians_per_count) != 2 or not all(
@@ -81,10 +85,41 @@ class Sensor:
             raise ParameterError("sensor radians_per_count must be two numbers >= 0 (shoulder, elbow)")
         if self.delay_samples not in (0, 1):
             raise ParameterError(f"sensor delay_samples must be 0 or 1, got {self.delay_samples!r}")
+        c = self.velocity_cutoff_hz
+        if not isinstance(c, (int, float)) or isinstance(c, bool) or not math.isfinite(c) or c < 0:
+            raise ParameterError(f"sensor velocity_cutoff_hz must be a number >= 0 Hz, got {c!r}")
 
     def quantise(self, q, joint: int):
         r = self.radians_per_count[joint]
         return q if r == 0.0 else np.floor(q / r + 1e-9) * r
+
+    def reader(self, n: int, control_dt: float) -> "SensorReader":
+        """What the controllers of N arms see, sample after sample (a fresh history)."""
+        return SensorReader(self, n, control_dt)
+
+
+class SensorReader:
+    """A Sensor's state over one run: reader(x) is the measurement of the exact batch state
+    x (a tuple of four arrays) at the next control sample."""
+
+    def __init__(self, sensor: Sensor, n: int, control_dt: float):
+        self.sensor, self.n, self.dt = sensor, n, control_dt
+        self.a = low_pass_coefficient(sensor.velocity_cutoff_hz, control_dt)
+        self.previous_angles, self.speeds, self.delayed = None, None, None
+
+    def __call__(self, x):
+        s = self.sensor
+        angles = (s.quantise(x[0], 0), s.quantise(x[2], 1))
+        if self.previous_angles is None:
+            self.speeds = (np.zeros(self.n), np.zeros(self.n))
+        else:
+            self.speeds = tuple(filtered_velocity(self.speeds[j], (angles[j] - self.previous_angles[j]) / self.dt,
+                                                  self.a) for j in (0, 1))
+        self.previous_angles = angles
+        y = (angles[0], self.speeds[0], angles[1], self.speeds[1])
+        if s.delay_samples:
+            y, self.delayed = (self.delayed if self.delayed is not None else y), y
+        return y
 
 
 @dataclass
@@ -164,23 +199,7 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
             for i in range(4):
                 states[:, k, i] = x[i]
 
-    previous_angles, delayed = None, None
-    dt_c = rates.control_dt
-
-    def measured(x):
-        nonlocal previous_angles, delayed
-        if sensor is None:
-            return x
-        angles = (sensor.quantise(x[0], 0), sensor.quantise(x[2], 1))
-        if previous_angles is None:
-            speeds = (np.zeros(n), np.zeros(n))
-        else:
-            speeds = ((angles[0] - previous_angles[0]) / dt_c, (angles[1] - previous_angles[1]) / dt_c)
-        previous_angles = angles
-        y = (angles[0], speeds[0], angles[1], speeds[1])
-        if sensor.delay_samples:
-            y, delayed = (delayed if delayed is not None else y), y
-        return y
+    measured = sensor.reader(n, rates.control_dt) if sensor is not None else (lambda x: x)
 
     with np.errstate(all="ignore"):
         for k in range(steps):
@@ -200,4 +219,4 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
                        states=states)
 
 
-__all__ = ["BatchArm", "BatchGains", "BatchResult", "Sensor", "simulate_batch"]
+__all__ = ["BatchArm", "BatchGains", "BatchResult", "Sensor", "SensorReader", "simulate_batch"]

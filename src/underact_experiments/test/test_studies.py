@@ -50,6 +50,13 @@ def test_robustness_rerun_is_identical_and_the_seed_matters(tmp_path):
     assert a == b
     assert a["per_draw"]["parameters"] != c["per_draw"]["parameters"]
     assert a["seed"] == 1 and a["sensor"]["delay_samples"] == 1
+    assert a["sensor"]["velocity_cutoff_hz"] == 50.0        # the board driver's filter by default
+    # the filter is really on the controllers' path: without it the same draws end elsewhere
+    assert cli.main(args + ["--seed", "1", "--velocity-cutoff", "0", "--out", str(tmp_path / "raw")]) == 0
+    raw = load(tmp_path / "raw" / "robustness.json")
+    assert raw["sensor"]["velocity_cutoff_hz"] == 0.0
+    assert raw["per_draw"]["parameters"] == a["per_draw"]["parameters"]
+    assert raw["per_draw"]["final_error"] != a["per_draw"]["final_error"]
     m1 = np.array(a["per_draw"]["parameters"]["m1"])
     assert np.all((m1 >= 0.12 * 0.8) & (m1 <= 0.12 * 1.2))
     assert a["worst"][0]["final_error"] == max(a["per_draw"]["final_error"])
@@ -84,6 +91,7 @@ def test_gains_study_writes_the_chosen_gains_as_a_params_file(tmp_path):
     (["roa", "--rules", "fastest"], "switching rule"),
     (["roa", "--duration", "-1"], "--duration"),
     (["robustness", "--cases", "x9"], "unknown case"),
+    (["robustness", "--draws", "2", "--encoders", "--velocity-cutoff", "-5"], "--velocity-cutoff"),
     (["roa", "--conditions", "lunar"], "condition set"),
     (["roa", "--grid", "2", "--duration", "0.1", "--scheduler", "tcp://127.0.0.1:9",
       "--connect-timeout", "2"], "cannot reach the Dask scheduler"),

@@ -1,8 +1,9 @@
 """Robustness: Monte Carlo over the plant's parameters, with the controllers on the nominal
-model, and optionally the board path's sensing (encoder quantisation, one-sample delay).
+model, and optionally the board path's sensing (encoder quantisation and the driver's velocity
+filter, one-sample delay).
 
     study robustness [--draws 10000] [--spread 0.2] [--distribution FILE.yaml]
-                     [--cases x1 x2 x3] [--encoders] [--delay 1] [--control-rate 2048] ...
+                     [--cases x1 x2 x3] [--encoders [--velocity-cutoff 50]] [--delay 1] [--control-rate 2048] ...
 
 Each draw is one plant (every parameter of --parameters drawn independently, uniform within
 +-spread of its nominal value, or as the YAML says) and one initial state (one of --cases,
@@ -45,7 +46,11 @@ def add_arguments(p):
     p.add_argument("--cases", nargs="+", default=sorted(THESIS_CASES), help="initial states drawn from these")
     p.add_argument("--rule", default="thesis", help="switching rule: thesis (default) or improved")
     p.add_argument("--encoders", action="store_true",
-                   help="controllers see encoder-quantised angles (thesis encoders) and difference-quotient speeds")
+                   help="controllers see encoder-quantised angles (thesis encoders) and their difference quotients "
+                        "through the board driver's velocity filter")
+    p.add_argument("--velocity-cutoff", type=float, default=50.0,
+                   help="Hz, the velocity filter with --encoders (default 50, the board driver's; 0: raw difference "
+                        "quotient)")
     p.add_argument("--delay", type=int, default=0, choices=(0, 1), help="samples of sensing delay")
     p.add_argument("--worst", type=int, default=5, help="worst draws to write out for replay")
 
@@ -124,7 +129,10 @@ def run(a) -> dict:
     if a.encoders or a.delay:
         from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER
         res = (SHOULDER_ENCODER.radians_per_count, ELBOW_ENCODER.radians_per_count) if a.encoders else (0.0, 0.0)
-        sensor = Sensor(res, a.delay)
+        try:
+            sensor = Sensor(res, a.delay, a.velocity_cutoff if a.encoders else 0.0)
+        except ParameterError as e:
+            raise StudyError(str(e).replace("sensor velocity_cutoff_hz", "--velocity-cutoff")) from None
     batch_arm = BatchArm(plants)
     out = results_dir(a.out or os.path.join("results", "robustness"))
     chunk = a.chunk_size or 2048   # large batches run fastest (bench_batch); results do not depend on it
@@ -154,7 +162,8 @@ def run(a) -> dict:
             "rule": a.rule, "conditions": cond.name, "control_rate": kw["rates"].control_rate,
             "physics_rate": kw["rates"].physics_rate, "duration": a.duration, "tolerance": a.tolerance,
             "sensor": None if sensor is None else {"radians_per_count": sensor.radians_per_count,
-                                                   "delay_samples": sensor.delay_samples},
+                                                   "delay_samples": sensor.delay_samples,
+                                                   "velocity_cutoff_hz": sensor.velocity_cutoff_hz},
             "chunk_size": chunk, "success_rate": float(ok.mean()), "diverged": int(r["diverged"].sum()),
             "final_error_quantiles": q, "worst": worst,
             "per_draw": {"case": [a.cases[k] for k in case_index], "final_error": err,
