@@ -3,7 +3,7 @@ on a pty at 2048 Hz / 230400 baud, SCHED_FIFO 80 (the emulator 90), as the contr
 runs it but without its nodes, side publisher or recorder.  It separates what the loop and
 the emulator cost from what ROS adds (compare bench/bench_hardware_rate.py's board run).
 
-    python bench/bench_board_loop_bare.py [--seconds 5] [--physics-rate 8192]
+    python bench/bench_board_loop_bare.py [--seconds 5] [--physics-rate 8192 (board_emulator's default)]
 
 Prints the loop's CPU per cycle, waits on the port per cycle, and the share of board samples
 the loop skipped because a newer one came with it (the late share's main part); the last
@@ -17,6 +17,7 @@ import tempfile
 import time
 
 from underact_board_driver.hardware import BoardHardware
+from underact_board_driver.emulator.cli import DEFAULT_PHYSICS_RATE
 from underact_board_driver.session import SessionConfig
 from underact_core.control_laws import OuterLoopGains
 from underact_core.model import SIMULATION_ARM
@@ -29,7 +30,8 @@ RATE, BAUD = 2048.0, 230400
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=5.0)
-    parser.add_argument("--physics-rate", type=float, default=8192.0, help="the emulator's arm integration rate")
+    parser.add_argument("--physics-rate", type=float, default=DEFAULT_PHYSICS_RATE,
+                        help="the emulator's arm integration rate")
     args = parser.parse_args()
     if not (args.seconds > 0 and args.physics_rate > 0):
         sys.exit("bench_board_loop_bare: --seconds and --physics-rate must be positive")

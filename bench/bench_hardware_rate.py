@@ -42,6 +42,7 @@ import time
 
 import yaml
 
+from underact_board_driver.emulator.cli import DEFAULT_PHYSICS_RATE
 from underact_board_driver.emulator.trace import read_trace
 from underact_testing.board import EmulatorProcess, match_commands, read_drive_log
 from underact_board_driver.protocol import BOARD_FRAME_BYTES, CMD_DRIVE, HOST_FRAME_BYTES, frame_time
@@ -287,7 +288,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="measured window of each run (s)")
     parser.add_argument("--emulator-physics-rate", type=float, default=None,
-                        help="the emulated arm's integration rate, Hz (default: board_emulator's, 8192); "
+                        help="the emulated arm's integration rate, Hz (default: board_emulator's, "
+                             f"{DEFAULT_PHYSICS_RATE:g}); "
                              "a real arm's physics costs the host nothing, the emulator's shares its 2 cores")
     args = parser.parse_args()
     if args.emulator_physics_rate is not None and not args.emulator_physics_rate > 0:
@@ -296,7 +298,7 @@ def main():
         sys.exit("bench_hardware_rate: --seconds must be positive")
     domain = isolate_this_run()
     print(f"ROS_DOMAIN_ID={domain}; {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start; "
-          f"emulator physics {args.emulator_physics_rate or 8192:g} Hz", flush=True)
+          f"emulator physics {args.emulator_physics_rate or DEFAULT_PHYSICS_RATE:g} Hz", flush=True)
     counter = Counter()
     results = {}
     with tempfile.TemporaryDirectory() as tmp:

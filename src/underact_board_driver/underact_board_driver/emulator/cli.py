@@ -15,6 +15,8 @@ from .endpoints import PtyEndpoint, SerialEndpoint, UsageError
 from .link import LinkFaults
 from .trace import Trace
 
+DEFAULT_PHYSICS_RATE = 8192.0   # Hz: the emulated arm's integration rate
+
 
 class OneLineParser(argparse.ArgumentParser):
     def error(self, message):
@@ -77,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
                                       "needed for --disconnect-after)")
     where.add_argument("--port", help="use this serial port instead of a pty")
     p.add_argument("--baud", type=_baud, default=115200, help="line rate the wire timing models (default 115200)")
-    p.add_argument("--physics-rate", type=_positive, default=8192.0, help="arm integration rate, Hz (default 8192)")
+    p.add_argument("--physics-rate", type=_positive, default=DEFAULT_PHYSICS_RATE,
+                   help=f"arm integration rate, Hz (default {DEFAULT_PHYSICS_RATE:g})")
     p.add_argument("--ppr1", type=_positive, default=1072.0, help="shoulder encoder ppr at the gearbox output")
     p.add_argument("--ppr2", type=_positive, default=1024.0, help="elbow encoder ppr")
     p.add_argument("--quadrature", type=int, choices=(1, 2, 4), default=4, help="counts per encoder pulse")
