@@ -63,12 +63,13 @@ CONDITION_SET_NAMES = ("thesis", "realistic")
 
 
 def sim_case_specs(case: str, outer_loop: str, duration: float, bag_path: str, control_rate: float = 100.0,
-                   conditions: str = "thesis"):
-    from underact_bringup.graph import RunConfig, sim_graph
+                   conditions: str = "thesis", form: str = ""):
+    """The simulated run in `form` ("" = the bringup's default for a simulation: the node graph)."""
+    from underact_bringup.graph import RunConfig, graph_for
     run = RunConfig(scenario=f"thesis_{case}_{outer_loop}_{conditions}", initial_state=THESIS_CASES[case],
                     duration=duration, outer_loop=outer_loop, control_rate=control_rate, record=bag_path,
-                    conditions=conditions)
-    return sim_graph(run)
+                    conditions=conditions, form=form)
+    return graph_for(run)
 
 
 PROTOTYPE_GAINS = {"thesis": "", "prototype": "gains_prototype.yaml"}
@@ -111,8 +112,7 @@ def run_case(case: str, outer_loop: str, duration: float, out_dir: str, kind: st
     prefix = "thesis" if kind == "sim" else "prototype"
     name = f"{prefix}_{case}_{outer_loop}" + (f"_{conditions}" if kind == "sim" else "")
     bag = os.path.join(out_dir, default_bag_name(name, suffix=""))   # a bag directory
-    specs = builder(case, outer_loop, duration, bag, control_rate, conditions,
-                    **({"form": form} if kind == PROTOTYPE_KIND else {}))
+    specs = builder(case, outer_loop, duration, bag, control_rate, conditions, form=form)
     code, group = run_graph(specs, output=None, timeout=timeout)
     if code != 0 or not os.path.exists(bag):
         tail = "\n".join(f"  [{k}] {line}" for k, lines in group.lines.items() for line in lines[-3:])
