@@ -6,8 +6,9 @@ scalar loop runs, on arrays of shape (N,):
     control_laws.py and switching.py are written on `arraymath`, so a float is an arm and an
     array is N arms),
   - `model.saturate`, the motor's sample torque,
-  - `model.integrate_batch`: model.integrate's RK4 / stick-slip steps with each arm's events
-    (stick, slip) handled by masks.
+  - `model.integrate_batch`: model.integrate's steps; the stick-slip step, whose events
+    (stick, slip) differ per arm, is numba's compilation of the float code the scalar path
+    runs (underact_core.jit), looped over the arms.
 So every arm of a batch equals `simulate()` for that arm to the bit (test_batch.py), and a
 change to the model or to a rule reaches both paths at once.
 
