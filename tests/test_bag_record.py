@@ -200,7 +200,9 @@ def test_a_default_recording_is_a_bag_directory_that_rosbags_reads_as_we_do(tmp_
     rec = start_recorder(tmp_path, output_dir=str(tmp_path), scenario="dir",
                          topics=["joint_states", "torque_command", "supervisor/active_controller"])
     try:
-        published = publish(200, 2, "--wait-on", "joint_states", "torque_command")
+        # wait for the recorder's reader on each of the three topics it records (on a busy
+        # machine its third subscription can match after the first message went out)
+        published = publish(200, 2, "--wait-on", "joint_states", "torque_command", "supervisor/active_controller")
     finally:
         code = stop(rec, signal.SIGINT)
     assert code == 0, (tmp_path / "recorder.err").read_text()
