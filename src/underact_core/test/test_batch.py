@@ -134,6 +134,28 @@ def test_compiled_and_python_stick_slip_arms_equal_the_scalar_step_to_the_bit(pl
         assert tuple(compiled[:, i]) == y or (i == 5 and np.all(np.isnan(compiled[:, i]))), i
 
 
+def test_one_thread_kernels_in_concurrent_worker_threads_equal_the_parallel_kernel():
+    # a Dask worker may run several tasks at once in threads: each takes the one-thread kernel
+    import threading
+    x, tau = _random_arms(200, 3)
+    state = tuple(np.ascontiguousarray(x[:, i]) for i in range(4))
+    parallel = integrate_batch(SIMULATION_ARM, state, tau, 1e-3, 5)
+    results, kernels = [None, None], [None, None]
+
+    def task(j):
+        jit.limit_threads(1)
+        kernels[j] = jit.stick_slip_arms()
+        results[j] = integrate_batch(SIMULATION_ARM, state, tau, 1e-3, 5)
+    threads = [threading.Thread(target=task, args=(j,)) for j in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert kernels[0] is kernels[1] is not jit.stick_slip_arms()    # this thread keeps the parallel one
+    for r in results:
+        assert all(np.array_equal(a, b) for a, b in zip(r, parallel))
+
+
 def test_bad_batch_input_is_one_clear_error():
     with pytest.raises(ParameterError, match=r"shape \(N, 4\)"):
         simulate_batch(SIMULATION_ARM, np.zeros((3, 3)), ORIGIN, 1.0)
