@@ -220,12 +220,16 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
         assert probe.stream_until(lambda t: torque, reached, timeout=30.0), probe.latest()
         settle(probe)
         moving = probe.states_since(t_start)
-        # continuity: never a 16-bit jump between two messages (2 pi x 15.3 turns = 96 rad).
-        # A starved driver reads queued frames in a burst and stamps them close together, so
-        # neither stamps nor receive times say how far the arm may have turned between two
-        # messages; 30 rad allows a gap of ~0.5 s at the motor's speed limit (62.8 rad/s)
-        steps = [abs(b[1][0] - a[1][0]) for a, b in zip(moving, moving[1:])]
-        assert max(steps) < 30.0, max(steps)
+        # continuity: no 16-bit unwrap error (a jump of 2 pi x 15.3 turns = 96 rad) between two
+        # messages.  How far the arm turned between two messages depends on how long a starved
+        # driver or probe paused, so no bound on the step can tell.  Its direction can: driven
+        # one way (then braked, which overshoots by far less than a radian), the shoulder only
+        # turns that way, while an unwrap error on a forward jump (it needs one of over 48 rad,
+        # half the counter) reads as a step of at least 48 rad the other way.
+        direction = 1.0 if torque > 0 else -1.0
+        backwards = [direction * (a[1][0] - b[1][0]) for a, b in zip(moving, moving[1:])]
+        assert max(backwards) < 1.0, max(backwards)
+        assert direction * (moving[-1][1][0] - moving[0][1][0]) > 2 * math.pi   # it did turn that way
         t_rest = time.monotonic()
         truth = rig.trace().state_at(t_rest)
         measured = probe.latest()

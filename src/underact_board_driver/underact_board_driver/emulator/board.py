@@ -251,7 +251,7 @@ class BoardEmulator:
             self.say(self.summary(f"{self.stalls} stalls"))
 
     # ---------------------------------------------------------------- lockstep (virtual time)
-    def run_lockstep(self, duration: float | None = None, wall_timeout: float = 2.0, wall=time.monotonic):
+    def run_lockstep(self, duration: float | None = None, wall_timeout: float = 30.0, wall=time.monotonic):
         """The board on a virtual clock: one stream period per answer from the host.
 
         Once streaming, every host frame the board accepts answers the sample it last sent:

@@ -98,8 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="realtime: the arm runs on the wall clock; lockstep: virtual time, one stream period "
                         "per answer from the host, so closed-loop results do not depend on machine load "
                         "(see BoardEmulator.run_lockstep)")
-    p.add_argument("--lockstep-timeout", type=_positive, default=2.0,
-                   help="lockstep: wall seconds without an answer after which the board goes on (default 2)")
+    p.add_argument("--lockstep-timeout", type=_positive, default=30.0,
+                   help="lockstep: wall seconds without an answer after which the board goes on (default 30: "
+                        "longer than a busy host's pauses, each of which would otherwise change the run)")
     p.add_argument("--duration", type=_positive,
                    help="stop after this many seconds (virtual seconds with --clock lockstep; default: until signalled)")
     p.add_argument("--firmware", choices=("python", "c"), default="python",
