@@ -211,8 +211,9 @@ def integrate(p: ArmParameters, x: State, tau1: float, dt: float, substeps: int,
             for _ in range(substeps):
                 x = _rk4_smooth_drive(p, x, drive, dt)
             return x
+        k, (a, b) = _stick_slip_constants(p), drive     # once for all the substeps
         for _ in range(substeps):
-            x = stick_slip_step(p, x, drive, dt)
+            x = _stick_slip_step(k, x[0], x[1], x[2], x[3], a, b, dt)
         return x
     except (ValueError, OverflowError, ZeroDivisionError):
         # a diverged state (cos of an infinite angle, ...): say so with NaN, which the
