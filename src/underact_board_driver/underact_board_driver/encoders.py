@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 from underact_core.errors import ParameterError
-from underact_core.sensing import filtered_velocity, low_pass_coefficient
+from underact_core.sensing import check_cutoff_hz, filtered_velocity, low_pass_coefficient
 
 COUNTER_BITS = 16
 COUNTER_MODULUS = 1 << COUNTER_BITS
@@ -97,10 +97,7 @@ class VelocityFilter:
     """First-order low-pass filtered difference quotient (see the module docstring)."""
 
     def __init__(self, cutoff_hz: float):
-        if not isinstance(cutoff_hz, (int, float)) or isinstance(cutoff_hz, bool) \
-                or not math.isfinite(cutoff_hz) or cutoff_hz < 0:
-            raise ParameterError(f"velocity filter cutoff must be a number >= 0 Hz, got {cutoff_hz!r}")
-        self.cutoff_hz = float(cutoff_hz)
+        self.cutoff_hz = check_cutoff_hz(cutoff_hz, "velocity filter cutoff")
         self.reset()
 
     def reset(self, angle: float | None = None):

@@ -34,7 +34,7 @@ from .interfaces import sample_time_ns
 from .metrics import DEFAULT_BAND
 from .errors import ParameterError
 from .model import ArmParameters, BatchArm, DCMotor, integrate_batch, saturate
-from .sensing import filtered_velocity, low_pass_coefficient
+from .sensing import check_cutoff_hz, filtered_velocity, low_pass_coefficient
 from .switched_controller import SwitchedController
 from .switching import SwitchingConfig
 
@@ -86,9 +86,7 @@ class Sensor:
             raise ParameterError("sensor radians_per_count must be two numbers >= 0 (shoulder, elbow)")
         if self.delay_samples not in (0, 1):
             raise ParameterError(f"sensor delay_samples must be 0 or 1, got {self.delay_samples!r}")
-        c = self.velocity_cutoff_hz
-        if not isinstance(c, (int, float)) or isinstance(c, bool) or not math.isfinite(c) or c < 0:
-            raise ParameterError(f"sensor velocity_cutoff_hz must be a number >= 0 Hz, got {c!r}")
+        check_cutoff_hz(self.velocity_cutoff_hz, "sensor velocity_cutoff_hz")
 
     def quantise(self, q, joint: int):
         r = self.radians_per_count[joint]

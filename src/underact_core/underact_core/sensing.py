@@ -13,6 +13,15 @@ from __future__ import annotations
 
 import math
 
+from .errors import ParameterError
+
+
+def check_cutoff_hz(value, name: str) -> float:
+    """The filter's cutoff as a float; a ParameterError naming `name` unless a number >= 0."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
+        raise ParameterError(f"{name} must be a number >= 0 Hz, got {value!r}")
+    return float(value)
+
 
 def low_pass_coefficient(cutoff_hz: float, dt: float) -> float:
     """a = exp(-2 pi fc dt); 0.0 for fc = 0 (no filtering)."""

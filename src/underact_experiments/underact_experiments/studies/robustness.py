@@ -28,6 +28,7 @@ import numpy as np
 
 from underact_core.batch import Sensor
 from underact_core.model import ArmParameters, BatchArm, ParameterError
+from underact_core.sensing import check_cutoff_hz
 
 from ..output import pyplot, results_dir, write_json
 from ..runner import StudyError, runner_for, software_version
@@ -130,9 +131,10 @@ def run(a) -> dict:
         from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER
         res = (SHOULDER_ENCODER.radians_per_count, ELBOW_ENCODER.radians_per_count) if a.encoders else (0.0, 0.0)
         try:
-            sensor = Sensor(res, a.delay, a.velocity_cutoff if a.encoders else 0.0)
+            cutoff = check_cutoff_hz(a.velocity_cutoff, "--velocity-cutoff") if a.encoders else 0.0
         except ParameterError as e:
-            raise StudyError(str(e).replace("sensor velocity_cutoff_hz", "--velocity-cutoff")) from None
+            raise StudyError(str(e)) from None
+        sensor = Sensor(res, a.delay, cutoff)
     batch_arm = BatchArm(plants)
     out = results_dir(a.out or os.path.join("results", "robustness"))
     chunk = a.chunk_size or 2048   # large batches run fastest (bench_batch); results do not depend on it
