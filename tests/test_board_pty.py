@@ -192,6 +192,12 @@ def left_safe(trace) -> bool:
             and bool(trace.samples) and trace.samples[-1].duty == 0 and not trace.samples[-1].flags & 1)
 
 
+def applied_a_duty(trace, since: float = -math.inf) -> bool:
+    """Whether the board applied a DRIVE with ENABLE and a duty other than 0 after `since`
+    (a starved driver may send duty 0 for a while: no fresh sample)."""
+    return any(a.command == CMD_DRIVE and a.flags & 1 and a.duty != 0 and a.t > since for a in trace.applied)
+
+
 def first_enabled_drive(trace) -> float:
     """When the board first applied a DRIVE with ENABLE: the driver was running from then on."""
     return next(a.t for a in trace.applied if a.command == CMD_DRIVE and a.flags & 1)
@@ -249,13 +255,8 @@ def test_board_watchdog_stops_the_motor_when_the_driver_dies(probe, rig_factory)
     rig = rig_factory()
     wait_for_states(probe, rig)
     t_start = time.monotonic()
-
-    def driven():
-        return any(a.command == CMD_DRIVE and a.flags & 1 and a.duty != 0 and a.t > t_start
-                   for a in rig.trace().applied)
-    # command until the board has applied a duty other than 0 (a starved driver may send duty
-    # 0 for a while: no fresh sample), then a little longer, then kill the driver
-    assert probe.stream_until(lambda t: 0.05, driven, timeout=30.0), rig.log()
+    # command until the board has applied a duty, then a little longer, then kill the driver
+    assert probe.stream_until(lambda t: 0.05, lambda: applied_a_duty(rig.trace(), t_start), timeout=30.0), rig.log()
     probe.stream(lambda t: 0.05, 0.1)
     rig.driver.send_signal(signal.SIGKILL)      # no chance to clean up
     rig.driver.wait(timeout=5)
@@ -419,10 +420,6 @@ class InProcessDriver:
         return False
 
 
-def _applied_nonzero_duty(trace_path) -> bool:
-    return any(a.command == CMD_DRIVE and a.duty != 0 for a in read_trace(trace_path).applied)
-
-
 def _break_and_check(probe, tmp_path, breaker):
     """Drive the board through an in-process driver until it has applied a duty, break the
     driver, and check it stopped by itself leaving the board at duty 0 with the bridge off.
@@ -434,7 +431,7 @@ def _break_and_check(probe, tmp_path, breaker):
         with InProcessDriver(link) as driver:
             assert wait_for(lambda: len(probe.states) > 50, 30.0)
             with probe.commanding(0.2, 0.005):
-                assert wait_for(lambda: _applied_nonzero_duty(trace_path), 60.0, poll=0.1)
+                assert wait_for(lambda: applied_a_duty(read_trace(trace_path)), 60.0, poll=0.1)
                 breaker(driver.node)
                 assert wait_for(lambda: not driver.running(), 30.0)
             assert wait_for(lambda: left_safe(read_trace(trace_path)), 15.0)
