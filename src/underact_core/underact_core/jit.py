@@ -20,6 +20,7 @@ numbers, at the scalar path's speed.  UNDERACT_JIT=0 asks for that explicitly.
 """
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import types
@@ -30,8 +31,10 @@ _kernels = {}                 # parallel (bool) -> the compiled kernel
 _this_thread = threading.local()
 
 
+@functools.lru_cache(maxsize=1)
 def available() -> bool:
-    """Whether the batch path runs compiled (numba importable and not switched off)."""
+    """Whether the batch path runs compiled (numba importable and not switched off); asked
+    once per process, since the batch asks at every control sample."""
     if os.environ.get("UNDERACT_JIT", "1") == "0":
         return False
     try:
