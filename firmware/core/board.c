@@ -69,8 +69,12 @@ uint8_t board_receive(board_t *b, uint8_t byte, host_frame_t out[2])
     if (host_rx_push(&b->rx, byte, &f)) {
         if (b->compact_seen && (int32_t)(b->rx_position - 8u - b->last_compact_end) <= 0)
             b->overlapped++;
-        else if (n < 2u)
-            out[n++] = f;
+        else {
+            if (n < 2u)
+                out[n++] = f;
+            if (b->compact)        /* a frame boundary: a compact DRIVE may follow at once */
+                compact_rx_anchor(&b->crx, (uint8_t)(f.seq + 1u));
+        }
     }
     b->rx_position++;
     return n;
@@ -137,8 +141,8 @@ uint8_t board_apply(board_t *b, const host_frame_t *f, uint32_t now, uint16_t c1
         uint32_t limit = (f->flags & CONFIGURE_COMPACT) ? 2u * (uint32_t)b->max_stream_rate : b->max_stream_rate;
         uint16_t rate = (uint16_t)(f->arg0 < limit ? f->arg0 : limit);
         if ((f->flags & CONFIGURE_COMPACT) && !b->compact) {
-            b->crx.len = 0;        /* a fresh start for the compact receiver */
-            b->crx.locked = 0;
+            /* a fresh start for the compact receiver, anchored after this frame */
+            compact_rx_anchor(&b->crx, (uint8_t)(f->seq + 1u));
         }
         b->compact = (uint8_t)(f->flags & CONFIGURE_COMPACT);
         if (rate != b->stream_rate)

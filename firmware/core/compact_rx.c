@@ -9,9 +9,19 @@ void compact_rx_init(compact_rx_t *rx)
     rx->len = 0;
     rx->locked = 0;
     rx->last_seq = 0;
+    rx->anchored = 0;
+    rx->anchor_seq = 0;
     rx->frames = 0;
     rx->crc_errors = 0;
     rx->garbage_bytes = 0;
+}
+
+void compact_rx_anchor(compact_rx_t *rx, uint8_t seq)
+{
+    rx->len = 0;
+    rx->locked = 0;
+    rx->anchored = 1;
+    rx->anchor_seq = (uint8_t)(seq & 0x0Fu);
 }
 
 static uint16_t sign_extend12(uint16_t v)
@@ -55,6 +65,19 @@ uint8_t compact_rx_push(compact_rx_t *rx, uint8_t byte, host_frame_t out[2])
     rx->buf[rx->len++] = byte;
     while (rx->len >= COMPACT_FRAME_BYTES) {      /* each pass drops a byte or returns */
         uint8_t ok = compact_decode_drive(rx->buf, &first);
+        if (rx->anchored) {
+            uint8_t expected = rx->anchor_seq;
+            rx->anchored = 0;
+            if (ok && first.seq == expected) {
+                if (n < 2u)
+                    out[n++] = first;
+                rx->frames++;
+                rx->locked = 1;
+                rx->last_seq = first.seq;
+                drop(rx, COMPACT_FRAME_BYTES);
+                continue;
+            }
+        }
         if (rx->locked) {
             if (!ok || first.seq != ((rx->last_seq + 1u) & 0x0Fu)) {
                 rx->crc_errors++;

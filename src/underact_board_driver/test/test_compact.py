@@ -85,3 +85,56 @@ def test_step_check_refuses_a_jump_while_locked():
 def test_capacity_2048_hz_fits_115200_baud_both_ways():
     rows = {b: rate for b, _, rate in c.compact_capacity_table()}
     assert rows[115200] == pytest.approx(2304) and 2048 / rows[115200] == pytest.approx(0.8889, abs=1e-4)
+
+
+# ----------------------------------------------------------------------------- anchors
+def _board_in_compact_mode(configure_seq=7):
+    from underact_board_driver.firmware import BoardFirmware
+    fw = BoardFirmware()
+    fw.receive(p.encode_configure(configure_seq, 2048, 100, compact=True), 0.0, (0, 0))
+    assert fw.compact
+    return fw
+
+
+def test_a_compact_drive_right_after_the_configure_that_turns_compact_on_is_taken_alone():
+    fw = _board_in_compact_mode(7)
+    fw.receive(p.encode_zero(8), 0.0, (0, 0))
+    applied = fw.receive(c.encode_compact_drive(9, 300, 0, True), 0.001, (0, 0))
+    assert [(f.seq, f.signed_args()) for f in applied] == [(9, (300, 0))]
+    assert fw.applied_duties() == (300, 0)
+
+
+def test_a_9_byte_frame_anchors_the_next_compact_drive_only_with_the_next_seq():
+    fw = _board_in_compact_mode(7)
+    fw.receive(p.encode_zero(8), 0.0, (0, 0))
+    # the next SEQ after the ZERO (8) is 9: a compact DRIVE with SEQ 11 is not taken alone ...
+    assert fw.receive(c.encode_compact_drive(11, 300, 0, True), 0.001, (0, 0)) == []
+    # ... it needs the frame after it (the hunting rule), then both are taken
+    applied = fw.receive(c.encode_compact_drive(12, 400, 0, True), 0.002, (0, 0))
+    assert [f.seq for f in applied] == [11, 12]
+    # a 9-byte DRIVE (SEQ 40) anchors again: compact 41 is taken at once
+    fw.receive(p.encode_drive(40, 0, 0, True), 0.003, (0, 0))
+    applied = fw.receive(c.encode_compact_drive(41, -500, 0, True), 0.004, (0, 0))
+    assert [(f.seq, f.signed_args()[0]) for f in applied] == [(9, -500)]
+    assert fw.applied_duties() == (-500, 0)
+
+
+def test_the_host_parser_can_take_one_frame_alone_by_a_rule_and_stay_dormant_unless_anchored():
+    alone = c.CompactParser(c.decode_compact_board, lambda f: f.seq,
+                            alone=lambda last, f: (f.seq - last.seq) & 0x0F in (1, 2))
+    pair = c.encode_compact_board(0, 10, 10, 0) + c.encode_compact_board(1, 11, 11, 0)
+    assert len(alone.feed(pair)) == 2
+    damaged = bytearray(c.encode_compact_board(2, 12, 12, 0))
+    damaged[2] ^= 0x10
+    # frame 2 damaged: frame 3 alone is taken by the rule (a pair would need frame 4)
+    got = alone.feed(bytes(damaged) + c.encode_compact_board(3, 13, 13, 0))
+    assert [f.seq for f in got] == [3]
+    strict = c.CompactParser(c.decode_compact_board, lambda f: f.seq)
+    strict.feed(pair)
+    assert strict.feed(bytes(damaged) + c.encode_compact_board(3, 13, 13, 0)) == []
+    dormant = c.CompactParser(c.decode_compact_board, lambda f: f.seq)
+    dormant.hunting = False
+    assert dormant.feed(pair * 3) == []
+    dormant.anchor(5)
+    got = dormant.feed(c.encode_compact_board(5, 1, 2, 0) + c.encode_compact_board(6, 1, 2, 0))
+    assert [f.seq for f in got] == [5, 6]

@@ -102,7 +102,8 @@ class ReferenceBoard:
             compact=fw.compact, overlapped=fw.parser.overlapped, c_frames=fw.parser.compact.frames,
             c_crc_errors=fw.parser.compact.crc_errors, c_garbage=fw.parser.compact.garbage_bytes,
             c_buffered=bytes(fw.parser.compact.buffer), c_locked=fw.parser.compact.locked,
-            c_last_seq=fw.parser.compact.last_seq if fw.parser.compact.locked else None)
+            c_last_seq=fw.parser.compact.last_seq if fw.parser.compact.locked else None,
+            c_anchor=fw.parser.compact.anchor_seq)
 
     def deadline_ticks(self):
         d = self.fw.watchdog_deadline()
@@ -154,7 +155,8 @@ class CoreBoard:
             buffered=bytes(s.rx.buf[:s.rx.len]), compact=bool(s.compact), overlapped=s.overlapped,
             c_frames=s.crx.frames, c_crc_errors=s.crx.crc_errors, c_garbage=s.crx.garbage_bytes,
             c_buffered=bytes(s.crx.buf[:s.crx.len]), c_locked=bool(s.crx.locked),
-            c_last_seq=s.crx.last_seq if s.crx.locked else None)
+            c_last_seq=s.crx.last_seq if s.crx.locked else None,
+            c_anchor=s.crx.anchor_seq if s.crx.anchored else None)
 
     def deadline_ticks(self, ticks: int):
         """Exact deadline (ticks, Fraction) mod 2^32, or None when not armed."""
@@ -195,7 +197,13 @@ compact_drives = st.builds(
     lambda s0, duties, en: b"".join(cp.encode_compact_drive(s0 + k, d1, d2, en) for k, (d1, d2) in enumerate(duties)),
     st.integers(0, 15), st.lists(st.tuples(st.integers(-2047, 2047), st.integers(-2047, 2047)), min_size=1,
                                  max_size=6), st.booleans())
-good = st.one_of(drive, drive, zero, configure, odd_frame, compact_drives, compact_drives)
+# a 9-byte frame and compact DRIVEs that go on from its SEQ: the anchor rule (PROTOCOL.md)
+anchored_drives = st.builds(
+    lambda first, duties, en: first + b"".join(
+        cp.encode_compact_drive(first[1] + 1 + k, d1, d2, en) for k, (d1, d2) in enumerate(duties)),
+    st.one_of(drive, zero, configure),
+    st.lists(st.tuples(st.integers(-2047, 2047), st.integers(-2047, 2047)), min_size=1, max_size=3), st.booleans())
+good = st.one_of(drive, drive, zero, configure, odd_frame, compact_drives, compact_drives, anchored_drives)
 
 
 @st.composite

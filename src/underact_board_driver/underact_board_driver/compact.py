@@ -121,14 +121,23 @@ class CompactParser:
     (CRC-8 and SEQ) and 2^-20 per position while hunting, and after a lost or added byte the
     parser loses the damaged frame and returns the next one a frame late
     (bench/study_compact_frame.py measures both).
+    Anchored (anchor(seq): the next byte fed begins a frame, as after a 9-byte frame): the
+    window there is taken alone, and locks, if it checks and carries that SEQ; if not, hunt.
+    With `alone` (a rule on the last frame returned and a candidate), hunting also takes a
+    single window the rule accepts (the host's relock in lockstep, where the board sends one
+    frame and waits, so a pair never comes).  With hunting False, bytes are dropped unless
+    locked or anchored (the host while the board still sends 10-byte frames).
     Worst case per byte: a bounded number of CRC-8 checks over a 10-byte buffer."""
 
-    def __init__(self, decode, seq_of, plausible=None):
+    def __init__(self, decode, seq_of, plausible=None, alone=None):
         self.decode = decode
         self.seq_of = seq_of
         self.plausible = plausible or (lambda previous, frame: True)
+        self.alone = alone
+        self.hunting = True
         self.buffer = bytearray()
         self.locked = False
+        self.anchor_seq = None    # the SEQ the window at the anchor must carry (None: no anchor)
         self.last = None
         self.last_seq = 0
         self.frames = 0
@@ -138,6 +147,21 @@ class CompactParser:
     def reset(self):
         self.buffer.clear()
         self.locked = False
+        self.anchor_seq = None
+
+    def anchor(self, seq: int):
+        """A frame boundary is known: the next byte fed begins a frame, taken alone if it
+        checks and carries `seq` (mod 16)."""
+        self.buffer.clear()
+        self.locked = False
+        self.anchor_seq = seq & 0x0F
+
+    def _take_alone(self, frame, out, i):
+        out.append((frame, i))
+        self.frames += 1
+        self.locked = True
+        self.last, self.last_seq = frame, self.seq_of(frame)
+        del self.buffer[:COMPACT_FRAME_BYTES]
 
     def feed(self, data) -> list:
         return [f for f, _ in self.feed_with_ends(data)]
@@ -150,9 +174,18 @@ class CompactParser:
         for i, byte in enumerate(bytes(data)):
             buf.append(byte)
             while True:
+                if not (self.locked or self.hunting) and self.anchor_seq is None:
+                    self.garbage_bytes += len(buf)
+                    buf.clear()
+                    break
                 if len(buf) < n:
                     break
                 first = self.decode(bytes(buf[:n]))
+                if self.anchor_seq is not None:
+                    expected, self.anchor_seq = self.anchor_seq, None
+                    if first is not None and self.seq_of(first) == expected:
+                        self._take_alone(first, out, i)
+                        continue
                 if self.locked:
                     if first is None or self.seq_of(first) != (self.last_seq + 1) & 0x0F \
                             or not self.plausible(self.last, first):
@@ -166,9 +199,12 @@ class CompactParser:
                     self.last, self.last_seq = first, self.seq_of(first)
                     del buf[:n]
                     continue
-                if first is None:
+                if first is None or not self.hunting:
                     del buf[:1]
                     self.garbage_bytes += 1
+                    continue
+                if self.alone is not None and self.last is not None and self.alone(self.last, first):
+                    self._take_alone(first, out, i)
                     continue
                 if len(buf) < 2 * n:
                     break
@@ -233,12 +269,16 @@ class BoardReceiver:
         self.overlapped = 0
         self.compact_enabled = False  # compact DRIVEs only in compact mode (set_compact)
 
-    def set_compact(self, on: bool):
-        """Compact mode on (a fresh start for the compact receiver) or off.  Off, the compact
-        receiver does not run: on 9-byte traffic it would find a false pair about once in 7 x 10^7
-        bytes (computed).  The mode is the board's at the time a byte is parsed, as on the board."""
+    def set_compact(self, on: bool, next_seq: int | None = None):
+        """Compact mode on (a fresh start for the compact receiver, anchored at `next_seq`: the
+        CONFIGURE that turns it on ends where a compact DRIVE may begin) or off.  Off, the
+        compact receiver does not run: on 9-byte traffic it would find a false pair about once
+        in 7 x 10^7 bytes (computed).  The mode is the board's at the time a byte is parsed, as
+        on the board."""
         if on and not self.compact_enabled:
             self.compact.reset()
+            if next_seq is not None:
+                self.compact.anchor(next_seq)
         self.compact_enabled = on
 
     @property
@@ -265,18 +305,22 @@ class BoardReceiver:
         return [f for f, _ in self.feed_with_ends(data)]
 
     def feed_with_ends(self, data) -> list:
-        data = bytes(data)
-        base = self.position
-        self.position += len(data)
-        events = [(end, 0, f) for f, end in self.compact.feed_with_ends(data)] if self.compact_enabled else []
-        events += [(end, 1, f) for f, end in self.full.feed_with_ends(data)]
+        """Byte by byte, as the board does: in compact mode a 9-byte frame taken anchors the
+        compact receiver at the byte after it, with the next SEQ (PROTOCOL.md)."""
         out = []
-        for end, kind, f in sorted(events, key=lambda e: (e[0], e[1])):
-            if kind == 0:
-                self.last_compact_end = base + end
-                out.append((f, end))
-            elif base + end - 8 > self.last_compact_end:
-                out.append((f, end))
-            else:
-                self.overlapped += 1
+        for i, byte in enumerate(bytes(data)):
+            position = self.position
+            self.position += 1
+            one = (byte,)
+            if self.compact_enabled:
+                for f, _ in self.compact.feed_with_ends(one):
+                    self.last_compact_end = position
+                    out.append((f, i))
+            for f, _ in self.full.feed_with_ends(one):
+                if position - 8 > self.last_compact_end:
+                    out.append((f, i))
+                    if self.compact_enabled:
+                        self.compact.anchor(f.seq + 1)
+                else:
+                    self.overlapped += 1
         return out

@@ -82,7 +82,7 @@ class BoardFirmware:
             self.referenced = True
         elif f.command == CMD_CONFIGURE:
             self.compact = bool(f.flags & CONFIGURE_COMPACT)
-            self.parser.set_compact(self.compact)
+            self.parser.set_compact(self.compact, f.seq + 1)
             # compact frames are half as long: twice the 10-byte frames' limit
             limit = self.max_stream_rate * (BOARD_FRAME_BYTES // COMPACT_FRAME_BYTES) if self.compact \
                 else self.max_stream_rate

@@ -68,7 +68,8 @@ class HostRxC(ctypes.Structure):
 
 class CompactRxC(ctypes.Structure):
     _fields_ = [("buf", ctypes.c_uint8 * 10), ("len", ctypes.c_uint8), ("locked", ctypes.c_uint8),
-                ("last_seq", ctypes.c_uint8), ("frames", ctypes.c_uint32), ("crc_errors", ctypes.c_uint32),
+                ("last_seq", ctypes.c_uint8), ("anchored", ctypes.c_uint8), ("anchor_seq", ctypes.c_uint8),
+                ("frames", ctypes.c_uint32), ("crc_errors", ctypes.c_uint32),
                 ("garbage_bytes", ctypes.c_uint32)]
 
 

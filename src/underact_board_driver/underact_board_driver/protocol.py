@@ -168,11 +168,12 @@ def encode_zero(seq: int) -> bytes:
     return encode_host(seq, CMD_ZERO)
 
 
-def encode_configure(seq: int, stream_rate_hz: int, watchdog_ms: int) -> bytes:
-    """CONFIGURE: board frames per second (0 stops streaming) and the watchdog time."""
+def encode_configure(seq: int, stream_rate_hz: int, watchdog_ms: int, compact: bool = False) -> bytes:
+    """CONFIGURE: board frames per second (0 stops streaming) and the watchdog time; with
+    compact, the board streams the 5-byte compact frames (compact.py)."""
     _check_int("stream rate", stream_rate_hz, 0, MAX_STREAM_RATE)
     _check_int("watchdog time", watchdog_ms, 1, MAX_WATCHDOG_MS)
-    return encode_host(seq, CMD_CONFIGURE, 0, stream_rate_hz, watchdog_ms)
+    return encode_host(seq, CMD_CONFIGURE, CONFIGURE_COMPACT if compact else 0, stream_rate_hz, watchdog_ms)
 
 
 def encode_board(seq: int, count1: int, count2: int, duty: int, flags: int) -> bytes:
