@@ -1,15 +1,19 @@
 """The driver's protocol logic (BoardSession) against the board's (BoardFirmware) and the arm,
-in simulated time: handshake, angles, commands, watchdogs, gaps, resets, faults, shutdown."""
+in simulated time: handshake, angles, commands, watchdogs, gaps, resets, faults, shutdown;
+and, at the end, the same for the compact frame set (PROTOCOL.md): handshake on 10-byte
+frames, then 5-byte frames each way at 2048 Hz over 115200 baud, the 12-bit counters
+continued to the full count, the inferred duty, gaps, resets."""
 import math
 
 import pytest
 
+from underact_board_driver import compact as c
 from underact_board_driver import protocol as p
 from underact_board_driver.drive import CommandError
 from underact_board_driver.emulator.plant import ArmPlant
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER
 from underact_board_driver.firmware import BoardFirmware
-from underact_board_driver.session import CONFIGURE, RUN, BoardSession, SessionConfig
+from underact_board_driver.session import CONFIGURE, RUN, SWITCH, BoardSession, SessionConfig
 from underact_core.errors import ParameterError
 
 TICK = 1e-4
@@ -309,3 +313,171 @@ def test_lockstep_fault_is_acknowledged_by_the_next_commands_drive():
     assert s.fault_latched and s.poll(t + 0.002) == b""
     frames = p.host_parser().feed(s.command(0.5, t + 0.003))
     assert len(frames) == 1 and not frames[0].enable
+
+
+# ----------------------------------------------------------------------------- compact frames
+COMPACT = SessionConfig(compact=True, stream_rate=2048.0, baud=115200)
+
+
+class CompactLoop(Loop):
+    """Loop with the board's log kept, and the size of every write the session makes."""
+
+    def __init__(self, config=COMPACT, x0=(0.0, 0.0, 0.0, 0.0)):
+        super().__init__(config, x0)
+        self.fw.keep_log = True
+        self.writes = []                   # (time, state of the session, bytes)
+
+    def to_board(self, data):
+        if data:
+            self.writes.append((self.t, self.s.state, bytes(data)))
+        super().to_board(data)
+
+    def within_one_count(self, samples):
+        truth = dict(self.truth)
+        for s in samples:
+            x = truth[s.time]
+            assert abs(s.x[0] - x[0]) <= SHOULDER_ENCODER.radians_per_count + 1e-12, s.time
+            assert abs(s.x[2] - x[2]) <= ELBOW_ENCODER.radians_per_count + 1e-12, s.time
+
+
+def test_configuration_takes_2048_hz_at_115200_only_with_compact_frames():
+    assert COMPACT.handshake_rate == 1036              # 90 % of 1152 10-byte frames/s
+    assert COMPACT.link_budget().board_utilisation == pytest.approx(2048 / 2304)
+    with pytest.raises(ParameterError, match="204800 baud"):
+        SessionConfig(stream_rate=2048.0, baud=115200)
+    with pytest.raises(ParameterError, match="compact frames/s each way.*230400"):
+        SessionConfig(compact=True, stream_rate=2400.0, baud=115200)
+    with pytest.raises(ParameterError, match="compact must be true or false"):
+        SessionConfig(compact="yes")
+
+
+def test_handshake_on_10_byte_frames_then_5_byte_frames_both_ways():
+    loop = CompactLoop()
+    loop.connect()
+    loop.run(0.05)
+    first = [(f.name, f.flags, f.arg0) for _, f in loop.sent[:4]]
+    assert first == [("DRIVE", 0, 0), ("CONFIGURE", 0, 1036), ("ZERO", 0, 0),
+                     ("CONFIGURE", p.CONFIGURE_COMPACT, 2048)]
+    assert loop.s.state == RUN and loop.s.frame_mode == "compact" and loop.fw.compact
+    assert loop.fw.stream_rate == 2048
+    assert loop.samples and loop.samples[0].x == (0.0, 0.0, 0.0, 0.0)
+    t0 = loop.t
+    loop.run(0.3, torque=lambda t: 0.3)
+    running = [d for t, state, d in loop.writes if t > t0]
+    assert len(running) > 250 and all(len(d) == c.COMPACT_FRAME_BYTES for d in running)
+    # the board took every one of them: the first at once (the CONFIGURE anchored its receiver)
+    drives = [f for t, f in loop.fw.log if t > t0 and f.command == p.CMD_DRIVE]
+    assert len(drives) == len(running)
+    assert loop.fw.applied_duties()[0] == loop.s.duty != 0
+    assert loop.s.stats.bad_frames == 0 and loop.s.stats.dropped_frames == 0
+    assert 0.29 * 2048 < len(loop.samples) - 1 < 0.36 * 2048
+
+
+def test_angles_follow_the_arm_within_one_count_across_many_12_bit_wraps():
+    loop = CompactLoop()
+    loop.connect()
+    loop.run(2.0, torque=lambda t: 1.0 if t < 1.2 else -1.0)
+    assert len(loop.samples) > 3900
+    loop.within_one_count(loop.samples)
+    turned = max(abs(s.x[0]) for s in loop.samples) / SHOULDER_ENCODER.radians_per_count
+    assert turned > 3 * 4096                 # three times round the 12-bit counter at least
+
+
+def test_the_duty_is_inferred_as_the_board_applied_it_and_the_effort_from_it():
+    loop = CompactLoop()
+    applied = {}                               # time -> duty applied when a frame was latched then
+    latch = loop.fw.board_frame
+
+    def board_frame(counts):
+        applied[loop.t] = loop.fw.applied_duties()[0]
+        return latch(counts)
+    loop.fw.board_frame = board_frame
+    loop.connect()
+    loop.run(0.3, torque=lambda t: 0.2)
+    running = [s for s in loop.samples if s.time > 0.05]
+    assert len(running) > 400 and all(s.frame.duty == applied[s.time] for s in running)
+    s = loop.samples[-1]
+    assert s.frame.duty != 0 and s.effort == pytest.approx(0.2, abs=0.02)
+    loop.run(0.2, torque=lambda t: None)          # commands stop: duty 0, braking torque only
+    s = loop.samples[-1]
+    assert s.frame.duty == 0 and s.effort == pytest.approx(COMPACT.motor.link_torque(0.0, s.x[1]))
+
+
+def test_after_a_gap_the_16_bit_counters_are_read_again_so_a_long_way_moved_is_counted():
+    loop = CompactLoop()
+    loop.connect()
+    loop.run(0.3, torque=lambda t: 0.3)
+    loop.board_link = False
+    n = len(loop.sent)
+    loop.run(0.3)
+    assert loop.s.state == CONFIGURE and loop.s.stats.gaps == 1
+    # meanwhile the arm was turned by hand by 5 rad: 3413 counts, which 12 bits would take for -683
+    x = loop.plant.x
+    loop.plant.x = (x[0] + 5.0, x[1], x[2] - 2.5, x[3])
+    loop.board_link = True
+    loop.run(0.2, torque=lambda t: 0.3)
+    assert loop.s.state == RUN and loop.s.frame_mode == "compact"
+    assert loop.s.stats.resumes == 1 and loop.s.stats.rezeroes == 0
+    again = [(f.name, f.flags, f.arg0) for _, f in loop.sent[n:] if f.name == "CONFIGURE"]
+    assert again[0] == ("CONFIGURE", 0, 1036) and again[-1] == ("CONFIGURE", p.CONFIGURE_COMPACT, 2048)
+    loop.within_one_count(loop.samples[-300:])
+
+
+def test_a_reset_board_is_zeroed_on_10_byte_frames_then_runs_compact_again():
+    loop = CompactLoop()
+    loop.connect()
+    loop.run(0.3, torque=lambda t: 0.3)
+    loop.fw = BoardFirmware()                  # power cycle: 10-byte frames, not streaming, counters 0
+    loop.fw.keep_log = True
+    loop.next_sample = None
+    loop.run(0.6, torque=lambda t: None)
+    assert loop.s.state == RUN and loop.s.stats.rezeroes == 1 and loop.fw.compact
+    assert any("lost its state" in e.text for e in loop.s.drain_events())
+
+
+class NoCompactBoard(BoardFirmware):
+    """A board whose firmware lacks the compact set: CONFIGURE flags must be 0."""
+
+    def apply(self, f, now, counts):
+        if f.command == p.CMD_CONFIGURE and f.flags:
+            self.frames_rejected += 1
+            return False
+        return super().apply(f, now, counts)
+
+
+def test_a_board_without_compact_frames_is_named_and_never_driven():
+    loop = CompactLoop()
+    loop.fw = NoCompactBoard()
+    loop.connect()
+    loop.run(1.5, torque=lambda t: 0.3)
+    assert loop.s.state == SWITCH and loop.samples == []
+    assert not any(f.command == p.CMD_DRIVE and f.enable for _, f in loop.sent)
+    events = [e.text for e in loop.s.drain_events()]
+    assert any("no compact frame from the board after 5 CONFIGUREs with COMPACT" in e for e in events)
+    assert loop.s.status()[1] == "connecting"
+
+
+def test_lockstep_switches_frame_by_frame_and_relocks_on_one_frame_after_a_damaged_one():
+    """Lockstep: the board sends one frame and waits, so each frame is answered by one frame,
+    and after a damaged frame the next one alone is taken (a pair would never come)."""
+    s = BoardSession(SessionConfig(lockstep=True, compact=True, stream_rate=2048.0, baud=115200))
+    host = c.BoardReceiver()
+    s.connect(0.0)
+    s.receive(p.encode_board(0, 0, 0, 0, p.FLAG_WATCHDOG), 0.001)
+    assert host.feed(s.poll(0.001))[-1].command == p.CMD_ZERO
+    s.receive(p.encode_board(1, 0, 0, 0, p.FLAG_WATCHDOG | p.FLAG_ZEROED), 0.002)
+    assert s.state == SWITCH and s.next_deadline(0.002) == 0.002
+    configure = host.feed(s.poll(0.002))
+    assert [(f.command, f.flags, f.arg0) for f in configure] == [(p.CMD_CONFIGURE, p.CONFIGURE_COMPACT, 2048)]
+    assert s.poll(0.0021) == b""                        # one answer per frame
+    samples = s.receive(c.encode_compact_board(2, 0, 0, p.FLAG_WATCHDOG | p.FLAG_ZEROED), 0.003)
+    assert s.state == RUN and len(samples) == 1           # published at once: the board waits
+    out = s.command(0.2, 0.003)
+    assert len(out) == 5 and c.decode_compact_drive(out).seq == (configure[0].seq + 1) & 0x0F
+    s.receive(c.encode_compact_board(3, 2, 1, p.FLAG_ENABLED), 0.004)
+    damaged = bytearray(c.encode_compact_board(4, 4, 2, p.FLAG_ENABLED))
+    damaged[1] ^= 0x04
+    assert s.receive(bytes(damaged), 0.005) == []
+    samples = s.receive(c.encode_compact_board(5, 6, 3, p.FLAG_ENABLED), 0.006)
+    assert len(samples) == 1 and samples[0].frame.seq == 5 and s.stats.dropped_frames == 1
+    assert samples[0].x[0] == pytest.approx(6 * SHOULDER_ENCODER.radians_per_count)

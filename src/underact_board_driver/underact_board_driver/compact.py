@@ -175,8 +175,7 @@ class CompactParser:
             buf.append(byte)
             while True:
                 if not (self.locked or self.hunting) and self.anchor_seq is None:
-                    self.garbage_bytes += len(buf)
-                    buf.clear()
+                    buf.clear()           # dormant: not this parser's bytes (not counted)
                     break
                 if len(buf) < n:
                     break

@@ -46,10 +46,11 @@ from underact_ros.spin import spin_node
 from .drive import CommandError
 from .encoders import EncoderGeometry
 from .port import PortLost, SerialPort
-from .protocol import link_budget, sequence_gap
+from .protocol import sequence_gap
 from .session import ERROR, FREE_RUN_RPM, RPM, RUN, SPEED_MARGIN, WARN, BoardSession, SessionConfig
 
 CLOCK_MODES = ("realtime", "lockstep")
+FRAME_SETS = ("full", "compact")
 DIAGNOSTICS_TOPIC = "diagnostics"
 STATUS_TOPIC = "board/status"
 
@@ -70,6 +71,9 @@ def session_parameters() -> tuple:
               kind="float_list", length=2),
         Param("stream_rate", 1000.0, "board frames per second (whole Hz); refused if the baud cannot carry it",
               low=0.0, low_open=True),
+        Param("frame_set", "full", "full: 10-byte board frames, 9-byte host frames; compact: 5-byte frames each "
+              "way after a handshake on full ones (PROTOCOL.md), 2048 Hz fits 115200 baud",
+              choices=FRAME_SETS),
         Param("clock_mode", "realtime", "realtime: a real board's timing; lockstep: one DRIVE frame per torque "
               "command, for board_emulator --clock lockstep", choices=CLOCK_MODES),
         _positive("plausibility.free_run_rpm", FREE_RUN_RPM, "motor free-run speed at the gearbox output, rpm"),
@@ -123,6 +127,7 @@ def config_from_parameters(node) -> SessionConfig:
     elbow = EncoderGeometry(ppr[1], quadrature, int(direction[1]))
     return SessionConfig(
         lockstep=p["clock_mode"] == "lockstep",
+        compact=p["frame_set"] == "compact",
         stream_rate=p["stream_rate"],
         baud=p["baud"],
         board_watchdog=p["board_watchdog"],
@@ -196,7 +201,8 @@ class BoardDriverNode(Node):
         self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
         self.create_timer(diagnostics_period, self.publish_diagnostics)
 
-        self.get_logger().info(f"port {self.port.path}; {link_budget(c.stream_rate, c.baud).describe()}; "
+        frames = "compact frames, " if c.compact else ""
+        self.get_logger().info(f"port {self.port.path}; {frames}{c.link_budget().describe()}; "
                                f"board watchdog {c.watchdog_ms} ms, command timeout {c.command_timeout:g} s, "
                                f"velocity filter {c.velocity_cutoff_hz:g} Hz, counts/rev "
                                f"{c.shoulder.counts_per_revolution:g} and {c.elbow.counts_per_revolution:g}")

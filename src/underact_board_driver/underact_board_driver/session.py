@@ -65,11 +65,15 @@ from underact_core.errors import ParameterError
 
 from .drive import CommandError, CommandWatchdog, duty_for_torque, torque_for_duty
 from .encoders import ELBOW_ENCODER, SHOULDER_ENCODER, EncoderGeometry, JointChannel, signed_delta
-from .protocol import (BOARD_FRAME_BYTES, HOST_FRAME_BYTES, BoardFrame, LinkCapacityError, board_parser,
-                       encode_configure, encode_drive, encode_zero, frame_time, link_budget)
+from .compact import (COMPACT_COUNTER_MASK, COMPACT_FRAME_BYTES, CompactParser, compact_step,
+                      decode_compact_board, encode_compact_drive)
+from .protocol import (BOARD_FRAME_BYTES, HOST_FRAME_BYTES, BoardFrame, LinkBudget, LinkCapacityError, board_parser,
+                       STANDARD_BAUDS, encode_configure, encode_drive, encode_zero, frame_time, link_budget,
+                       max_frame_rate)
 
 CONFIGURE = "configure"
 ZERO = "zero"
+SWITCH = "switch"
 RUN = "run"
 
 OK, WARN, ERROR = "ok", "warn", "error"
@@ -130,6 +134,7 @@ class SessionConfig:
     rate_tolerance: float = 1.5        # observed / configured rate above this: too fast; below 1/this: too slow
     log_throttle: float = 1.0          # s: repeats of one kind of event are summed into one line per this
     lockstep: bool = False             # the board runs on a virtual clock (board_emulator --clock lockstep)
+    compact: bool = False              # run on the 5-byte compact frames (PROTOCOL.md); handshake on 10-byte ones
 
     def __post_init__(self):
         for name in ("board_watchdog", "command_timeout", "handshake_timeout", "link_timeout", "sample_margin",
@@ -144,8 +149,10 @@ class SessionConfig:
         if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r <= 0 \
                 or r != int(r) or r > 0xFFFF:
             raise ParameterError(f"parameter stream_rate must be a whole number of Hz in 1..65535, got {r!r}")
+        if not isinstance(self.compact, bool):
+            raise ParameterError(f"parameter compact must be true or false, got {self.compact!r}")
         try:
-            link_budget(float(r), self.baud)
+            self.link_budget()
         except LinkCapacityError as exc:
             raise ParameterError(str(exc)) from None
         if self.command_timeout < 2.0 * self.host_frame_time or self.command_timeout < 1.0 / r:
@@ -172,6 +179,10 @@ class SessionConfig:
             if counts >= 16384:
                 raise ParameterError(f"parameter speed_limits: {v:g} rad/s for the {joint} is {counts:.0f} counts "
                                      f"per frame, beyond what a 16-bit counter can tell apart (16384)")
+            if self.compact and counts >= 1024:
+                raise ParameterError(f"parameter speed_limits: {v:g} rad/s for the {joint} is {counts:.0f} counts "
+                                     f"per frame, beyond what compact frames' 12-bit counters tell apart with a "
+                                     f"frame lost (1024)")
         n = self.implausible_limit
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ParameterError(f"parameter implausible_limit must be a whole number >= 1, got {n!r}")
@@ -201,11 +212,51 @@ class SessionConfig:
 
     @property
     def host_frame_time(self) -> float:
-        return frame_time(self.baud, HOST_FRAME_BYTES)
+        """Line time of a DRIVE while running (a compact one with compact)."""
+        return frame_time(self.baud, COMPACT_FRAME_BYTES if self.compact else HOST_FRAME_BYTES)
 
     @property
     def board_frame_time(self) -> float:
-        return frame_time(self.baud, BOARD_FRAME_BYTES)
+        """Line time of a board frame while running (a compact one with compact)."""
+        return frame_time(self.baud, COMPACT_FRAME_BYTES if self.compact else BOARD_FRAME_BYTES)
+
+    @property
+    def handshake_rate(self) -> int:
+        """The stream rate asked for on 10-byte frames (CONFIGURE without COMPACT): the
+        stream rate, or with compact frames, if 10-byte frames cannot carry it at this baud,
+        90 % of what they can."""
+        r = int(self.stream_rate)
+        if not self.compact:
+            return r
+        try:
+            link_budget(float(r), self.baud)
+            return r
+        except LinkCapacityError:
+            return max(1, math.floor(0.9 * max_frame_rate(self.baud, BOARD_FRAME_BYTES)))
+
+    def link_budget(self) -> LinkBudget:
+        """The line's load while running (LinkCapacityError if it cannot carry the stream rate)."""
+        if self.compact:
+            return _compact_link_budget(float(self.stream_rate), self.baud)
+        return link_budget(float(self.stream_rate), self.baud)
+
+    def counts_per_frame(self) -> tuple:
+        """The most counts each joint can move in one period at its speed limit."""
+        return tuple(v / self.stream_rate / g.radians_per_count
+                     for v, g in zip(self.speed_limits, (self.shoulder, self.elbow)))
+
+
+def _compact_link_budget(stream_rate: float, baud: int) -> LinkBudget:
+    """The load of compact frames (5 bytes each way) at this baud, or LinkCapacityError."""
+    if isinstance(baud, bool) or not isinstance(baud, int) or baud <= 0:
+        raise LinkCapacityError(f"baud must be a positive integer, got {baud!r}")
+    capacity = max_frame_rate(baud, COMPACT_FRAME_BYTES)
+    if stream_rate > capacity:
+        need = next((b for b in STANDARD_BAUDS if max_frame_rate(b, COMPACT_FRAME_BYTES) >= stream_rate), None)
+        raise LinkCapacityError(f"{stream_rate:g} compact frames/s each way need {stream_rate * COMPACT_FRAME_BYTES:g} "
+                                f"bytes/s; {baud} baud carries {baud / 10:g}" +
+                                (f" (use {need} baud or more)" if need else ""))
+    return LinkBudget(baud, stream_rate, capacity, capacity)
 
 
 @dataclass
@@ -344,6 +395,59 @@ class BoardSession:
         self.recent = {}                 # key -> (level, text, time) of passing trouble, held log_throttle
         self.latest_time = None          # the latest `now` given to receive, poll or command
         self.x = (0.0, 0.0, 0.0, 0.0)
+        # Compact frames (config.compact): the handshake runs on 10-byte frames; then CONFIGURE
+        # with COMPACT (state SWITCH) and the board streams 5-byte frames, which this parser finds.
+        # frame_mode: "full" (10-byte frames), "switching" (10-byte frames, and a compact frame
+        # taken only where one begins right after a 10-byte frame, with its SEQ) or "compact".
+        self.frame_mode = "full"
+        self._max_counts = config.counts_per_frame()
+        self.compact_parser = CompactParser(decode_compact_board, lambda f: f.seq, self._compact_plausible,
+                                            self._compact_alone if config.lockstep else None)
+        self.compact_parser.hunting = False
+        self.switch_zeroed = False       # SWITCH: the reference came from a ZERO just now
+        self.last_full_seq = None        # SEQ of the last 10-byte frame parsed
+        self.switch_retries = 0
+
+    # ------------------------------------------------------------------ compact frames
+    def _compact_steps_ok(self, previous, frame, periods: int) -> bool:
+        m1, m2 = self._max_counts
+        return (abs(compact_step(previous.count1, frame.count1)) <= m1 * periods + 1.0
+                and abs(compact_step(previous.count2, frame.count2)) <= m2 * periods + 1.0)
+
+    def _compact_plausible(self, previous, frame) -> bool:
+        """The parser's step check: consecutive frames within the joints' speed limits."""
+        return self._compact_steps_ok(previous, frame, 1)
+
+    def _compact_alone(self, last, frame) -> bool:
+        """Lockstep relock: the board sends one frame and waits, so the hunting rule's pair
+        never comes; one frame 1..3 SEQs on, within the speed limits for that time, is taken."""
+        step = (frame.seq - last.seq) & 0x0F
+        return 1 <= step <= 3 and self._compact_steps_ok(last, frame, step)
+
+    def _extend(self, cf) -> BoardFrame:
+        """A compact frame as the BoardFrame it stands for: the 12-bit counters continued to
+        16 bits from the last count taken (from 0 while zeroing), the 4-bit SEQ continued from
+        the last frame's, and the duty inferred: the last DRIVE's while ENABLED is set and
+        WATCHDOG and FAULT are clear, else 0."""
+        last1, last2 = self.shoulder.unwrapper.last_raw, self.elbow.unwrapper.last_raw
+        if self.state in (CONFIGURE, ZERO) or last1 is None:
+            last1 = last2 = 0
+        raw1 = (last1 + compact_step(last1 & COMPACT_COUNTER_MASK, cf.count1)) & 0xFFFF
+        raw2 = (last2 + compact_step(last2 & COMPACT_COUNTER_MASK, cf.count2)) & 0xFFFF
+        base = self.last_frame.seq if self.last_frame is not None else 0
+        seq = (base + ((cf.seq - base) & 0x0F)) & 0xFF
+        duty = self.duty if cf.enabled and not cf.watchdog and not cf.fault else 0
+        return BoardFrame(seq, raw1, raw2, duty, cf.flags)
+
+    def _switching_frames(self, data) -> list:
+        """10-byte frames, then, from where one ends, a compact frame with the next SEQ."""
+        fulls = self.parser.feed_with_ends(data)
+        items = [(f, False) for f, _ in fulls]
+        start = 0
+        if fulls:
+            start = fulls[-1][1] + 1
+            self.compact_parser.anchor(fulls[-1][0].seq + 1)
+        return items + [(f, True) for f in self.compact_parser.feed(data[start:])]
 
     # ------------------------------------------------------------------ helpers
     def _next_seq(self) -> int:
@@ -409,11 +513,31 @@ class BoardSession:
             self.on_drive_sent(seq, self.pending_command_time, now, self.pending_command_sample)
         self.pending_command_time = None
         self.pending_command_sample = None
+        if self.state == RUN and self.frame_mode == "compact":
+            return encode_compact_drive(seq, duty, 0, enable)
         return encode_drive(seq, duty, 0, enable)
 
-    def _configure_frame(self, now: float) -> bytes:
+    def _configure_frame(self, now: float, compact: bool = False) -> bytes:
+        """CONFIGURE: 10-byte frames at the handshake rate, or (compact, with config.compact)
+        compact frames at the stream rate."""
+        c = self.config
         self.handshake_sent = now
-        return encode_configure(self._next_seq(), int(self.config.stream_rate), self.config.watchdog_ms)
+        compact = compact and c.compact
+        if compact:
+            if self.frame_mode != "compact":
+                self.frame_mode = "switching"
+                self.compact_parser.reset()
+                # hunting only after a retry: until then a compact frame is taken only where
+                # one begins right after a 10-byte frame (here: the last one, if no bytes came after it)
+                self.compact_parser.hunting = self.state == SWITCH and self.switch_retries > 0
+                if self.last_full_seq is not None and not self.parser.buffer:
+                    self.compact_parser.anchor(self.last_full_seq + 1)
+        elif self.frame_mode != "full":
+            self.frame_mode = "full"
+            self.parser.reset()
+            self.compact_parser.reset()
+        rate = int(c.stream_rate) if compact else c.handshake_rate
+        return encode_configure(self._next_seq(), rate, c.watchdog_ms, compact)
 
     def _zero_frame(self, now: float) -> bytes:
         self.handshake_sent = now
@@ -457,6 +581,8 @@ class BoardSession:
             level, word, detail = ERROR, "fault", conditions[0][1]
         elif self.state == ZERO and self.reference_lost:
             level, word, detail = ERROR, "rezeroing", conditions[0][1]
+        elif self.state == SWITCH:
+            level, word, detail = WARN, "connecting", "switching the board to compact frames"
         elif self.state == RUN:
             if conditions:
                 level, detail = conditions[0]
@@ -484,6 +610,8 @@ class BoardSession:
     def connect(self, now: float) -> bytes:
         """The port was (re)opened, its input flushed. Returns the bytes to write."""
         self.parser.reset()
+        self.compact_parser.reset()
+        self.frame_mode = "full"
         self.state = CONFIGURE
         self.last_frame_time = None
         out = b""
@@ -498,12 +626,15 @@ class BoardSession:
         self.state = None
         self.fresh_command = False
         self.parser.reset()
+        self.compact_parser.reset()
+        self.frame_mode = "full"
 
     def _start_zeroing(self, now: float, reason: str | None):
         """Go to ZERO: bridge off first, then ZERO once the board shows it off and ZEROED clear."""
         self.state = ZERO
         self.awaiting_clear = True
         self.pending_zero = False
+        self.pending_configure = False
         self.pending_send = True          # the DRIVE without ENABLE, sent by poll()
         self.fresh_command = False
         self.reference_lost = reason
@@ -520,20 +651,37 @@ class BoardSession:
     def receive(self, data, now: float) -> list:
         """Bytes read from the port at `now`; returns the JointSamples to publish."""
         self.latest_time = now
-        frames = self.parser.feed(data)
-        self.stats.bad_frames = self.parser.crc_errors
-        self.stats.garbage_bytes = self.parser.garbage_bytes
+        if self.frame_mode == "compact":
+            items = [(f, True) for f in self.compact_parser.feed(data)]
+        elif self.frame_mode == "switching":
+            items = self._switching_frames(data)
+        else:
+            items = [(f, False) for f in self.parser.feed(data)]
+        self.stats.bad_frames = self.parser.crc_errors + self.compact_parser.crc_errors
+        self.stats.garbage_bytes = self.parser.garbage_bytes + self.compact_parser.garbage_bytes
         out = []
-        for f in frames:
-            s = self._frame(f, now)
+        for f, compact in items:
+            if compact:
+                if self.frame_mode != "compact":      # the board streams compact frames now
+                    self.frame_mode = "compact"
+                    self.compact_parser.hunting = True
+                    self.parser.reset()
+                f = self._extend(f)
+            elif self.frame_mode == "compact":
+                continue                              # a 10-byte frame after the switch: not the board's
+            else:
+                self.last_full_seq = f.seq
+            s = self._frame(f, now, compact)
             if s is not None:
                 out.append(s)
         return out
 
-    def _frame(self, f: BoardFrame, now: float):
+    def _frame(self, f: BoardFrame, now: float, compact: bool = False):
         st = self.stats
         st.frames += 1
         self.silent_retries = 0
+        if self.state == SWITCH:
+            return self._switch_frame(f, now, compact)
         if self.state == CONFIGURE:
             problem = None
             if self.referenced and (f.enabled or self.fault_latched) and self.last_frame is not None:
@@ -582,6 +730,44 @@ class BoardSession:
             return None
         return self._run_frame(f, now)
 
+    def _switch_frame(self, f: BoardFrame, now: float, compact: bool):
+        """SWITCH: 10-byte frames keep the count going until the first compact frame, which
+        continues it (checked against the speed limits) and starts RUN."""
+        c = self.config
+        if f.fault and not self.fault_latched:
+            self.fault_latched = True
+            self.stats.faults += 1
+            self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
+        problem = self._implausible(f, now - self.reference_time + 1.0 / c.handshake_rate)
+        if problem:
+            self.stats.implausible_frames += 1
+            self.implausible_run += 1
+            self._throttled("implausible", "warn", f"implausible board frame dropped: {problem}", now)
+            if self.implausible_run >= c.implausible_limit:
+                self._lose_reference(f"{self.implausible_run} implausible frames in a row ({problem})", now)
+            return None
+        self.implausible_run = 0
+        self.shoulder.resume(f.count1)
+        self.elbow.resume(f.count2)
+        self.last_frame, self.last_frame_time, self.reference_time = f, now, now
+        if not compact:
+            if c.lockstep:
+                self.pending_configure = True     # lockstep: every frame is answered, here by CONFIGURE again
+            return None
+        self._event("info", f"board streams compact frames: {c.stream_rate:g} Hz at {c.baud} baud")
+        return self._enter_run(f, now, zeroed=self.switch_zeroed)
+
+    def _start_switch(self, f: BoardFrame, now: float, zeroed: bool):
+        """Referenced on 10-byte frames: ask for compact frames (CONFIGURE with COMPACT)."""
+        self.state = SWITCH
+        self.switch_zeroed = zeroed and f.zeroed
+        self.switch_retries = 0
+        self.implausible_run = 0
+        self.fresh_command = False
+        self.last_frame, self.last_frame_time, self.reference_time = f, now, now
+        self.pending_configure = True
+        return None
+
     def _zero_step(self, f: BoardFrame):
         """ZERO state, before the ZERO: once a frame shows the bridge off and ZEROED clear, ZERO."""
         if not f.zeroed and not f.enabled:
@@ -593,6 +779,15 @@ class BoardSession:
         previous, previous_time = self.last_frame, self.last_frame_time
         step = (f.seq - previous.seq) & 0xFF
         long_gap = not c.lockstep and now - previous_time > 100.0 * c.period   # the 8-bit sequence may have wrapped
+        if long_gap and self.frame_mode == "compact":
+            # 12-bit counters cannot tell how far a joint went meanwhile: read the 16-bit ones
+            self.stats.gaps += 1
+            self._event("error", f"no compact frame for {now - previous_time:.3f} s: motor off (no DRIVE "
+                                 f"frames), reading the 16-bit counters on 10-byte frames again")
+            self.state = CONFIGURE
+            self.fresh_command = False
+            self.pending_configure = True
+            return None
         restart = False
         if not long_gap:
             if step == 0:
@@ -747,6 +942,8 @@ class BoardSession:
             self.losing = None
 
     def _enter_run(self, f: BoardFrame, now: float, zeroed: bool):
+        if self.config.compact and self.frame_mode != "compact":
+            return self._start_switch(f, now, zeroed)
         self.state = RUN
         self.silent_retries = 0
         self.board_watchdog_seen = f.watchdog
@@ -856,6 +1053,22 @@ class BoardSession:
             return b""
         self.latest_time = now
         self.events += self.throttled.flush(now)
+        if self.state == SWITCH:
+            if self.pending_configure:
+                self.pending_configure = False
+                return self._configure_frame(now, compact=True)
+            if now - self.handshake_sent >= c.handshake_timeout:
+                self.stats.handshake_retries += 1
+                self.switch_retries += 1
+                if self.switch_retries in (5, 50) or self.switch_retries % 300 == 0:
+                    self._event("error", f"no compact frame from the board after {self.switch_retries} CONFIGUREs "
+                                         f"with COMPACT: does its firmware have the compact frame set? "
+                                         f"(compact: false runs on 10-byte frames)")
+                return self._configure_frame(now, compact=True)
+            return b""
+        if self.state == CONFIGURE and self.pending_configure:
+            self.pending_configure = False
+            return self._configure_frame(now)
         if self.state in (CONFIGURE, ZERO):
             out = b""
             if self.state == ZERO and self.pending_send:
@@ -888,11 +1101,12 @@ class BoardSession:
                                  f"(no DRIVE frames), asking the board to stream again")
             self.state = CONFIGURE
             self.fresh_command = False
+            self.pending_configure = False
             return self._configure_frame(now)
         out = b""
         if self.pending_configure:
             self.pending_configure = False
-            out += self._configure_frame(now)
+            out += self._configure_frame(now, compact=True)
         if self.watchdog.check(now):
             self.stats.command_timeouts += 1
             self._event("warn", f"no torque command for {c.command_timeout:g} s: duty 0")
@@ -914,8 +1128,9 @@ class BoardSession:
         """When poll() next has something to do (at the latest 10 ms from now)."""
         c = self.config
         t = now + 0.01
-        if self.state in (CONFIGURE, ZERO):
-            if self.pending_zero or (self.state == ZERO and self.pending_send):
+        if self.state in (CONFIGURE, ZERO, SWITCH):
+            if self.pending_zero or (self.state == ZERO and self.pending_send) \
+                    or (self.state != ZERO and self.pending_configure):
                 return now
             return min(t, self.handshake_sent + c.handshake_timeout)
         if self.state != RUN:
