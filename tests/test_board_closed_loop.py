@@ -146,3 +146,41 @@ def test_lockstep_runs_are_identical(tmp_path):
     assert len(first) == len(second) >= int(2.0 * RATE)
     assert first == second
     assert max(abs(x[0]) for _, x, _ in first) > 0.3          # the arm moved: the comparison means something
+
+
+def test_the_thesis_sample_time_on_the_thesis_line_with_compact_frames(tmp_path):
+    """1/2048 s over 115200 baud, which only the compact frames carry (5 bytes each way,
+    PROTOCOL.md): x_d2 through the control process and the C core must end within 0.05 rad,
+    with 1 % of the board's bytes given a flipped bit.  Host->board damage is left out: in
+    lockstep a damaged compact DRIVE leaves the board's receiver waiting for the second of a
+    pair that the host sends only after the board's next frame (PROTOCOL.md says so)."""
+    from underact_board_driver.protocol import CMD_DRIVE
+    rate = 2048.0
+    loop = ClosedLoop(str(ROOT), str(tmp_path), CASES["x_d2"], stream_rate=rate, baud=115200,
+                      emulator_args=("--firmware", "c", "--flip-rate", "0.01", "--faults-direction", "to-host",
+                                     "--seed", "3"),
+                      driver_params={"frame_set": "compact"}, controller_params_files=[str(PROTOTYPE_GAINS)],
+                      form="realtime")
+    try:
+        t0 = loop.wait_closed()
+        loop.run(DURATION)
+        error = loop.final_error(DURATION)
+        trace = loop.trace()
+    finally:
+        loop.stop()
+    frames, bad, dropped = driver_counts(loop)
+    print(f"x_d2 at 2048 Hz over 115200 baud, compact frames, 1 % flipped bytes to the host: e = ({error[0]:+.4f}, "
+          f"{error[1]:+.4f}) rad; driver got {frames} frames, {bad} bad, {dropped} dropped; {loop.emulator.summary()}")
+    assert within(error), error
+    assert any("board streams compact frames: 2048 Hz at 115200 baud" in line
+               for line in loop.group.lines.get("control_loop", []))
+    samples = [s for s in trace.samples if t0 < s.t <= t0 + DURATION]     # t0: the switch to compact frames
+    assert len(samples) >= DURATION * rate - 1
+    assert all(abs(b.t - a.t - 1.0 / rate) < 2e-6 for a, b in zip(samples, samples[1:]))
+    # a 5-byte frame survives 1 % per-byte damage with probability 0.99^5 = 95.1 %
+    damaged = 1 - 0.99 ** 5
+    sent = frames + dropped
+    assert 0.75 * damaged < dropped / sent < 1.25 * damaged, (dropped, sent)
+    drives = [a for a in trace.applied if a.command == CMD_DRIVE and t0 <= a.t < t0 + DURATION]
+    assert len(drives) > 0.9 * rate * DURATION
+    assert "0 lockstep timeouts" in loop.emulator.summary()

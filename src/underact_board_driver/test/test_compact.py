@@ -122,13 +122,20 @@ def test_a_9_byte_frame_anchors_the_next_compact_drive_only_with_the_next_seq():
 def test_the_host_parser_can_take_one_frame_alone_by_a_rule_and_stay_dormant_unless_anchored():
     alone = c.CompactParser(c.decode_compact_board, lambda f: f.seq,
                             alone=lambda last, f: (f.seq - last.seq) & 0x0F in (1, 2))
+    alone.anchor(0)
+    assert [f.seq for f in alone.feed(c.encode_compact_board(0, 10, 10, 0))] == [0]
+    assert [f.seq for f in alone.feed(c.encode_compact_board(1, 11, 11, 0))] == [1]
     pair = c.encode_compact_board(0, 10, 10, 0) + c.encode_compact_board(1, 11, 11, 0)
-    assert len(alone.feed(pair)) == 2
     damaged = bytearray(c.encode_compact_board(2, 12, 12, 0))
     damaged[2] ^= 0x10
-    # frame 2 damaged: frame 3 alone is taken by the rule (a pair would need frame 4)
+    # frame 2 damaged: frame 3 alone, the last 5 bytes fed, is taken by the rule (a pair would need frame 4)
     got = alone.feed(bytes(damaged) + c.encode_compact_board(3, 13, 13, 0))
     assert [f.seq for f in got] == [3]
+    # a window that checks but is not the last 5 bytes fed is not taken alone
+    damaged = bytearray(c.encode_compact_board(4, 14, 14, 0))
+    damaged[0] ^= 0x01
+    assert alone.feed(bytes(damaged) + c.encode_compact_board(5, 15, 15, 0)[:3]) == []
+    assert [f.seq for f in alone.feed(c.encode_compact_board(5, 15, 15, 0)[3:])] == [5]
     strict = c.CompactParser(c.decode_compact_board, lambda f: f.seq)
     strict.feed(pair)
     assert strict.feed(bytes(damaged) + c.encode_compact_board(3, 13, 13, 0)) == []

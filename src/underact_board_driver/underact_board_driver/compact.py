@@ -123,9 +123,9 @@ class CompactParser:
     (bench/study_compact_frame.py measures both).
     Anchored (anchor(seq): the next byte fed begins a frame, as after a 9-byte frame): the
     window there is taken alone, and locks, if it checks and carries that SEQ; if not, hunt.
-    With `alone` (a rule on the last frame returned and a candidate), hunting also takes a
-    single window the rule accepts (the host's relock in lockstep, where the board sends one
-    frame and waits, so a pair never comes).  With hunting False, bytes are dropped unless
+    With `alone` (a rule on the last frame returned and a candidate: the host in lockstep,
+    where the board sends one frame and waits, so a pair never comes), hunting takes only the
+    window that ends at the last byte fed (the board's latest frame), if the rule accepts it.  With hunting False, bytes are dropped unless
     locked or anchored (the host while the board still sends 10-byte frames).
     Worst case per byte: a bounded number of CRC-8 checks over a 10-byte buffer."""
 
@@ -171,7 +171,9 @@ class CompactParser:
         out = []
         buf = self.buffer
         n = COMPACT_FRAME_BYTES
-        for i, byte in enumerate(bytes(data)):
+        data = bytes(data)
+        end = len(data) - 1
+        for i, byte in enumerate(data):
             buf.append(byte)
             while True:
                 if not (self.locked or self.hunting) and self.anchor_seq is None:
@@ -198,12 +200,19 @@ class CompactParser:
                     self.last, self.last_seq = first, self.seq_of(first)
                     del buf[:n]
                     continue
-                if first is None or not self.hunting:
+                if self.alone is not None:
+                    # lockstep: the board sends one frame and waits, so its latest frame is the
+                    # last 5 bytes fed: only that window may be taken, by the rule
+                    if first is not None and self.hunting and len(buf) == n and i == end \
+                            and self.last is not None and self.alone(self.last, first):
+                        self._take_alone(first, out, i)
+                        continue
                     del buf[:1]
                     self.garbage_bytes += 1
                     continue
-                if self.alone is not None and self.last is not None and self.alone(self.last, first):
-                    self._take_alone(first, out, i)
+                if first is None or not self.hunting:
+                    del buf[:1]
+                    self.garbage_bytes += 1
                     continue
                 if len(buf) < 2 * n:
                     break

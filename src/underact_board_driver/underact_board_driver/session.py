@@ -420,9 +420,10 @@ class BoardSession:
 
     def _compact_alone(self, last, frame) -> bool:
         """Lockstep relock: the board sends one frame and waits, so the hunting rule's pair
-        never comes; one frame 1..3 SEQs on, within the speed limits for that time, is taken."""
+        never comes; its latest frame (the last 5 bytes read) is taken if it is 1..8 SEQs on
+        and within the speed limits for that time."""
         step = (frame.seq - last.seq) & 0x0F
-        return 1 <= step <= 3 and self._compact_steps_ok(last, frame, step)
+        return 1 <= step <= 8 and self._compact_steps_ok(last, frame, step)
 
     def _extend(self, cf) -> BoardFrame:
         """A compact frame as the BoardFrame it stands for: the 12-bit counters continued to

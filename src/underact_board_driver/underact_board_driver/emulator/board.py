@@ -49,6 +49,8 @@ class BoardEmulator:
         self.tx_overflow = 0
         self.stalls = 0            # times host bytes were found after a CPU stall of this process
         self.lockstep_timeouts = 0
+        self.lockstep = False      # run_lockstep sets it
+        self.warned_compact_lockstep = False
 
     # ---------------------------------------------------------------- the board's state
     def say(self, text: str):
@@ -72,6 +74,13 @@ class BoardEmulator:
         fw = self.firmware
         if fw.apply(frame, t, self.counts()):
             self.trace.write(f"C,{t:.6f},{frame.seq},{frame.command},{frame.flags},{frame.arg0},{frame.arg1}")
+            if frame.command == CMD_CONFIGURE and fw.compact and self.lockstep and self.line.to_board.active \
+                    and not self.warned_compact_lockstep:
+                self.warned_compact_lockstep = True
+                self.say("warning: compact frames on the lockstep clock with host->board damage: a damaged "
+                         "compact DRIVE leaves the board waiting for a second one that the host sends only "
+                         "after the next sample, so the clock stalls until --lockstep-timeout "
+                         "(use --faults-direction to-host)")
             if frame.command == CMD_CONFIGURE and fw.stream_rate != self.stream_rate:
                 self.stream_rate = fw.stream_rate
                 self.stream_start, self.stream_k = t, 0
@@ -271,6 +280,7 @@ class BoardEmulator:
         self.t0 = 0.0
         self.plant.t = 0.0
         self.lockstep_timeouts = 0
+        self.lockstep = True
         self.open_endpoint("; lockstep clock")
         stepper = _LockstepClock(self)
         to_board = self.line.to_board
