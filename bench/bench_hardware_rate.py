@@ -2,7 +2,7 @@
 2048 Hz through the board and the simulator, old form (separate processes) beside new
 (the realtime control process, underact_realtime), measured in the same run.
 
-    python bench/bench_hardware_rate.py [--seconds 10]
+    python bench/bench_hardware_rate.py [--seconds 10] [--frame-set compact] [--fast-baud 230400]
 
 Runs, each measured over --seconds of steady state (after 2 s of settling):
   board   driver + emulator (pty, 230400 baud, 2048 Hz; and 115200 baud, 1 kHz), prototype
@@ -15,6 +15,9 @@ Runs, each measured over --seconds of steady state (after 2 s of settling):
           old = plant_simulator (realtime clock), controllers, supervisor, recorder; new =
           control_loop in realtime mode, recording in-process.
   lockstep  1 kHz control and physics, 10 s of x3: the graph and the control process.
+With --frame-set compact the board runs use the compact frames (5 bytes each way, PROTOCOL.md)
+at 115200 baud for both rates: the thesis's line at the thesis's 1/2048 s.  --fast-baud sets
+the baud of the 2048 Hz board runs (default 230400 with full frames, 115200 with compact).
 
 Definitions
   per-sample CPU   (utime + stime of the process over the window, from /proc) / samples in it
@@ -45,6 +48,7 @@ import yaml
 from underact_board_driver.emulator.cli import DEFAULT_PHYSICS_RATE
 from underact_board_driver.emulator.trace import read_trace
 from underact_testing.board import EmulatorProcess, match_commands, read_drive_log
+from underact_board_driver.compact import COMPACT_FRAME_BYTES
 from underact_board_driver.protocol import BOARD_FRAME_BYTES, CMD_DRIVE, HOST_FRAME_BYTES, frame_time
 from underact_bringup.graph import RunConfig, realtime_graph, sim_graph
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
@@ -132,7 +136,7 @@ def wait_for_drive(trace_path, timeout=30.0):
 
 
 def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1, emulator_priority=90,
-              emulator_physics_rate=None):
+              emulator_physics_rate=None, frame_set="full"):
     link = os.path.join(tmp, f"board_{form}_{int(rate)}")
     trace_path = os.path.join(tmp, f"emulator_{form}_{int(rate)}.csv")
     send_log = os.path.join(tmp, f"sent_{form}_{int(rate)}.csv")
@@ -146,7 +150,7 @@ def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1
     run = RunConfig(scenario="board", desired_state=PROTOTYPE_CASES["xd1"], duration=0.0, control_rate=rate,
                     physics_rate=rate, board_port=link, board_baud=baud, controller_arm="arm_prototype.yaml", clock_mode="realtime",
                     controller_gains="gains_prototype.yaml", form=form, record=bag if record else "",
-                    record_topics=BOARD_TOPICS, publish_decimation=decimation)
+                    record_topics=BOARD_TOPICS, publish_decimation=decimation, board_frame_set=frame_set)
     if form == "realtime":
         specs = realtime_graph(run, tmp)
         params_file = specs[0].params_files[0]
@@ -291,9 +295,14 @@ def main():
                         help="the emulated arm's integration rate, Hz (default: board_emulator's, "
                              f"{DEFAULT_PHYSICS_RATE:g}); "
                              "a real arm's physics costs the host nothing, the emulator's shares its 2 cores")
+    parser.add_argument("--frame-set", choices=("full", "compact"), default="full",
+                        help="board frames: full (2048 Hz over 230400 baud) or compact (2048 Hz over 115200)")
+    parser.add_argument("--fast-baud", type=int, default=None, help="baud of the 2048 Hz board runs")
     args = parser.parse_args()
     if args.emulator_physics_rate is not None and not args.emulator_physics_rate > 0:
         sys.exit("bench_hardware_rate: --emulator-physics-rate must be positive")
+    if args.fast_baud is not None and args.fast_baud <= 0:
+        sys.exit("bench_hardware_rate: --fast-baud must be positive")
     if not args.seconds > 0:
         sys.exit("bench_hardware_rate: --seconds must be positive")
     domain = isolate_this_run()
@@ -301,13 +310,16 @@ def main():
           f"emulator physics {args.emulator_physics_rate or DEFAULT_PHYSICS_RATE:g} Hz", flush=True)
     counter = Counter()
     results = {}
+    compact = args.frame_set == "compact"
+    fast_baud = args.fast_baud or (115200 if compact else 230400)
     with tempfile.TemporaryDirectory() as tmp:
-        for rate, baud in ((2048.0, 230400), (1000.0, 115200)):
+        for rate, baud in ((2048.0, fast_baud), (1000.0, 115200)):
             for form in ("realtime", "graph"):
                 results[("board", form, rate)] = r = board_run(form, rate, baud, args.seconds, tmp, counter,
-                                                               emulator_physics_rate=args.emulator_physics_rate)
-                print(f"board {form:8s} {rate:6.0f} Hz / {baud}: late share {r['late_share']:.4f}, actuation p50 "
-                      f"{r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, dropped {r['dropped']}, "
+                                                               emulator_physics_rate=args.emulator_physics_rate,
+                                                               frame_set=args.frame_set)
+                print(f"board {form:8s} {rate:6.0f} Hz / {baud} {args.frame_set}: late share {r['late_share']:.4f}, "
+                      f"actuation p50 {r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, dropped {r['dropped']}, "
                       f"{r['samples']} samples" + (f"; {r['why']}" if r["why"] else ""), flush=True)
         for rate in (2048.0, 1000.0):
             for form in ("realtime", "graph"):
@@ -342,9 +354,11 @@ def main():
         print(f"  control process at {rate:g} Hz (sim, recording every topic): loop thread "
               f"{rep['loop_cpu_us_per_sample']:.1f}, side publisher {rep['publisher_cpu_us_per_sample']:.1f}, "
               f"in-process recorder {rep['recorder_cpu_us_per_sample']:.1f} us/sample; {rep['policy']}")
-    wire = (frame_time(230400, BOARD_FRAME_BYTES) + frame_time(230400, HOST_FRAME_BYTES)) * 1e3
+    board_bytes, host_bytes = (COMPACT_FRAME_BYTES, COMPACT_FRAME_BYTES) if compact else (BOARD_FRAME_BYTES,
+                                                                                       HOST_FRAME_BYTES)
+    wire = (frame_time(fast_baud, board_bytes) + frame_time(fast_baud, host_bytes)) * 1e3
     new_board = results[("board", "realtime", 2048.0)]
-    print(f"\nwire time of the two frames at 230400 baud: {wire:.3f} ms (target p99 <= {wire + 0.5:.3f} ms); "
+    print(f"\nwire time of the two {args.frame_set} frames at {fast_baud} baud: {wire:.3f} ms (target p99 <= {wire + 0.5:.3f} ms); "
           f"old form at 2048 Hz: late share {results[('board', 'graph', 2048.0)]['late_share']:.4f}, "
           f"p99 {results[('board', 'graph', 2048.0)]['actuation_p99_ms']:.3f} ms; "
           f"sim old form 2048 Hz late share {results[('sim', 'graph', 2048.0)]['late_share']:.4f}")

@@ -10,6 +10,6 @@ board_driver:
     sample_margin: 0.05         # duty 0 after 1/2048 s + 50 ms without an accepted frame
     plausibility:
       free_run_rpm: 150.0
-      speed_margin: 4.0         # 62.8 rad/s: 29 counts per frame at 2048 Hz
+      speed_margin: 4.0         # 62.8 rad/s: 21 counts per frame at 2048 Hz
       elbow_speed: 200.0        # 64 counts per frame at 2048 Hz
       implausible_limit: 5

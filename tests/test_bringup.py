@@ -76,6 +76,16 @@ def test_print_commands_gives_ros2_run_lines():
                                                      ["underact_control", "reference"]]
 
 
+def test_frame_set_compact_reaches_the_board_driver():
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", "/tmp/no-board", "--form",
+                             "graph", "--baud", "115200", "--control-rate", "2048", "--frame-set", "compact",
+                             "--print-commands"], capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 0, result.stderr
+    driver = [line for line in result.stdout.splitlines() if " board_driver " in line]
+    assert len(driver) == 1 and "frame_set:=compact" in driver[0] and "baud:=115200" in driver[0]
+    assert "stream_rate:=2048.0" in driver[0]
+
+
 def test_bad_arguments_are_one_line_errors():
     result = subprocess.run([executable_path("underact_bringup", "bringup"), "--physics-rate", "150",
                              "--control-rate", "100", "--print-commands"],

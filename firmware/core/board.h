@@ -33,7 +33,7 @@ enum board_rejection {
     REJECT_CONFIGURE_FLAGS = 7   /* CONFIGURE with flag bits other than COMPACT */
 };
 
-/* CONFIGURE flag: stream compact board frames (the proposed compact set, compact.py). */
+/* CONFIGURE flag: stream compact board frames (the compact set, compact.py). */
 #define CONFIGURE_COMPACT 0x1u
 
 typedef struct {

@@ -1,4 +1,4 @@
-/* The board's receiver of the proposed compact DRIVE frames (5 bytes, no sync byte),
+/* The board's receiver of the compact DRIVE frames (5 bytes, no sync byte),
  * compact.py's CompactParser in C: locked, the next 5 bytes must pass the CRC-8, carry the
  * marker and the next SEQ; hunting, a window that passes is taken only with the 5 bytes
  * after it passing too with the next SEQ; anchored (compact_rx_anchor: a frame boundary is

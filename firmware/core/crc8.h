@@ -1,4 +1,4 @@
-/* CRC-8 of the proposed compact frames: poly 0x2F, not reflected, no final xor, the
+/* CRC-8 of the compact frames: poly 0x2F, not reflected, no final xor, the
  * initial value chosen per direction (compact.py). */
 #ifndef UNDERACT_CRC8_H
 #define UNDERACT_CRC8_H

@@ -1,4 +1,4 @@
-"""The proposed compact frame set (compact.py): codec, error detection, resynchronisation."""
+"""The compact frame set (compact.py): codec, error detection, resynchronisation."""
 import random
 from itertools import combinations
 

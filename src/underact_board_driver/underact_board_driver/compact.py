@@ -1,8 +1,9 @@
-"""A proposed compact frame set for the thesis's line: 2048 Hz over 115200 baud 8N1.
+"""The compact frame set for the thesis's line: 2048 Hz over 115200 baud 8N1.
 
-PROPOSAL, measured but not wired in: neither the board (firmware.py, firmware/core) nor the
-driver nor the emulator speaks it yet (PROTOCOL.md, "Proposed: the compact frame set", says
-what is left).  It lives apart from protocol.py, the wire format in use, on purpose.
+Chosen by CONFIGURE with flag COMPACT (PROTOCOL.md, "The compact frame set"): the board
+side is in firmware.py and firmware/core, the driver's in session.py (frame_set: compact),
+both on this codec and these receivers.  protocol.py keeps the 10- and 9-byte frames, which
+the handshake and every ZERO and CONFIGURE still use.
 
 115200 baud carries 11520 bytes/s: 5.6 bytes per sample each way at 2048 Hz.  5 bytes each
 way, no sync byte: frames are found by their CRC-8 and their 4-bit sequence numbers

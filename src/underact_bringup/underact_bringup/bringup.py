@@ -78,6 +78,9 @@ def add_run_arguments(parser: argparse.ArgumentParser):
                     help="serial device of the control board, or the link path of --emulate")
     hw.add_argument("--emulate", action="store_true", help="also start board_emulator behind PORT (a pty symlink)")
     hw.add_argument("--baud", type=int, default=115200)
+    hw.add_argument("--frame-set", choices=("full", "compact"), default="full",
+                    help="board frames: full (10-byte board, 9-byte host frames) or compact (5 bytes each way, "
+                         "after a handshake on full ones: 2048 Hz fits 115200 baud; PROTOCOL.md)")
     hw.add_argument("--prototype-case", choices=sorted(PROTOTYPE_CASES),
                     help="chapter V desired state (the arm starts wherever it is: encoders zero at start)")
 
@@ -110,6 +113,7 @@ def run_config_from(args) -> RunConfig:
                      hysteresis_ratio=args.hysteresis_ratio, hysteresis_band=args.hysteresis_band,
                      min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
+                     board_frame_set=args.frame_set,
                      emulate_board=args.emulate, conditions=args.conditions, switching_rule=args.switching_rule,
                      foxglove_port=args.foxglove, form=args.form, publish_decimation=args.publish_decimation,
                      extra_subscribers=args.wait_for_readers)

@@ -80,6 +80,7 @@ class RunConfig:
     # the hardware path: a serial port replaces the simulator with the board driver
     board_port: str = ""              # "" = simulator; else the board's device (or the emulator's link)
     board_baud: int = 115200
+    board_frame_set: str = "full"     # "compact": 5-byte frames each way (PROTOCOL.md), 2048 Hz fits 115200 baud
     emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
     conditions: str = ""              # "thesis" / "realistic" (underact_core.conditions): sets the limit and motor
     motor_in_loop: bool = False       # the Table 5.2 motor between command and joint
@@ -173,7 +174,7 @@ def plant_specs(run: RunConfig) -> list:
                                   args=["--link", run.board_port, "--baud", str(run.board_baud),
                                         "--clock", "lockstep" if lockstep else "realtime"]))
         params = {"port": run.board_port, "baud": int(run.board_baud), "stream_rate": float(run.control_rate),
-                  "clock_mode": "lockstep" if lockstep else "realtime"}
+                  "clock_mode": "lockstep" if lockstep else "realtime", "frame_set": run.board_frame_set}
         if lockstep:
             params.update(lockstep_subscribers=subscribers, duration=float(run.duration))
         specs.append(NodeSpec("underact_board_driver", "board_driver", "board_driver",

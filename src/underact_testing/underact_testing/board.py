@@ -39,7 +39,8 @@ def match_commands(drive_log: list, trace: "TraceData", window: float = 0.05) ->
     """(command time, board-applied time, latched time of the sample the command followed or None)
     for every commanded DRIVE frame that the board applied.
 
-    Host and board sequence numbers wrap at 256 (every 0.1-0.3 s here), so a DRIVE frame is
+    Host and board sequence numbers wrap at 256 (every 0.1-0.3 s here; a compact DRIVE's at 16,
+    every 8 ms at 2048 Hz), so a DRIVE frame is
     matched to the applied frame with its sequence number nearest its send time, within
     `window`; likewise the sample.  (After a CPU stall of its own the emulator dates the
     bytes it finds early, see emulator.board.STALL, so an applied time can precede the send time.)"""
@@ -62,7 +63,8 @@ def match_commands(drive_log: list, trace: "TraceData", window: float = 0.05) ->
     for seq, command_time, sent, board_seq in drive_log:
         if command_time is None:
             continue
-        k = nearest(a_times, applied, sent, lambda a: a.seq == seq, sent - window, sent + window)
+        # a compact DRIVE carries the low 4 bits of the host's sequence number (PROTOCOL.md)
+        k = nearest(a_times, applied, sent, lambda a: a.seq in (seq, seq & 0x0F), sent - window, sent + window)
         if k is None:
             continue
         latched = None
