@@ -82,7 +82,7 @@ def test_frame_set_compact_reaches_the_board_driver():
                              "--print-commands"], capture_output=True, text=True, timeout=30, env=graph_environment())
     assert result.returncode == 0, result.stderr
     driver = [line for line in result.stdout.splitlines() if " board_driver " in line]
-    assert len(driver) == 1 and "frame_set:=compact" in driver[0] and "baud:=115200" in driver[0]
+    assert len(driver) == 1 and "'frame_set:=\"compact\"'" in driver[0] and "baud:=115200" in driver[0]
     assert "stream_rate:=2048.0" in driver[0]
 
 
