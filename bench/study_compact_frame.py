@@ -147,7 +147,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=200000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--max-step", type=int, default=STEP,
+                    help="counts per frame period of the step check (the driver's at 2048 Hz: 21 shoulder, 64 elbow)")
     args = ap.parse_args(argv)
+    if not 1 <= args.max_step <= 2047:
+        sys.exit("study_compact_frame: --max-step must be 1..2047 counts")
     rng = random.Random(args.seed)
     start = time.monotonic()
     result = {}
@@ -167,7 +171,7 @@ def main(argv=None):
     print(f"compact, every 10th frame replaced by random bytes: {r['replaced']} replaced, "
           f"{r['returned_never_sent']} frames returned that were never sent")
     result["compact_random_replacement"] = r
-    for insert, max_step in ((False, None), (True, None), (False, STEP), (True, STEP)):
+    for insert, max_step in ((False, None), (True, None), (False, args.max_step), (True, args.max_step)):
         r = lost_byte(rng, 2000, insert, max_step)
         what = ("one inserted byte" if insert else "one lost byte") + (
             f", step check {max_step} counts" if max_step else ", CRC and SEQ only")
