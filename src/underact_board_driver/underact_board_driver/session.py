@@ -154,7 +154,12 @@ class SessionConfig:
         try:
             self.link_budget()
         except LinkCapacityError as exc:
-            raise ParameterError(str(exc)) from None
+            hint = ""
+            if not self.compact and isinstance(self.baud, int) and not isinstance(self.baud, bool) \
+                    and 0 < float(r) <= max_frame_rate(self.baud, COMPACT_FRAME_BYTES):
+                hint = (f", or frame_set: compact (5-byte frames, up to "
+                        f"{max_frame_rate(self.baud, COMPACT_FRAME_BYTES):.0f} frames/s at {self.baud} baud)")
+            raise ParameterError(str(exc) + hint) from None
         if self.command_timeout < 2.0 * self.host_frame_time or self.command_timeout < 1.0 / r:
             raise ParameterError(f"parameter command_timeout must be at least a frame period and two host frame "
                                  f"times ({max(1.0 / r, 2.0 * self.host_frame_time):g} s), got {self.command_timeout!r}")
