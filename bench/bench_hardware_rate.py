@@ -319,7 +319,8 @@ def main():
                                                                emulator_physics_rate=args.emulator_physics_rate,
                                                                frame_set=args.frame_set)
                 print(f"board {form:8s} {rate:6.0f} Hz / {baud} {args.frame_set}: late share {r['late_share']:.4f}, "
-                      f"actuation p50 {r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, dropped {r['dropped']}, "
+                      f"actuation p50 {r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, "
+                      f"dropped {r['dropped']}, "
                       f"{r['samples']} samples" + (f"; {r['why']}" if r["why"] else ""), flush=True)
         for rate in (2048.0, 1000.0):
             for form in ("realtime", "graph"):
@@ -358,7 +359,8 @@ def main():
                                                                                        HOST_FRAME_BYTES)
     wire = (frame_time(fast_baud, board_bytes) + frame_time(fast_baud, host_bytes)) * 1e3
     new_board = results[("board", "realtime", 2048.0)]
-    print(f"\nwire time of the two {args.frame_set} frames at {fast_baud} baud: {wire:.3f} ms (target p99 <= {wire + 0.5:.3f} ms); "
+    print(f"\nwire time of the two {args.frame_set} frames at {fast_baud} baud: {wire:.3f} ms "
+          f"(target p99 <= {wire + 0.5:.3f} ms); "
           f"old form at 2048 Hz: late share {results[('board', 'graph', 2048.0)]['late_share']:.4f}, "
           f"p99 {results[('board', 'graph', 2048.0)]['actuation_p99_ms']:.3f} ms; "
           f"sim old form 2048 Hz late share {results[('sim', 'graph', 2048.0)]['late_share']:.4f}")

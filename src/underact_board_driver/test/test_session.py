@@ -343,7 +343,8 @@ class CompactLoop(Loop):
 def test_configuration_takes_2048_hz_at_115200_only_with_compact_frames():
     assert COMPACT.handshake_rate == 1036              # 90 % of 1152 10-byte frames/s
     assert COMPACT.link_budget().board_utilisation == pytest.approx(2048 / 2304)
-    with pytest.raises(ParameterError, match="204800 baud.*or frame_set: compact .5-byte frames, up to 2304 frames/s at 115200"):
+    with pytest.raises(ParameterError,
+                       match="204800 baud.*or frame_set: compact .5-byte frames, up to 2304 frames/s at 115200"):
         SessionConfig(stream_rate=2048.0, baud=115200)
     with pytest.raises(ParameterError, match="compact frames/s each way.*230400"):
         SessionConfig(compact=True, stream_rate=2400.0, baud=115200)

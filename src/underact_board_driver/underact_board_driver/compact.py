@@ -125,9 +125,10 @@ class CompactParser:
     Anchored (anchor(seq): the next byte fed begins a frame, as after a 9-byte frame): the
     window there is taken alone, and locks, if it checks and carries that SEQ; if not, hunt.
     With `alone` (a rule on the last frame returned and a candidate: the host in lockstep,
-    where the board sends one frame and waits, so a pair never comes), hunting takes only the
-    window that ends at the last byte fed (the board's latest frame), if the rule accepts it.  With hunting False, bytes are dropped unless
-    locked or anchored (the host while the board still sends 10-byte frames).
+    where the board sends one frame and waits, so a pair never comes), hunting takes only
+    the window that ends at the last byte fed (the board's latest frame), if the rule
+    accepts it.  With hunting False, bytes are dropped unless locked or anchored (the host
+    while the board still sends 10-byte frames).
     Worst case per byte: a bounded number of CRC-8 checks over a 10-byte buffer."""
 
     def __init__(self, decode, seq_of, plausible=None, alone=None):
