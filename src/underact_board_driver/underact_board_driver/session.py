@@ -746,12 +746,7 @@ class BoardSession:
             self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
         problem = self._implausible(f, now - self.reference_time + 1.0 / c.handshake_rate)
         if problem:
-            self.stats.implausible_frames += 1
-            self.implausible_run += 1
-            self._throttled("implausible", "warn", f"implausible board frame dropped: {problem}", now)
-            if self.implausible_run >= c.implausible_limit:
-                self._lose_reference(f"{self.implausible_run} implausible frames in a row ({problem})", now)
-            return None
+            return self._drop_implausible(problem, now)
         self.implausible_run = 0
         self.shoulder.resume(f.count1)
         self.elbow.resume(f.count2)
@@ -834,12 +829,7 @@ class BoardSession:
         # S1: plausibility of the counter steps
         problem = self._implausible(f, elapsed)
         if problem:
-            st.implausible_frames += 1
-            self.implausible_run += 1
-            self._throttled("implausible", "warn", f"implausible board frame dropped: {problem}", now)
-            if self.implausible_run >= c.implausible_limit:
-                self._lose_reference(f"{self.implausible_run} implausible frames in a row ({problem})", now)
-            return None
+            return self._drop_implausible(problem, now)
         self.implausible_run = 0
         self.backward_seq = None
         if restart:
@@ -881,6 +871,16 @@ class BoardSession:
                 return (f"{joint} counter moved {step:+d} counts in {elapsed * 1000:.1f} ms, "
                         f"{abs(step) * channel.geometry.radians_per_count / elapsed:.0f} rad/s "
                         f"(limit {limit:g} rad/s)")
+        return None
+
+    def _drop_implausible(self, problem: str, now: float):
+        """S1: a frame beyond the speed limits is dropped and counted; implausible_limit in a
+        row lose the reference."""
+        self.stats.implausible_frames += 1
+        self.implausible_run += 1
+        self._throttled("implausible", "warn", f"implausible board frame dropped: {problem}", now)
+        if self.implausible_run >= self.config.implausible_limit:
+            self._lose_reference(f"{self.implausible_run} implausible frames in a row ({problem})", now)
         return None
 
     def _implausible_zero(self, f: BoardFrame, elapsed: float):
@@ -1052,6 +1052,11 @@ class BoardSession:
             return self._drive_frame(now)
         return b""
 
+    def _retry_reported(self, tries: int) -> bool:
+        """A handshake retry, counted; True for the ones to report (the 5th, the 50th, every 300th)."""
+        self.stats.handshake_retries += 1
+        return tries in (5, 50) or tries % 300 == 0
+
     def poll(self, now: float) -> bytes:
         """Time-driven duties: handshake retries, watchdog, deferred sends, keepalive, gaps."""
         c = self.config
@@ -1064,12 +1069,11 @@ class BoardSession:
                 self.pending_configure = False
                 return self._configure_frame(now, compact=True)
             if now - self.handshake_sent >= c.handshake_timeout:
-                self.stats.handshake_retries += 1
                 self.switch_retries += 1
-                if self.switch_retries in (5, 50) or self.switch_retries % 300 == 0:
+                if self._retry_reported(self.switch_retries):
                     self._event("error", f"no compact frame from the board after {self.switch_retries} CONFIGUREs "
                                          f"with COMPACT: does its firmware have the compact frame set? "
-                                         f"(compact: false runs on 10-byte frames)")
+                                         f"(frame_set: full runs on 10-byte frames)")
                 return self._configure_frame(now, compact=True)
             return b""
         if self.state == CONFIGURE and self.pending_configure:
@@ -1085,9 +1089,8 @@ class BoardSession:
             if out:
                 return out
             if now - self.handshake_sent >= c.handshake_timeout:
-                self.stats.handshake_retries += 1
                 self.silent_retries += 1
-                if self.silent_retries in (5, 50) or self.silent_retries % 300 == 0:
+                if self._retry_reported(self.silent_retries):
                     self._event("error", f"no answer from the board after {self.silent_retries} tries "
                                          f"({self.silent_retries * c.handshake_timeout:.1f} s): is it powered, "
                                          f"and set to {c.baud} baud?")
