@@ -151,14 +151,13 @@ def test_lockstep_runs_are_identical(tmp_path):
 def test_the_thesis_sample_time_on_the_thesis_line_with_compact_frames(tmp_path):
     """1/2048 s over 115200 baud, which only the compact frames carry (5 bytes each way,
     PROTOCOL.md): x_d2 through the control process and the C core must end within 0.05 rad,
-    with 1 % of the board's bytes given a flipped bit.  Host->board damage is left out: in
-    lockstep a damaged compact DRIVE leaves the board's receiver waiting for the second of a
-    pair that the host sends only after the board's next frame (PROTOCOL.md says so)."""
+    with 1 % of the bytes given a flipped bit in both directions, and the lockstep clock must
+    never stall (after a damaged compact DRIVE the board relocks on a pair, and the emulator
+    lets the period pass meanwhile)."""
     from underact_board_driver.protocol import CMD_DRIVE
     rate = 2048.0
     loop = ClosedLoop(str(ROOT), str(tmp_path), CASES["x_d2"], stream_rate=rate, baud=115200,
-                      emulator_args=("--firmware", "c", "--flip-rate", "0.01", "--faults-direction", "to-host",
-                                     "--seed", "3"),
+                      emulator_args=("--firmware", "c", "--flip-rate", "0.01", "--seed", "3"),
                       driver_params={"frame_set": "compact"}, controller_params_files=[str(PROTOTYPE_GAINS)],
                       form="realtime")
     try:
@@ -169,7 +168,7 @@ def test_the_thesis_sample_time_on_the_thesis_line_with_compact_frames(tmp_path)
     finally:
         loop.stop()
     frames, bad, dropped = driver_counts(loop)
-    print(f"x_d2 at 2048 Hz over 115200 baud, compact frames, 1 % flipped bytes to the host: e = ({error[0]:+.4f}, "
+    print(f"x_d2 at 2048 Hz over 115200 baud, compact frames, 1 % flipped bytes: e = ({error[0]:+.4f}, "
           f"{error[1]:+.4f}) rad; driver got {frames} frames, {bad} bad, {dropped} dropped; {loop.emulator.summary()}")
     assert within(error), error
     assert any("board streams compact frames: 2048 Hz at 115200 baud" in line
@@ -182,5 +181,6 @@ def test_the_thesis_sample_time_on_the_thesis_line_with_compact_frames(tmp_path)
     sent = frames + dropped
     assert 0.75 * damaged < dropped / sent < 1.25 * damaged, (dropped, sent)
     drives = [a for a in trace.applied if a.command == CMD_DRIVE and t0 <= a.t < t0 + DURATION]
-    assert len(drives) > 0.9 * rate * DURATION
+    # ... and of the DRIVEs about as many: lost to damage, or taken late in a pair after it
+    assert 0.85 * rate * DURATION < len(drives) < 0.98 * rate * DURATION, len(drives)
     assert "0 lockstep timeouts" in loop.emulator.summary()

@@ -292,6 +292,11 @@ class BoardReceiver:
         self.compact_enabled = on
 
     @property
+    def compact_hunting(self) -> bool:
+        """Compact mode, and the compact receiver neither locked nor anchored."""
+        return self.compact_enabled and not self.compact.locked and self.compact.anchor_seq is None
+
+    @property
     def frames(self):
         return self.full.frames
 

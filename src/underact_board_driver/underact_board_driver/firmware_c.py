@@ -180,6 +180,12 @@ class CHostParser:
         return self._board.rx.garbage_bytes
 
     @property
+    def compact_hunting(self) -> bool:
+        """Compact mode, and the compact receiver neither locked nor anchored."""
+        b = self._board
+        return bool(b.compact) and not b.crx.locked and not b.crx.anchored
+
+    @property
     def buffered(self) -> bytes:
         rx = self._board.rx
         return bytes(rx.buf[:rx.len])

@@ -10,6 +10,7 @@ import time
 
 from ..encoders import EncoderGeometry
 from ..firmware_c import firmware_factory
+from ..compact import COMPACT_FRAME_BYTES
 from ..protocol import BOARD_FRAME_BYTES, CMD_CONFIGURE, max_frame_rate
 from .events import Event, EventQueue
 from .link import LinkFaults, UartLine
@@ -49,8 +50,6 @@ class BoardEmulator:
         self.tx_overflow = 0
         self.stalls = 0            # times host bytes were found after a CPU stall of this process
         self.lockstep_timeouts = 0
-        self.lockstep = False      # run_lockstep sets it
-        self.warned_compact_lockstep = False
 
     # ---------------------------------------------------------------- the board's state
     def say(self, text: str):
@@ -74,13 +73,6 @@ class BoardEmulator:
         fw = self.firmware
         if fw.apply(frame, t, self.counts()):
             self.trace.write(f"C,{t:.6f},{frame.seq},{frame.command},{frame.flags},{frame.arg0},{frame.arg1}")
-            if frame.command == CMD_CONFIGURE and fw.compact and self.lockstep and self.line.to_board.active \
-                    and not self.warned_compact_lockstep:
-                self.warned_compact_lockstep = True
-                self.say("warning: compact frames on the lockstep clock with host->board damage: a damaged "
-                         "compact DRIVE leaves the board waiting for a second one that the host sends only "
-                         "after the next sample, so the clock stalls until --lockstep-timeout "
-                         "(use --faults-direction to-host)")
             if frame.command == CMD_CONFIGURE and fw.stream_rate != self.stream_rate:
                 self.stream_rate = fw.stream_rate
                 self.stream_start, self.stream_k = t, 0
@@ -273,6 +265,11 @@ class BoardEmulator:
         A frame this emulator's own fault injection damaged is lost, as on the wire: when the
         board's frame was damaged on its way to the host, or the host's answer on its way to
         the board, the board does not wait, it holds the duty for the period and goes on.
+        On compact frames a damaged DRIVE leaves the compact receiver hunting for a pair, and
+        the host sends the pair's second DRIVE only for the next sample: so a whole DRIVE's
+        bytes taken by a hunting receiver, with no frame out, also let the period pass; when
+        the pair comes, its first DRIVE (whose period is gone) is applied at once and its
+        second answers the sample, as a streaming board would have it.
         As a safety net, `wall_timeout` seconds of wall time without an answer also advance
         the board one period (counted as lockstep_timeouts; a healthy run has none).
         Times in the trace and `duration` are virtual seconds from power-up.
@@ -280,11 +277,13 @@ class BoardEmulator:
         self.t0 = 0.0
         self.plant.t = 0.0
         self.lockstep_timeouts = 0
-        self.lockstep = True
         self.open_endpoint("; lockstep clock")
         stepper = _LockstepClock(self)
         to_board = self.line.to_board
+        parser = self.firmware.parser
         waiting_since = None        # wall time the last sample was sent, while its answer is due
+        unanswered_bytes = 0        # bytes taken since the last frame or damage, while no frame came
+        owed = 0                    # periods passed for answers a hunting compact receiver still holds
         try:
             while not self.stop_requested:
                 if duration is not None and stepper.now >= duration:
@@ -294,13 +293,28 @@ class BoardEmulator:
                     before = to_board.damage_count
                     data = to_board.apply(data)
                     damaged = before != to_board.damage_count
-                    frames = [f for f, _ in self.firmware.parser.feed_with_ends(data)]
+                    frames = [f for f, _ in parser.feed_with_ends(data)]
+                    unanswered_bytes = 0 if frames or damaged else unanswered_bytes + len(data)
                     if frames:
-                        if stepper.answer_frames(frames):
+                        # a pair after periods that passed unanswered: all but the last frame
+                        # answer periods already gone, and are applied now without advancing
+                        late = min(owed, len(frames) - 1)
+                        owed = 0
+                        for frame in frames[:late]:
+                            self.deliver_at(stepper.now, frame)
+                        if stepper.answer_frames(frames[late:]):
                             waiting_since = wall()
                         elif self.stream_rate <= 0.0:
                             waiting_since = None
                     elif damaged and waiting_since is not None:
+                        stepper.period_without_answer()
+                        waiting_since = wall()
+                    elif waiting_since is not None and unanswered_bytes >= COMPACT_FRAME_BYTES \
+                            and parser.compact_hunting:
+                        # after damage the compact receiver takes DRIVEs in pairs, and the host
+                        # sends the second only for the next sample: this one's period passes
+                        unanswered_bytes = 0
+                        owed += 1
                         stepper.period_without_answer()
                         waiting_since = wall()
                 elif waiting_since is not None and wall() - waiting_since > wall_timeout:
