@@ -11,7 +11,14 @@ States
   ZERO       DRIVE without ENABLE until a frame shows the bridge off and ZEROED clear, then
              ZERO (again every handshake_timeout) until a frame with ZEROED: that ZEROED
              can only be the answer to this ZERO, not a flag the board set by itself.
+  SWITCH     (config.compact only) referenced on 10-byte frames: CONFIGURE with COMPACT (again
+             every handshake_timeout) until the first compact frame, which starts RUN.
   RUN        frames become samples; commands become DRIVE frames.
+With compact frames (PROTOCOL.md, "The compact frame set") the handshake runs on 10-byte
+frames at config.handshake_rate; in RUN each 5-byte frame is turned into the BoardFrame it
+stands for (_extend: the 12-bit counters continued to the 16-bit count, the 4-bit SEQ to
+the 8-bit one, the duty inferred), so every rule below applies to it unchanged; after a gap
+the 16-bit counters are read again on 10-byte frames.
 After a gap (the port was lost and came back, or no frame for link_timeout) the session
 goes back to CONFIGURE, sending no DRIVE, so the board's watchdog stops the motor.  When
 frames return: if the board still reports ENABLED it kept power and counting, and the
