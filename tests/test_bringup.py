@@ -142,11 +142,13 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     assert stamps[0] == 0 and len(stamps) >= 12000, (stamps[:1], len(stamps))
     assert all(b - a == 1_000_000 for a, b in zip(stamps, stamps[1:])), "a gap in the board's stamps"
     # and outside readers saw them live: the run waited for this one (--wait-for-readers 1), so
-    # it took them from the first one on (a starved collector may miss the last ones: the
-    # writer waits 2 s for it, then exits)
+    # it took them from the first one on.  At the end either reader may miss the last few (the
+    # writer waits 2 s for its readers, then exits; the recorder is stopped after the nodes):
+    # on a fresh clone with a CPU hog the collector had one more than the recording
     states = collector.states()
     assert states and states[0][0] == 0 and len(states) > 1000, len(states)
-    assert [s[0] for s in states] == stamps[:len(states)]
+    both = min(len(states), len(stamps))
+    assert [s[0] for s in states[:both]] == stamps[:both]
     q1, q2 = recorded[-1].position
     # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s of board time
     assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)
