@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .protocol import (CMD_DRIVE, CONFIGURE_COMPACT, DUTY_FULL_SCALE, BoardFlags, HostFrame, _check_int,
+from .protocol import (CMD_DRIVE, CONFIGURE_COMPACT, DUTY_FULL_SCALE, STANDARD_BAUDS, BoardFlags, HostFrame,
+                       LinkBudget, LinkCapacityError, _check_int,
                        bytes_per_second, max_frame_rate)
 
 # Chosen by CONFIGURE with flag COMPACT.
@@ -255,6 +256,19 @@ def compact_board_parser(max_step: int | None = None) -> CompactParser:
 def compact_host_parser() -> CompactParser:
     """Board side: parses compact DRIVE frames (the 9-byte parser runs beside it)."""
     return CompactParser(decode_compact_drive, lambda f: f.seq)
+
+
+def compact_link_budget(stream_rate: float, baud: int) -> LinkBudget:
+    """The load of compact frames (5 bytes each way) at this baud, or LinkCapacityError."""
+    if isinstance(baud, bool) or not isinstance(baud, int) or baud <= 0:
+        raise LinkCapacityError(f"baud must be a positive integer, got {baud!r}")
+    capacity = max_frame_rate(baud, COMPACT_FRAME_BYTES)
+    if stream_rate > capacity:
+        need = next((b for b in STANDARD_BAUDS if max_frame_rate(b, COMPACT_FRAME_BYTES) >= stream_rate), None)
+        raise LinkCapacityError(f"{stream_rate:g} compact frames/s each way need {stream_rate * COMPACT_FRAME_BYTES:g} "
+                                f"bytes/s; {baud} baud carries {bytes_per_second(baud):g}" +
+                                (f" (use {need} baud or more)" if need else ""))
+    return LinkBudget(baud, stream_rate, capacity, capacity)
 
 
 def compact_capacity_table(bauds=(57600, 115200, 230400, 460800, 921600)) -> list:

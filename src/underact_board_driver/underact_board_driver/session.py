@@ -72,11 +72,10 @@ from underact_core.errors import ParameterError
 
 from .drive import CommandError, CommandWatchdog, duty_for_torque, torque_for_duty
 from .encoders import ELBOW_ENCODER, SHOULDER_ENCODER, EncoderGeometry, JointChannel, signed_delta
-from .compact import (COMPACT_COUNTER_MASK, COMPACT_FRAME_BYTES, CompactParser, compact_step,
-                      decode_compact_board, encode_compact_drive)
+from .compact import (COMPACT_COUNTER_MASK, COMPACT_FRAME_BYTES, CompactParser, compact_link_budget,
+                      compact_step, decode_compact_board, encode_compact_drive)
 from .protocol import (BOARD_FRAME_BYTES, HOST_FRAME_BYTES, BoardFrame, LinkBudget, LinkCapacityError, board_parser,
-                       STANDARD_BAUDS, encode_configure, encode_drive, encode_zero, frame_time, link_budget,
-                       max_frame_rate)
+                       encode_configure, encode_drive, encode_zero, frame_time, link_budget, max_frame_rate)
 
 CONFIGURE = "configure"
 ZERO = "zero"
@@ -162,10 +161,13 @@ class SessionConfig:
             self.link_budget()
         except LinkCapacityError as exc:
             hint = ""
-            if not self.compact and isinstance(self.baud, int) and not isinstance(self.baud, bool) \
-                    and 0 < float(r) <= max_frame_rate(self.baud, COMPACT_FRAME_BYTES):
-                hint = (f", or frame_set: compact (5-byte frames, up to "
-                        f"{max_frame_rate(self.baud, COMPACT_FRAME_BYTES):.0f} frames/s at {self.baud} baud)")
+            if not self.compact:
+                try:
+                    compact = compact_link_budget(float(r), self.baud)
+                    hint = (f", or frame_set: compact (5-byte frames, up to {compact.board_max_rate:.0f} "
+                            f"frames/s at {self.baud} baud)")
+                except LinkCapacityError:
+                    pass
             raise ParameterError(str(exc) + hint) from None
         if self.command_timeout < 2.0 * self.host_frame_time or self.command_timeout < 1.0 / r:
             raise ParameterError(f"parameter command_timeout must be at least a frame period and two host frame "
@@ -249,26 +251,13 @@ class SessionConfig:
     def link_budget(self) -> LinkBudget:
         """The line's load while running (LinkCapacityError if it cannot carry the stream rate)."""
         if self.compact:
-            return _compact_link_budget(float(self.stream_rate), self.baud)
+            return compact_link_budget(float(self.stream_rate), self.baud)
         return link_budget(float(self.stream_rate), self.baud)
 
     def counts_per_frame(self) -> tuple:
         """The most counts each joint can move in one period at its speed limit."""
         return tuple(v / self.stream_rate / g.radians_per_count
                      for v, g in zip(self.speed_limits, (self.shoulder, self.elbow)))
-
-
-def _compact_link_budget(stream_rate: float, baud: int) -> LinkBudget:
-    """The load of compact frames (5 bytes each way) at this baud, or LinkCapacityError."""
-    if isinstance(baud, bool) or not isinstance(baud, int) or baud <= 0:
-        raise LinkCapacityError(f"baud must be a positive integer, got {baud!r}")
-    capacity = max_frame_rate(baud, COMPACT_FRAME_BYTES)
-    if stream_rate > capacity:
-        need = next((b for b in STANDARD_BAUDS if max_frame_rate(b, COMPACT_FRAME_BYTES) >= stream_rate), None)
-        raise LinkCapacityError(f"{stream_rate:g} compact frames/s each way need {stream_rate * COMPACT_FRAME_BYTES:g} "
-                                f"bytes/s; {baud} baud carries {baud / 10:g}" +
-                                (f" (use {need} baud or more)" if need else ""))
-    return LinkBudget(baud, stream_rate, capacity, capacity)
 
 
 @dataclass
