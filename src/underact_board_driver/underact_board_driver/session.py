@@ -631,6 +631,20 @@ class BoardSession:
         self.compact_parser.reset()
         self.frame_mode = "full"
 
+    def _gap(self, why: str):
+        """The board went silent while running: CONFIGURE again, sending no DRIVE meanwhile."""
+        self.stats.gaps += 1
+        self._event("error", why)
+        self.state = CONFIGURE
+        self.fresh_command = False
+
+    def _latch_fault(self):
+        """The board reports an H-bridge fault: the bridge stays off until the driver restarts."""
+        self.fault_latched = True
+        self.stats.faults += 1
+        self.pending_send = not self.config.lockstep   # the DRIVE without ENABLE that acknowledges it
+        self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
+
     def _start_zeroing(self, now: float, reason: str | None):
         """Go to ZERO: bridge off first, then ZERO once the board shows it off and ZEROED clear."""
         self.state = ZERO
@@ -737,9 +751,7 @@ class BoardSession:
         continues it (checked against the speed limits) and starts RUN."""
         c = self.config
         if f.fault and not self.fault_latched:
-            self.fault_latched = True
-            self.stats.faults += 1
-            self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
+            self._latch_fault()
         problem = self._implausible(f, now - self.reference_time + 1.0 / c.handshake_rate)
         if problem:
             return self._drop_implausible(problem, now)
@@ -778,12 +790,9 @@ class BoardSession:
         long_gap = not c.lockstep and now - previous_time > 100.0 * c.period   # the 8-bit sequence may have wrapped
         if long_gap and self.frame_mode == "compact":
             # 12-bit counters cannot tell how far a joint went meanwhile: read the 16-bit ones
-            self.stats.gaps += 1
-            self._event("error", f"no compact frame for {now - previous_time:.3f} s: motor off (no DRIVE "
-                                 f"frames), reading the 16-bit counters on 10-byte frames again")
-            self.state = CONFIGURE
-            self.fresh_command = False
-            self.pending_configure = True
+            self._gap(f"no compact frame for {now - previous_time:.3f} s: motor off (no DRIVE frames), "
+                      f"reading the 16-bit counters on 10-byte frames again")
+            self.pending_configure = True         # sent by the next poll()
             return None
         restart = False
         if not long_gap:
@@ -802,10 +811,7 @@ class BoardSession:
                     return None
         # S2: the board's state, before its counts are believed
         if f.fault and not self.fault_latched:
-            self.fault_latched = True
-            self.stats.faults += 1
-            self.pending_send = not self.config.lockstep   # the DRIVE without ENABLE that acknowledges it
-            self._event("error", "board reports an H-bridge fault: bridge disabled until the driver restarts")
+            self._latch_fault()
         if not f.zeroed:
             self.zero_expected = False
         elif not self.zero_expected:
@@ -1101,11 +1107,8 @@ class BoardSession:
         if c.lockstep:              # one DRIVE per command, nothing time-driven (see the module notes)
             return self._send_if_due(now) if self.pending_send else b""
         if self.last_frame_time is not None and now - self.last_frame_time > c.link_timeout:
-            self.stats.gaps += 1
-            self._event("error", f"no board frame for {now - self.last_frame_time:.3f} s: motor off "
-                                 f"(no DRIVE frames), asking the board to stream again")
-            self.state = CONFIGURE
-            self.fresh_command = False
+            self._gap(f"no board frame for {now - self.last_frame_time:.3f} s: motor off (no DRIVE frames), "
+                      f"asking the board to stream again")
             self.pending_configure = False
             return self._configure_frame(now)
         out = b""
