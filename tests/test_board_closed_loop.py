@@ -53,9 +53,10 @@ def driver_counts(loop):
     raise AssertionError("the driver did not report its counts on exit\n" + loop.log())
 
 
-def run_case(tmp_path, xd, emulator_args=(), gains_files=(), firmware="c", form="graph"):
-    loop = ClosedLoop(str(ROOT), str(tmp_path), xd, stream_rate=RATE, baud=115200,
-                      emulator_args=("--firmware", firmware, *emulator_args),
+def run_case(tmp_path, xd, emulator_args=(), gains_files=(), firmware="c", form="graph", rate=RATE,
+             driver_params=None):
+    loop = ClosedLoop(str(ROOT), str(tmp_path), xd, stream_rate=rate, baud=115200,
+                      emulator_args=("--firmware", firmware, *emulator_args), driver_params=driver_params,
                       controller_params_files=gains_files, form=form)
     try:
         t0 = loop.wait_closed()
@@ -156,17 +157,9 @@ def test_the_thesis_sample_time_on_the_thesis_line_with_compact_frames(tmp_path)
     lets the period pass meanwhile)."""
     from underact_board_driver.protocol import CMD_DRIVE
     rate = 2048.0
-    loop = ClosedLoop(str(ROOT), str(tmp_path), CASES["x_d2"], stream_rate=rate, baud=115200,
-                      emulator_args=("--firmware", "c", "--flip-rate", "0.01", "--seed", "3"),
-                      driver_params={"frame_set": "compact"}, controller_params_files=[str(PROTOTYPE_GAINS)],
-                      form="realtime")
-    try:
-        t0 = loop.wait_closed()
-        loop.run(DURATION)
-        error = loop.final_error(DURATION)
-        trace = loop.trace()
-    finally:
-        loop.stop()
+    loop, error, trace, t0 = run_case(tmp_path, CASES["x_d2"], emulator_args=("--flip-rate", "0.01", "--seed", "3"),
+                                      gains_files=[str(PROTOTYPE_GAINS)], form="realtime", rate=rate,
+                                      driver_params={"frame_set": "compact"})
     frames, bad, dropped = driver_counts(loop)
     print(f"x_d2 at 2048 Hz over 115200 baud, compact frames, 1 % flipped bytes: e = ({error[0]:+.4f}, "
           f"{error[1]:+.4f}) rad; driver got {frames} frames, {bad} bad, {dropped} dropped; {loop.emulator.summary()}")

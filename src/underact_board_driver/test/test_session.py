@@ -78,6 +78,14 @@ class Loop:
                     self.to_board(self.s.command(tau, t))
             self.to_board(self.s.poll(t))
 
+    def within_one_count(self, samples):
+        """Each sample's angles within one encoder count of the arm's at that time."""
+        truth = dict(self.truth)
+        for s in samples:
+            x = truth[s.time]
+            assert abs(s.x[0] - x[0]) <= SHOULDER_ENCODER.radians_per_count + 1e-12, s.time
+            assert abs(s.x[2] - x[2]) <= ELBOW_ENCODER.radians_per_count + 1e-12, s.time
+
     def drives(self, since=0.0):
         return [(t, f) for t, f in self.sent if f.command == p.CMD_DRIVE and t >= since]
 
@@ -100,10 +108,7 @@ def test_angles_follow_the_arm_within_one_count():
     loop.run(1.5, torque=lambda t: 0.3 if t < 0.8 else -0.3)
     truth = dict(loop.truth)
     assert len(loop.samples) > 1400
-    for s in loop.samples:
-        x = truth[s.time]
-        assert abs(s.x[0] - x[0]) <= SHOULDER_ENCODER.radians_per_count + 1e-12
-        assert abs(s.x[2] - x[2]) <= ELBOW_ENCODER.radians_per_count + 1e-12
+    loop.within_one_count(loop.samples)
     assert max(abs(s.x[0]) for s in loop.samples) > 3.0       # it did move
     mid = [s for s in loop.samples if 0.5 < s.time < 0.8]
     v_err = [abs(s.x[1] - truth[s.time][1]) for s in mid]
@@ -331,13 +336,6 @@ class CompactLoop(Loop):
         if data:
             self.writes.append((self.t, self.s.state, bytes(data)))
         super().to_board(data)
-
-    def within_one_count(self, samples):
-        truth = dict(self.truth)
-        for s in samples:
-            x = truth[s.time]
-            assert abs(s.x[0] - x[0]) <= SHOULDER_ENCODER.radians_per_count + 1e-12, s.time
-            assert abs(s.x[2] - x[2]) <= ELBOW_ENCODER.radians_per_count + 1e-12, s.time
 
 
 def test_configuration_takes_2048_hz_at_115200_only_with_compact_frames():
