@@ -56,6 +56,17 @@ static void drop(compact_rx_t *rx, uint8_t n)
     rx->len = (uint8_t)(rx->len - n);
 }
 
+/* A frame at the front of the buffer is taken: returned (at most 2 per byte), and the receiver locks on it. */
+static void take(compact_rx_t *rx, const host_frame_t *f, host_frame_t out[2], uint8_t *n)
+{
+    if (*n < 2u)
+        out[(*n)++] = *f;
+    rx->frames++;
+    rx->locked = 1;
+    rx->last_seq = f->seq;
+    drop(rx, COMPACT_FRAME_BYTES);
+}
+
 uint8_t compact_rx_push(compact_rx_t *rx, uint8_t byte, host_frame_t out[2])
 {
     uint8_t n = 0;
@@ -69,12 +80,7 @@ uint8_t compact_rx_push(compact_rx_t *rx, uint8_t byte, host_frame_t out[2])
             uint8_t expected = rx->anchor_seq;
             rx->anchored = 0;
             if (ok && first.seq == expected) {
-                if (n < 2u)
-                    out[n++] = first;
-                rx->frames++;
-                rx->locked = 1;
-                rx->last_seq = first.seq;
-                drop(rx, COMPACT_FRAME_BYTES);
+                take(rx, &first, out, &n);
                 continue;
             }
         }
@@ -86,11 +92,7 @@ uint8_t compact_rx_push(compact_rx_t *rx, uint8_t byte, host_frame_t out[2])
                 drop(rx, 1);
                 continue;
             }
-            if (n < 2u)
-                out[n++] = first;
-            rx->frames++;
-            rx->last_seq = first.seq;
-            drop(rx, COMPACT_FRAME_BYTES);
+            take(rx, &first, out, &n);
             continue;
         }
         if (!ok) {

@@ -159,7 +159,8 @@ class CompactParser:
         self.locked = False
         self.anchor_seq = seq & 0x0F
 
-    def _take_alone(self, frame, out, i):
+    def _take(self, frame, out, i):
+        """The frame at the front of the buffer is returned, and the parser locks on it."""
         out.append((frame, i))
         self.frames += 1
         self.locked = True
@@ -188,7 +189,7 @@ class CompactParser:
                 if self.anchor_seq is not None:
                     expected, self.anchor_seq = self.anchor_seq, None
                     if first is not None and self.seq_of(first) == expected:
-                        self._take_alone(first, out, i)
+                        self._take(first, out, i)
                         continue
                 if self.locked:
                     if first is None or self.seq_of(first) != (self.last_seq + 1) & 0x0F \
@@ -198,17 +199,14 @@ class CompactParser:
                         del buf[:1]
                         self.garbage_bytes += 1
                         continue
-                    out.append((first, i))
-                    self.frames += 1
-                    self.last, self.last_seq = first, self.seq_of(first)
-                    del buf[:n]
+                    self._take(first, out, i)
                     continue
                 if self.alone is not None:
                     # lockstep: the board sends one frame and waits, so its latest frame is the
                     # last 5 bytes fed: only that window may be taken, by the rule
                     if first is not None and self.hunting and len(buf) == n and i == end \
                             and self.last is not None and self.alone(self.last, first):
-                        self._take_alone(first, out, i)
+                        self._take(first, out, i)
                         continue
                     del buf[:1]
                     self.garbage_bytes += 1
