@@ -29,6 +29,15 @@ GRAPH_TOPICS = {"/joint_states", "/torque_command", "/controller1/torque", "/con
                 "/controller1/command", "/controller2/command", "/supervisor/active_controller",
                 "/supervisor/energy1", "/supervisor/energy2", "/reference"}
 
+# --spin-time of the verbs whose answer must hold the whole graph.  Without a daemon the CLI
+# learns the graph from discovery, which Fast DDS repeats every 3 s by default: a participant
+# whose first announcements were lost (or not yet read on a loaded machine) is announced
+# again up to 3 s later, and an endpoint announcement lost on the way comes again with its
+# writer's next heartbeat, up to 3 s after that.  8 s covers both.  At 3 s, a quiet run once
+# listed every topic but /controller1/torque, and a run beside a CPU hog only the plant's
+# two; at 5 s, a hog once left the plant's writer out of `topic info`.
+WHOLE_GRAPH_SPIN = "8"
+
 
 def underact(*args, timeout=60, check=True):
     out = subprocess.run([executable_path("underact_cli", "underact"), *args], capture_output=True, text=True,
@@ -116,21 +125,18 @@ def graph_alive(request):
 
 
 def test_topic_list_shows_the_graphs_topics_and_types(graph):
-    out = underact("topic", "list", "-t", "--spin-time", "3").stdout.splitlines()
+    out = underact("topic", "list", "-t", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
     listed = {line.split(" [")[0]: line.split(" [")[1].rstrip("]").split(", ") for line in out}
     held = graph.topics()
     assert GRAPH_TOPICS <= set(listed)
     assert listed == held
     assert listed["/joint_states"] == ["sensor_msgs/msg/JointState"]
-    plain = underact("topic", "list", "--spin-time", "3").stdout.splitlines()
+    plain = underact("topic", "list", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
     assert plain == sorted(held)
 
 
 def test_topic_info_verbose_lists_each_endpoint_with_its_qos(graph):
-    # a generous --spin-time: without a daemon the CLI learns the graph from discovery, which
-    # trickles in for seconds on a loaded machine (a hog beside the suite once left the
-    # plant's writer undiscovered after the default settle)
-    out = underact("topic", "info", "/torque_command", "-v", "--spin-time", "5").stdout
+    out = underact("topic", "info", "/torque_command", "-v", "--spin-time", WHOLE_GRAPH_SPIN).stdout
     publishers = graph.node.get_publishers_info_by_topic("/torque_command")
     subscriptions = graph.node.get_subscriptions_info_by_topic("/torque_command")
     assert out.startswith("Type: std_msgs/msg/Float64\n\nPublisher count: 1\n")
@@ -138,7 +144,7 @@ def test_topic_info_verbose_lists_each_endpoint_with_its_qos(graph):
     assert "Node name: supervisor\nNode namespace: /\nTopic type: std_msgs/msg/Float64\n" in out
     assert "Node name: plant_simulator" in out and "Endpoint type: SUBSCRIPTION" in out
     assert "  Reliability: RELIABLE" in out and str(publishers[0].topic_type_hash) in out
-    short = underact("topic", "info", "/joint_states", "--spin-time", "5").stdout.splitlines()
+    short = underact("topic", "info", "/joint_states", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
     assert short[0] == "Type: sensor_msgs/msg/JointState" and short[1] == "Publisher count: 1"
     missing = underact("topic", "info", "/no_such_topic", "--spin-time", "0.5", check=False)
     assert missing.returncode == 1 and missing.stderr.strip() == "error: Unknown topic '/no_such_topic'"
@@ -196,9 +202,9 @@ def test_param_describe_says_what_each_parameter_is_and_a_set_out_of_bounds_is_r
 
 
 def test_node_list_and_info_show_the_graph(graph):
-    listed = underact("node", "list", "--spin-time", "3").stdout.splitlines()
+    listed = underact("node", "list", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
     assert listed == GRAPH_NODES
-    out = underact("node", "info", "/supervisor", "--spin-time", "5").stdout   # discovery margin, as in topic info
+    out = underact("node", "info", "/supervisor", "--spin-time", WHOLE_GRAPH_SPIN).stdout
     assert out.startswith("/supervisor\n  Subscribers:\n")
     sections = out.split("\n  ")
     publishers = graph.node.get_publisher_names_and_types_by_node("supervisor", "/")
