@@ -59,12 +59,8 @@ demo: $(BUILD_STAMP)
 firmware:
 	$(MAKE) -C firmware
 
-# Two pytest workers (pytest-xdist), each taking a whole test file at a time: module fixtures
-# (a running graph) are built once, and each worker claims its own ROS domain (conftest.py).
-# TEST_WORKERS=0 runs the suite in one process.
-TEST_WORKERS ?= 2
 test: $(BUILD_STAMP) firmware
-	$(ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(ENV) python -m pytest
 
 bench: $(BUILD_STAMP)
 	$(ENV) cd bench && for b in bench_*.py; do echo "== $$b"; python $$b || exit 1; done
