@@ -46,6 +46,10 @@ def test_signal_to_bringup_stops_every_node(sig):
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.wait()
+            for pid in pids.values():       # its nodes outlive a SIGKILL to bringup
+                if alive(pid):
+                    os.kill(pid, signal.SIGKILL)
     lines += out.splitlines()
     assert proc.returncode == 130
     assert not [label for label, pid in pids.items() if alive(pid)]

@@ -191,8 +191,8 @@ def test_the_checker_passes_a_clean_tree(tmp_path):
 
 def test_the_root_conftest_needs_neither_ros_nor_the_bringup():
     """The model's unit tests run with underact_core alone: conftest.py and what it imports
-    (underact_testing.domain) use the standard library and nothing else."""
+    (underact_testing.domain) use the standard library, and pytest itself, and nothing else."""
     conftest = uses(ROOT / "conftest.py")
-    assert {key for key, _, _ in conftest} == {"underact_testing"}
+    assert {key for key, _, _ in conftest} == {"underact_testing", "python3-pytest"}
     domain = uses(SRC / "underact_testing" / "underact_testing" / "domain.py")
     assert domain == set()
