@@ -260,7 +260,7 @@ def inprocess_parts(rate, n=4000):
     from underact_core.hardware import SimulatedHardware
     from underact_core.model import SIMULATION_ARM
     from underact_core.switched_controller import SwitchedController
-    from underact_realtime import cdr
+    from underact_ros import cdr
     hw = SimulatedHardware(SIMULATION_ARM, rate, rate, THESIS_CASES["x3"])
     c = SwitchedController(SIMULATION_ARM, OuterLoopGains(49.0, 14.0), OuterLoopGains(225.0, 30.0), control_rate=rate)
     t = {"plant (RK4 period)": 0, "controller1": 0, "controller2": 0, "supervisor": 0, "serialize 7 messages": 0}

@@ -25,6 +25,7 @@ from std_msgs.msg import Float64
 from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains,
                                         PartlyStableController)
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
+from underact_ros import cdr
 from underact_ros.messages import accepted_state
 from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_parameter, declare_parameters
 from underact_ros.qos import reliable_qos
@@ -71,25 +72,23 @@ class ControllerNode(Node):
         self.last_torque = 0.0
         self.torque_pub = self.create_publisher(Float64, CONTROLLER_TORQUE_TOPIC.format(which), reliable_qos())
         self.command_pub = self.create_publisher(JointState, CONTROLLER_COMMAND_TOPIC.format(which), reliable_qos())
-        self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos())
+        # raw: the state is read from its bytes and the outputs published as bytes (cdr.py),
+        # rclpy's conversion of each message being most of a node's time per sample
+        self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
         kind = "collocated" if which == COLLOCATED else "non-collocated"
         self.get_logger().info(f"{kind} PFL, kp {gains.kp:g} kv {gains.kv:g} ki {gains.ki:g}, "
                                f"desired {list(self.reference.value)}")
 
-    def on_state(self, msg):
-        sample = accepted_state(self, msg)
+    def on_state(self, data: bytes):
+        sample = accepted_state(self, data)
         if sample is None:
             return
         stamp, x = sample
         if stamp != self.last_stamp:
-            self.last_torque = self.controller.torque(x, self.reference.value, self.dt)
+            self.last_torque = float(self.controller.torque(x, self.reference.value, self.dt))
             self.last_stamp = stamp
-        out = JointState()
-        out.header.stamp = msg.header.stamp
-        out.name = ["shoulder"]
-        out.effort = [self.last_torque]
-        self.command_pub.publish(out)
-        self.torque_pub.publish(Float64(data=self.last_torque))
+        self.command_pub.publish(cdr.command(stamp, self.last_torque))
+        self.torque_pub.publish(cdr.float64(self.last_torque))
 
 
 def collocated_main(args=None):

@@ -29,7 +29,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
-                                      STATE_TOPIC, stamp_to_ns)
+                                      STATE_TOPIC, MessageError)
+from underact_ros import cdr
 from underact_ros.messages import accepted_state
 from underact_ros.parameters import Param, declare_parameters
 from underact_ros.qos import reliable_qos
@@ -86,10 +87,11 @@ class SupervisorNode(Node):
         self.command_pub = None   # created once both controllers are matched, see below
         self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
         self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
-        self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos())
+        # raw subscriptions and serialized publishing (cdr.py), as in the controller nodes
+        self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
         self.output_subs = [
             self.create_subscription(JointState, CONTROLLER_COMMAND_TOPIC.format(which),
-                                     lambda msg, w=which: self.on_output(w, msg), reliable_qos())
+                                     lambda data, w=which: self.on_output(w, data), reliable_qos(), raw=True)
             for which in (1, 2)]
         # Readiness barrier: the torque_command publisher appears only once both controllers'
         # outputs are matched, so a plant that waits for it starts only when the whole
@@ -106,8 +108,8 @@ class SupervisorNode(Node):
             self.ready_timer.cancel()
             self.get_logger().info("both controllers matched; torque_command open")
 
-    def on_state(self, msg):
-        sample = accepted_state(self, msg)
+    def on_state(self, data: bytes):
+        sample = accepted_state(self, data)
         if sample is None:
             return
         stamp, x = sample
@@ -122,15 +124,20 @@ class SupervisorNode(Node):
         self.send(self.pairing.add_decision(stamp, active))
         # after the command (if it could go already): keep the diagnostics off the
         # state-to-command path where possible
-        self.active_pub.publish(Float64(data=float(active)))
+        self.active_pub.publish(cdr.float64(float(active)))
         for pub, e in zip(self.energy_pubs, energies):
-            pub.publish(Float64(data=e))
+            pub.publish(cdr.float64(float(e)))
 
-    def on_output(self, which, msg):
-        if len(msg.effort) != 1:
-            self.get_logger().warning(f"controller{which}/command rejected: effort must have 1 entry, got {len(msg.effort)}")
+    def on_output(self, which, data: bytes):
+        try:
+            stamp, _, _, _, effort = cdr.read_joint_state(data)
+        except MessageError as exc:
+            self.get_logger().warning(f"controller{which}/command rejected: {exc}")
             return
-        self.send(self.pairing.add_output(which, stamp_to_ns(msg.header.stamp), msg.effort[0]))
+        if len(effort) != 1:
+            self.get_logger().warning(f"controller{which}/command rejected: effort must have 1 entry, got {len(effort)}")
+            return
+        self.send(self.pairing.add_output(which, stamp, effort[0]))
 
     def send(self, torque):
         if torque is None:
@@ -143,7 +150,7 @@ class SupervisorNode(Node):
                                     f"{self.last_valid:g} N m instead")
             torque = self.last_valid
         self.last_valid = torque
-        self.command_pub.publish(Float64(data=float(torque)))
+        self.command_pub.publish(cdr.float64(float(torque)))
 
 
 def main(args=None):

@@ -65,7 +65,7 @@ from underact_control.supervisor_node import SWITCHING_FIELDS, switching_config_
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import SwitchingConfig
 
-from . import cdr
+from underact_ros import cdr
 from .loop import ControlLoop
 
 GAIN_NAMES = ("kp", "kv", "ki", "integral_limit")

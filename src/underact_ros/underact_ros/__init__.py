@@ -5,5 +5,6 @@
                  ParameterDescriptor each and refuses out-of-bounds sets in one line
   spin.py        ros_session and spin_node: the one way every node starts, spins and stops
   messages.py    JointState <-> (stamp, state)
+  cdr.py         the graph's messages as serialized bytes, written and read with struct
   qos.py         the reliable, deep QoS profile every graph topic uses
 """

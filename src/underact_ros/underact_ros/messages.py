@@ -1,4 +1,6 @@
-"""JointState messages <-> (stamp in ns, state x = (q1, dq1, q2, dq2))."""
+"""JointState messages <-> (stamp in ns, state x = (q1, dq1, q2, dq2)).
+
+A message is either rclpy's object or its serialized bytes (a raw subscription; cdr.py)."""
 from __future__ import annotations
 
 import importlib
@@ -6,6 +8,8 @@ import importlib
 from underact_core.errors import ParameterError
 
 from underact_core.interfaces import JOINT_NAMES, MessageError, stamp_to_ns, state_from_arrays
+
+from . import cdr
 
 
 def joint_state(stamp_ns: int, x, effort1: float, names=JOINT_NAMES):
@@ -21,7 +25,10 @@ def joint_state(stamp_ns: int, x, effort1: float, names=JOINT_NAMES):
 
 
 def state_of(msg) -> tuple:
-    """(stamp_ns, x) from a JointState, or MessageError."""
+    """(stamp_ns, x) from a JointState or its serialized bytes, or MessageError."""
+    if isinstance(msg, bytes):
+        stamp, names, position, velocity, _ = cdr.read_joint_state(msg)
+        return stamp, state_from_arrays(names, position, velocity)
     return stamp_to_ns(msg.header.stamp), state_from_arrays(msg.name, msg.position, msg.velocity)
 
 

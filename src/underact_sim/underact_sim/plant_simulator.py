@@ -38,7 +38,8 @@ from std_msgs.msg import Float64
 from underact_core.closed_loop import Rates, STALL_TORQUE, steps_for
 from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
 from underact_core.hardware import HardwareError, SimulatedHardware
-from underact_ros.messages import joint_state
+from underact_core.interfaces import MessageError
+from underact_ros import cdr
 from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_motor_in_loop, declare_parameters
 from underact_ros.qos import reliable_qos
 from underact_ros.spin import spin_node
@@ -87,7 +88,8 @@ class PlantSimulator(Node):
         self.exit_code = 0
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
-        self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
+        # raw, and the samples published as bytes (cdr.py): no rclpy message conversion per sample
+        self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos(), raw=True)
         self.get_logger().info(
             f"{self.mode} plant: control {self.rates.control_rate:g} Hz, physics {self.rates.physics_rate:g} Hz, "
             f"x0 {list(x0)}, duration {duration:g} s, torque limit {self.torque_limit:g} N m, "
@@ -128,19 +130,24 @@ class PlantSimulator(Node):
             self.get_logger().error(f"non-finite torque command {value!r} rejected; "
                                     f"holding {self.hardware.last_valid:g} N m")
 
-    def on_command(self, msg):
+    def on_command(self, data: bytes):
+        try:
+            value = cdr.read_float64(data)
+        except MessageError as exc:
+            self.get_logger().error(f"torque_command rejected: {exc}")
+            return
         if self.mode == "lockstep":
             if not self.awaiting:
                 if not self.done and self.k < (self.steps or math.inf):
                     self.get_logger().warning("torque command arrived while no sample was waiting for one; ignored")
                 return
             self.awaiting = False
-            self.hold_command(msg.data)
+            self.hold_command(value)
             self.advance()
         else:
             now = time.perf_counter()
             with self.lock:
-                self.hold_command(msg.data)
+                self.hold_command(value)
                 if not self.answered:
                     self.answered = True
                     self.latencies.append(now - self.sample_wall)
@@ -149,12 +156,10 @@ class PlantSimulator(Node):
     def publish_sample(self):
         stamp = sample_time_ns(self.k, self.rates.control_rate)
         if self.mode == "lockstep":
-            clock = Clock()
-            clock.clock.sec, clock.clock.nanosec = divmod(stamp, 1_000_000_000)
-            self.clock_pub.publish(clock)
+            self.clock_pub.publish(cdr.clock(stamp))
         else:
             stamp = self.get_clock().now().nanoseconds
-        self.state_pub.publish(joint_state(stamp, self.hardware.x, self.hardware.applied))
+        self.state_pub.publish(cdr.joint_state(stamp, self.hardware.x, self.hardware.applied))
 
     def lockstep_watch(self):
         if self.done:
