@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 from underact_board_driver import protocol as p
 from underact_board_driver.firmware import BoardFirmware
+from underact_ros.cdr import float64 as float64_bytes, read_joint_state
 
 PTY_DELIVERY_TIMEOUT = 30.0      # wall seconds for bytes written to a pty to reach the other side
 
@@ -228,10 +229,8 @@ class SteppedDriver:
 
     def __init__(self, link: str, driver_config: str, counts_at=lambda k: (0, 0), params=None,
                  command_period: float = 0.005, diagnostics_period: float = 0.25):
-        from std_msgs.msg import Float64
         from underact_board_driver.driver_node import BoardDriverNode
 
-        self.Float64 = Float64
         self.now = self.START
         self.board = ScriptedBoard(link, counts_at)
         args = ["--ros-args", "--params-file", str(driver_config), "-p", f"port:={link}"]
@@ -247,8 +246,8 @@ class SteppedDriver:
         self.commands = []                        # (virtual time, torque) handed to the driver
         self._to_board = 0                        # bytes the driver wrote that the board has not read
         node = self.node
-        self._capture(node.state_pub, lambda m: self.states.append(
-            (self.now, tuple(m.position), tuple(m.velocity), tuple(m.effort))))
+        self._capture(node.state_pub, lambda data: self.states.append(       # the driver publishes bytes
+            (self.now, *read_joint_state(data)[2:])))
         self._capture(node.status_pub, lambda m: self.status.append(m.data))
         self._capture(node.diag_pub, lambda m: self.diagnostics.append(
             (m.status[0].level, {kv.key: kv.value for kv in m.status[0].values})))
@@ -293,7 +292,7 @@ class SteppedDriver:
         if self.now >= self.next_command:
             if self.torque is not None:
                 self.commands.append((self.now, float(self.torque)))
-                self.node.on_command(self.Float64(data=float(self.torque)))
+                self.node.on_command(float64_bytes(float(self.torque)))
                 self._deliver_to_board()
             self.next_command += self.command_period * (int((self.now - self.next_command) / self.command_period) + 1)
         if self.now >= self.next_diagnostics:

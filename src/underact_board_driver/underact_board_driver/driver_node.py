@@ -36,9 +36,9 @@ from std_msgs.msg import Float64, String
 from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
+from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, MessageError, sample_time_ns
 from underact_core.errors import ParameterError
-from underact_ros.messages import joint_state
+from underact_ros import cdr
 from underact_ros.parameters import Param, declare_motor, declare_parameters
 from underact_ros.qos import reliable_qos
 from underact_ros.spin import spin_node
@@ -198,7 +198,8 @@ class BoardDriverNode(Node):
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos(depth=10))
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
-        self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos())
+        # raw, and joint_states published as bytes (underact_ros/cdr.py), as in the graph's nodes
+        self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos(), raw=True)
         self.create_timer(diagnostics_period, self.publish_diagnostics)
 
         frames = "compact frames, " if c.compact else ""
@@ -242,11 +243,17 @@ class BoardDriverNode(Node):
             self.trace_flushed = sent_time
 
     # ------------------------------------------------------------------ commands
-    def on_command(self, msg):
+    def on_command(self, data: bytes):
+        """A serialized std_msgs/Float64 from torque_command."""
         now = self.clock()
+        try:
+            torque = cdr.read_float64(data)
+        except MessageError as exc:
+            self.get_logger().error(f"torque_command rejected: {exc}", throttle_duration_sec=1.0)
+            return
         with self.lock:
             try:
-                out = self.session.command(msg.data, now)
+                out = self.session.command(torque, now)
             except CommandError as exc:
                 self.get_logger().error(str(exc), throttle_duration_sec=1.0)
                 return
@@ -351,7 +358,7 @@ class BoardDriverNode(Node):
         if stamp <= self.last_stamp:
             stamp = self.last_stamp + 1     # stamps are keys downstream: strictly increasing
         self.last_stamp = stamp
-        self.state_pub.publish(joint_state(stamp, s.x, s.effort))
+        self.state_pub.publish(cdr.joint_state(stamp, s.x, s.effort))
         if self.first_stamp is None:
             self.first_stamp = stamp
         if self.duration > 0.0 and (stamp - self.first_stamp) * 1e-9 >= self.duration and not self.done:
