@@ -236,12 +236,19 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
         backwards = [direction * (a[1][0] - b[1][0]) for a, b in zip(moving, moving[1:])]
         assert max(backwards) < 1.0, max(backwards)
         assert direction * (moving[-1][1][0] - moving[0][1][0]) > 2 * math.pi   # it did turn that way
-        t_rest = time.monotonic()
-        truth = rig.trace().state_at(t_rest)
-        measured = probe.latest()
+        # at rest, the driver's angles come to equal the board's to 2 counts.  A starved driver
+        # may still be reading older frames, so wait for it; a wrong unwrap never agrees.
+        # (Judged at one instant, a run beside two loads once saw the driver 1.35 rad behind.)
+        def reading():
+            return rig.trace().state_at(time.monotonic()), probe.latest()
+
+        def agree():
+            truth, measured = reading()
+            return (abs(measured[1][0] - truth.x[0]) <= 2 * SHOULDER_ENCODER.radians_per_count
+                    and abs(measured[1][1] - truth.x[2]) <= 2 * ELBOW_ENCODER.radians_per_count)
+        assert wait_for(agree, timeout=15.0, poll=0.2), reading()
+        truth, measured = reading()
         checks.append((truth.x[0], measured[1][0]))
-        assert abs(measured[1][0] - truth.x[0]) <= 2 * SHOULDER_ENCODER.radians_per_count
-        assert abs(measured[1][1] - truth.x[2]) <= 2 * ELBOW_ENCODER.radians_per_count
     turns_up, turns_down = checks[0][0] / (2 * math.pi), checks[1][0] / (2 * math.pi)
     # the 16-bit shoulder counter (15.3 turns at 4288 counts/rev) wrapped going up and coming back down
     assert turns_up > 16.0 and turns_down < -3.0, (turns_up, turns_down)
