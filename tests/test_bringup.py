@@ -20,8 +20,9 @@ def alive(pid):
         return f.read().split(")")[-1].split()[0] != "Z"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_to_bringup_stops_every_node(sig):
+@pytest.mark.parametrize("sig,times", [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 3)])
+def test_signal_to_bringup_stops_every_node(sig, times):
+    """Ctrl-C pressed three times (0.05 s apart, during the stop) stops the graph as one does."""
     proc = subprocess.Popen([executable_path("underact_bringup", "bringup"), "--duration", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=graph_environment())
     lines, pids = [], {}
@@ -41,7 +42,9 @@ def test_signal_to_bringup_stops_every_node(sig):
                 break
         assert set(pids) == {"plant_simulator", "controller1", "controller2", "supervisor", "reference"}, lines
         time.sleep(1.0)  # the run is going
-        proc.send_signal(sig)
+        for _ in range(times):
+            proc.send_signal(sig)
+            time.sleep(0.05)
         out, _ = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
@@ -51,6 +54,7 @@ def test_signal_to_bringup_stops_every_node(sig):
                 if alive(pid):
                     os.kill(pid, signal.SIGKILL)
     lines += out.splitlines()
+    assert "Traceback" not in out, out[-2000:]
     assert proc.returncode == 130
     assert not [label for label, pid in pids.items() if alive(pid)]
     # logs arrive prefixed with the node's name

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import threading
 import time
 
 from underact_core.errors import ParameterError
@@ -119,31 +120,32 @@ def run_config_from(args) -> RunConfig:
                      extra_subscribers=args.wait_for_readers)
 
 
-class _Terminated(Exception):
-    pass
-
-
-def _on_sigterm(signum, frame):
-    raise _Terminated()
-
-
 def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
     """Start the specs, wait for the run to end, stop everything; (exit code, group).
 
     The run ends when a required node (the simulator) exits, or after `run_for` seconds
     when no node is required (the board: it runs until stopped; None = until Ctrl-C).
+    SIGINT and SIGTERM only set a flag, which the start-up and the wait look at: a signal
+    never lands as an exception in the middle of starting or stopping a process, and a
+    second one during the stop does not cut it short (the board's motor-off stage
+    included).  Either gives exit code 130.
     """
     group = ProcessGroup(output=output)
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    stopped = threading.Event()
+    previous = {sig: signal.signal(sig, lambda signum, frame: stopped.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     code = 0
     try:
         for spec in specs:
+            if stopped.is_set():
+                break
             proc = group.start(spec)
             if output is not None:
                 print(f"[bringup] started {spec.label} (pid {proc.pid})", file=output, flush=True)
         timed = not any(spec.required for spec in specs)
-        ended = group.wait_required(run_for if timed else timeout)
-        if ended is None and timed:
+        ended = None if stopped.is_set() else group.wait_required(run_for if timed else timeout, stop=stopped)
+        if stopped.is_set():
+            code = 130
+        elif ended is None and timed:
             code = 0                      # the board run's time is up: a normal end
         elif ended is None:
             print("bringup: run did not end in time; stopping the graph", file=sys.stderr)
@@ -154,8 +156,6 @@ def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
                 print(f"bringup: {ended} exited (code {code}); stopping the graph", file=sys.stderr)
                 code = code or 1
             time.sleep(0.3)  # let the last messages reach the other nodes
-    except (KeyboardInterrupt, _Terminated):
-        code = 130
     finally:
         # In stages: the nodes (the board driver sends duty 0 and disables the bridge), then
         # the board emulator (so it still hears that), then the recorder, so it sees
@@ -164,7 +164,8 @@ def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
         group.stop(only=[s.label for s in specs if s.executable not in last])
         group.stop(only=[s.label for s in specs if s.executable == "board_emulator"])
         group.stop()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code, group
 
 

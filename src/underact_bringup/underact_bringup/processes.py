@@ -131,10 +131,11 @@ class ProcessGroup:
     def running(self, label) -> bool:
         return self.procs[label].poll() is None
 
-    def wait_required(self, timeout: float | None = None) -> str | None:
-        """Block until a required node exits (or any node, if none is required), or timeout.
+    def wait_required(self, timeout: float | None = None, stop=None) -> str | None:
+        """Block until a required node exits (or any node, if none is required), or timeout,
+        or `stop` (a threading.Event) is set.
 
-        Returns the label of the node that ended, or None on timeout.
+        Returns the label of the node that ended, or None on timeout or stop.
         """
         labels = [k for k, s in self.specs.items() if s.required] or list(self.procs)
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -144,7 +145,10 @@ class ProcessGroup:
                     return label
             if deadline is not None and time.monotonic() > deadline:
                 return None
-            time.sleep(0.05)
+            if stop is None:
+                time.sleep(0.05)
+            elif stop.wait(0.05):
+                return None
 
     def stop(self, sig=signal.SIGINT, timeout: float = 5.0, order=None, only=None):
         """Signal every live process (in `order` first, if given; or just those in `only`),
