@@ -36,9 +36,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.closed_loop import Rates, STALL_TORQUE, steps_for
-from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, sample_time_ns
+from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, MessageError, sample_time_ns
 from underact_core.hardware import HardwareError, SimulatedHardware
-from underact_core.interfaces import MessageError
 from underact_ros import cdr
 from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_motor_in_loop, declare_parameters
 from underact_ros.qos import reliable_qos
