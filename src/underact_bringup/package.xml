@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>underact_core</exec_depend>
+  <exec_depend>underact_ros</exec_depend>
   <exec_depend>underact_sim</exec_depend>
   <exec_depend>underact_control</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

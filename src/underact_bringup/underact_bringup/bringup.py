@@ -13,14 +13,13 @@ environment already chose a range.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 import time
 
 from underact_core.errors import ParameterError
 
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
+from underact_ros.spin import stop_on_signals
 
 from .graph import RunConfig, graph_for
 
@@ -131,41 +130,38 @@ def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
     included).  Either gives exit code 130.
     """
     group = ProcessGroup(output=output)
-    stopped = threading.Event()
-    previous = {sig: signal.signal(sig, lambda signum, frame: stopped.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     code = 0
-    try:
-        for spec in specs:
+    with stop_on_signals() as stopped:
+        try:
+            for spec in specs:
+                if stopped.is_set():
+                    break
+                proc = group.start(spec)
+                if output is not None:
+                    print(f"[bringup] started {spec.label} (pid {proc.pid})", file=output, flush=True)
+            timed = not any(spec.required for spec in specs)
+            ended = None if stopped.is_set() else group.wait_required(run_for if timed else timeout, stop=stopped)
             if stopped.is_set():
-                break
-            proc = group.start(spec)
-            if output is not None:
-                print(f"[bringup] started {spec.label} (pid {proc.pid})", file=output, flush=True)
-        timed = not any(spec.required for spec in specs)
-        ended = None if stopped.is_set() else group.wait_required(run_for if timed else timeout, stop=stopped)
-        if stopped.is_set():
-            code = 130
-        elif ended is None and timed:
-            code = 0                      # the board run's time is up: a normal end
-        elif ended is None:
-            print("bringup: run did not end in time; stopping the graph", file=sys.stderr)
-            code = 1
-        else:
-            code = group.returncodes()[ended] or 0
-            if timed:
-                print(f"bringup: {ended} exited (code {code}); stopping the graph", file=sys.stderr)
-                code = code or 1
-            time.sleep(0.3)  # let the last messages reach the other nodes
-    finally:
-        # In stages: the nodes (the board driver sends duty 0 and disables the bridge), then
-        # the board emulator (so it still hears that), then the recorder, so it sees
-        # everything the others sent.
-        last = ("board_emulator", "recorder")
-        group.stop(only=[s.label for s in specs if s.executable not in last])
-        group.stop(only=[s.label for s in specs if s.executable == "board_emulator"])
-        group.stop()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+                code = 130
+            elif ended is None and timed:
+                code = 0                      # the board run's time is up: a normal end
+            elif ended is None:
+                print("bringup: run did not end in time; stopping the graph", file=sys.stderr)
+                code = 1
+            else:
+                code = group.returncodes()[ended] or 0
+                if timed:
+                    print(f"bringup: {ended} exited (code {code}); stopping the graph", file=sys.stderr)
+                    code = code or 1
+                time.sleep(0.3)  # let the last messages reach the other nodes
+        finally:
+            # In stages: the nodes (the board driver sends duty 0 and disables the bridge), then
+            # the board emulator (so it still hears that), then the recorder, so it sees
+            # everything the others sent.
+            last = ("board_emulator", "recorder")
+            group.stop(only=[s.label for s in specs if s.executable not in last])
+            group.stop(only=[s.label for s in specs if s.executable == "board_emulator"])
+            group.stop()
     return code, group
 
 
