@@ -66,17 +66,21 @@ _VALUES = _joint_state_struct(_AFTER_NAMES)
 _STAMP = struct.Struct("<iI")
 
 
+def _stamp(stamp_ns: int) -> bytes:
+    """builtin_interfaces/Time (sec, nanosec) of a time in ns."""
+    return _STAMP.pack(*divmod(int(stamp_ns), 1_000_000_000))
+
+
 def joint_state(stamp_ns: int, x, effort1: float) -> bytes:
     """sensor_msgs/JointState of the arm: names (shoulder, elbow), position (q1, q2),
     velocity (dq1, dq2), effort (effort1, 0); header.stamp = stamp_ns, frame_id empty."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    return (ENCAPSULATION + _STAMP.pack(sec, nanosec) + _NAMES_BODY
+    return (ENCAPSULATION + _stamp(stamp_ns) + _NAMES_BODY
             + _VALUES.pack(2, x[0], x[2], 2, x[1], x[3], 2, effort1, 0.0))
 
 
 def clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
-    return ENCAPSULATION + _STAMP.pack(*divmod(int(stamp_ns), 1_000_000_000))
+    return ENCAPSULATION + _stamp(stamp_ns)
 
 
 def _align(offset: int, size: int) -> int:
@@ -85,9 +89,8 @@ def _align(offset: int, size: int) -> int:
 
 def joint_state_of(stamp_ns: int, names, position, velocity, effort, frame_id: str = "") -> bytes:
     """Any sensor_msgs/JointState (the controllers' one-entry commands among them)."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     frame, offset = _string(frame_id, 8)
-    out = [_STAMP.pack(sec, nanosec), frame]
+    out = [_stamp(stamp_ns), frame]
     out.append(struct.pack("<I", len(names)))
     offset += 4
     for name in names:
@@ -107,7 +110,7 @@ def joint_state_of(stamp_ns: int, names, position, velocity, effort, frame_id: s
 def command(stamp_ns: int, torque: float) -> bytes:
     """controllerN/command: a JointState stamped with the state it answers, name
     ["shoulder"], effort [torque]."""
-    return ENCAPSULATION + _STAMP.pack(*divmod(int(stamp_ns), 1_000_000_000)) + _COMMAND_BODY + _FLOAT64.pack(torque)
+    return ENCAPSULATION + _stamp(stamp_ns) + _COMMAND_BODY + _FLOAT64.pack(torque)
 
 
 _COMMAND_BODY = joint_state_of(0, ("shoulder",), (), (), (0.0,))[12:-8]
