@@ -238,7 +238,8 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
         assert direction * (moving[-1][1][0] - moving[0][1][0]) > 2 * math.pi   # it did turn that way
         # at rest, the driver's angles come to equal the board's to 2 counts.  A starved driver
         # may still be reading older frames, so wait for it; a wrong unwrap never agrees.
-        # (Judged at one instant, a run beside two loads once saw the driver 1.35 rad behind.)
+        # (Judged at one instant, a run beside three other CPU-bound loads once saw the driver
+        # 1.35 rad behind.)
         def reading():
             return rig.trace().state_at(time.monotonic()), probe.latest()
 
