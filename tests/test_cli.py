@@ -34,8 +34,8 @@ GRAPH_TOPICS = {"/joint_states", "/torque_command", "/controller1/torque", "/con
 # whose first announcements were lost (or not yet read on a loaded machine) is announced
 # again up to 3 s later, and an endpoint announcement lost on the way comes again with its
 # writer's next heartbeat, up to 3 s after that.  8 s covers both.  At 3 s, a quiet run once
-# listed every topic but /controller1/torque, and a run beside a CPU hog only the plant's
-# two; at 5 s, a hog once left the plant's writer out of `topic info`.
+# listed every topic but /controller1/torque, and a run beside a CPU hog left out at least
+# five of the ten; at 5 s, a hog once left the plant's writer out of `topic info`.
 WHOLE_GRAPH_SPIN = "8"
 
 
