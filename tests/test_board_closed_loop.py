@@ -85,11 +85,13 @@ def assert_the_link_carried_the_loop(loop, trace, t0, clean=True):
     assert moved > 0.5, "the arm never moved"
 
 
-# x_d1 through the node graph (driver, controllers and supervisor as processes), the others
-# through the control process that `bringup --board` runs by default (the same nodes and
-# parameters in one process; tests/test_realtime_process.py checks that on board time both
-# forms send the board the same duties): every case on the path users run, one on the other
-FORMS = {"x_d1": "graph", "x_d2": "realtime", "x_d3": "realtime", "x_d4": "realtime"}
+# Every case through the control process that `bringup --board` runs by default.  The node
+# graph on this path (driver, controllers and supervisor as processes) is checked elsewhere:
+# test_lockstep_runs_are_identical here runs it, tests/test_bringup.py takes x_d4 home through
+# it, and tests/test_realtime_process.py checks that on board time both forms send the board
+# the same duties.  (x_d1 ran through the graph here until the suite had to fit in 8 minutes:
+# 20 s of board time cost 20 s through the graph and 7 s through the control process.)
+FORMS = {"x_d1": "realtime", "x_d2": "realtime", "x_d3": "realtime", "x_d4": "realtime"}
 
 
 @pytest.mark.parametrize("case", list(CASES))

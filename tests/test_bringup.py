@@ -123,7 +123,7 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     link = tmp_path / "board"
     try:
         result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
-                                 "--prototype-case", "xd4", "--duration", "12", "--wait-for-readers", "1",
+                                 "--prototype-case", "xd4", "--duration", "7", "--wait-for-readers", "1",
                                  "--record", str(tmp_path / "run.mcap"), "--record-topics", "joint_states"]
                                 + (["--form", form] if form else []),
                                 capture_output=True, text=True, timeout=600, env=graph_environment())
@@ -136,10 +136,10 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     if form == "graph":
         assert started == {"board_emulator", "board_driver", "controller1", "controller2", "supervisor", "reference",
                            "recorder"}
-        assert re.search(r"\[board_driver\] .*run of 12 s complete", out), out[-2000:]
+        assert re.search(r"\[board_driver\] .*run of 7 s complete", out), out[-2000:]
     else:
         assert started == {"board_emulator", "control_loop", "reference"}       # it records in-process
-        assert re.search(r"\[control_loop\] .*stopped after 12000 samples: motor off \(duty 0 sent and the bridge "
+        assert re.search(r"\[control_loop\] .*stopped after 7000 samples: motor off \(duty 0 sent and the bridge "
                          r"disabled\)", out), out[-2000:]
     assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
     # the driver streamed every sample at 1 kHz of board time, and the run's recording has
@@ -147,7 +147,7 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     from underact_bag.reader import iter_decoded
     recorded = [m for _, _, _, m in iter_decoded(str(tmp_path / "run.mcap"), ["/joint_states"])]
     stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in recorded]
-    assert stamps[0] == 0 and len(stamps) >= 12000, (stamps[:1], len(stamps))
+    assert stamps[0] == 0 and len(stamps) >= 7000, (stamps[:1], len(stamps))
     assert all(b - a == 1_000_000 for a, b in zip(stamps, stamps[1:])), "a gap in the board's stamps"
     # and outside readers saw them live: the run waited for this one (--wait-for-readers 1), so
     # it took them from the first one on.  At the end either reader may miss the last few (the
@@ -158,7 +158,8 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
     both = min(len(states), len(stamps))
     assert [s[0] for s in states[:both]] == stamps[:both]
     q1, q2 = recorded[-1].position
-    # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 12 s of board time
+    # from rest at 0 towards x_d4 = [1, 0, 1, 0] with the prototype gains, in 7 s of board time
+    # (through the board it settles inside 0.05 rad at 5.3 s, README)
     assert abs(q1 - 1.0) < 0.05 and abs(q2 - 1.0) < 0.05, (q1, q2)
 
 

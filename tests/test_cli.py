@@ -47,6 +47,48 @@ def underact(*args, timeout=60, check=True):
     return out
 
 
+# Queries that only read the graph: the module starts them side by side once the graph is up
+# (one discovery wait instead of eight in a row) and each test checks its own answers.  The
+# verbs whose answer must hold the whole graph spin WHOLE_GRAPH_SPIN; a query for a topic or
+# node that is not there waits its spin time plus the CLI's SETTLE_LIMIT (10 s) before it says so.
+GRAPH_QUERIES = {
+    "topic list -t": ("topic", "list", "-t", "--spin-time", WHOLE_GRAPH_SPIN),
+    "topic list": ("topic", "list", "--spin-time", WHOLE_GRAPH_SPIN),
+    "topic info -v /torque_command": ("topic", "info", "/torque_command", "-v", "--spin-time", WHOLE_GRAPH_SPIN),
+    "topic info /joint_states": ("topic", "info", "/joint_states", "--spin-time", WHOLE_GRAPH_SPIN),
+    "topic info /no_such_topic": ("topic", "info", "/no_such_topic", "--spin-time", "0.5"),
+    "node list": ("node", "list", "--spin-time", WHOLE_GRAPH_SPIN),
+    "node info /supervisor": ("node", "info", "/supervisor", "--spin-time", WHOLE_GRAPH_SPIN),
+    "param get /no_such_node kp": ("param", "get", "/no_such_node", "kp", "--spin-time", "0.2"),
+}
+
+
+def graph_answers() -> dict:
+    """Each of GRAPH_QUERIES run at once: its CompletedProcess (args, returncode, stdout, stderr)."""
+    procs = {key: subprocess.Popen([executable_path("underact_cli", "underact"), *args], stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True, env=graph_environment())
+             for key, args in GRAPH_QUERIES.items()}
+    answers = {}
+    try:
+        for key, proc in procs.items():
+            out, err = proc.communicate(timeout=120)
+            answers[key] = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return answers
+
+
+def answered(graph, key, check=True):
+    """The module's answer to GRAPH_QUERIES[key] (check: it succeeded)."""
+    out = graph.answers[key]
+    if check:
+        assert out.returncode == 0, out.stdout + out.stderr
+    return out
+
+
 class Probe:
     def __init__(self):
         if not rclpy.ok():
@@ -107,6 +149,7 @@ def graph():
         assert wait_for(lambda: len(probe.received["/joint_states"]) > 20 and GRAPH_TOPICS <= set(probe.topics()),
                         timeout=60), group.lines
         probe.group = group
+        probe.answers = graph_answers()
         yield probe
     finally:
         group.stop()
@@ -125,18 +168,18 @@ def graph_alive(request):
 
 
 def test_topic_list_shows_the_graphs_topics_and_types(graph):
-    out = underact("topic", "list", "-t", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
+    out = answered(graph, "topic list -t").stdout.splitlines()
     listed = {line.split(" [")[0]: line.split(" [")[1].rstrip("]").split(", ") for line in out}
     held = graph.topics()
     assert GRAPH_TOPICS <= set(listed)
     assert listed == held
     assert listed["/joint_states"] == ["sensor_msgs/msg/JointState"]
-    plain = underact("topic", "list", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
+    plain = answered(graph, "topic list").stdout.splitlines()
     assert plain == sorted(held)
 
 
 def test_topic_info_verbose_lists_each_endpoint_with_its_qos(graph):
-    out = underact("topic", "info", "/torque_command", "-v", "--spin-time", WHOLE_GRAPH_SPIN).stdout
+    out = answered(graph, "topic info -v /torque_command").stdout
     publishers = graph.node.get_publishers_info_by_topic("/torque_command")
     subscriptions = graph.node.get_subscriptions_info_by_topic("/torque_command")
     assert out.startswith("Type: std_msgs/msg/Float64\n\nPublisher count: 1\n")
@@ -144,9 +187,9 @@ def test_topic_info_verbose_lists_each_endpoint_with_its_qos(graph):
     assert "Node name: supervisor\nNode namespace: /\nTopic type: std_msgs/msg/Float64\n" in out
     assert "Node name: plant_simulator" in out and "Endpoint type: SUBSCRIPTION" in out
     assert "  Reliability: RELIABLE" in out and str(publishers[0].topic_type_hash) in out
-    short = underact("topic", "info", "/joint_states", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
+    short = answered(graph, "topic info /joint_states").stdout.splitlines()
     assert short[0] == "Type: sensor_msgs/msg/JointState" and short[1] == "Publisher count: 1"
-    missing = underact("topic", "info", "/no_such_topic", "--spin-time", "0.5", check=False)
+    missing = answered(graph, "topic info /no_such_topic", check=False)
     assert missing.returncode == 1 and missing.stderr.strip() == "error: Unknown topic '/no_such_topic'"
 
 
@@ -183,7 +226,7 @@ def test_param_verbs_call_the_nodes_parameter_services(graph):
     refused = underact("param", "set", "/reference", "desired_state", "[1.0]", check=False)
     assert refused.returncode == 1 and refused.stdout.startswith("Setting parameter failed: ")
     assert "4 finite numbers" in refused.stdout
-    gone = underact("param", "get", "/no_such_node", "kp", "--spin-time", "0.2", check=False)
+    gone = answered(graph, "param get /no_such_node kp", check=False)
     assert gone.returncode == 1 and "Node not found" in gone.stderr
 
 
@@ -202,9 +245,9 @@ def test_param_describe_says_what_each_parameter_is_and_a_set_out_of_bounds_is_r
 
 
 def test_node_list_and_info_show_the_graph(graph):
-    listed = underact("node", "list", "--spin-time", WHOLE_GRAPH_SPIN).stdout.splitlines()
+    listed = answered(graph, "node list").stdout.splitlines()
     assert listed == GRAPH_NODES
-    out = underact("node", "info", "/supervisor", "--spin-time", WHOLE_GRAPH_SPIN).stdout
+    out = answered(graph, "node info /supervisor").stdout
     assert out.startswith("/supervisor\n  Subscribers:\n")
     sections = out.split("\n  ")
     publishers = graph.node.get_publisher_names_and_types_by_node("supervisor", "/")
