@@ -7,7 +7,8 @@ the emulator cost from what ROS adds (compare bench/bench_hardware_rate.py's boa
 
 Prints the loop's CPU per cycle, waits on the port per cycle, and the share of board samples
 the loop skipped because a newer one came with it (the late share's main part); the last
-line is JSON: {"cycles", "cpu_us_per_cycle", "skipped_share", "physics_rate", "load_average"}.
+line is JSON: {"cycles", "cpu_us_per_cycle", "skipped_share", "emulator_cpu_us_per_cycle",
+"physics_rate", "load_average"} (the emulator's from /proc, over the same cycles).
 """
 import argparse
 import json
@@ -25,6 +26,14 @@ from underact_core.switched_controller import SwitchedController
 from underact_testing.board import EmulatorProcess
 
 RATE, BAUD = 2048.0, 230400
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def process_cpu_seconds(pid: int) -> float:
+    """utime + stime of a process, from /proc."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def main():
@@ -65,21 +74,24 @@ def main():
         waits[0] = 0
         skipped0 = hw.skipped
         cpu0 = time.thread_time()
+        emulator_cpu0 = process_cpu_seconds(emulator.proc.pid)
         t0 = time.perf_counter()
         for _ in range(n):
             sample = hw.read()
             hw.write(control.step(sample.stamp, sample.x).command)
         wall = time.perf_counter() - t0
         cpu = time.thread_time() - cpu0
+        emulator_cpu = process_cpu_seconds(emulator.proc.pid) - emulator_cpu0
         hw.deactivate()
     finally:
         emulator.stop()
     skipped = hw.skipped - skipped0
     load = os.getloadavg()[0]
     print(f"{n} cycles in {wall:.2f} s ({policy}): loop CPU {cpu / n * 1e6:.0f} us/cycle, {waits[0] / n:.2f} waits "
-          f"on the port per cycle, {skipped} samples skipped ({skipped / n:.4f}); emulator physics "
-          f"{args.physics_rate:g} Hz; load average {load:.2f}")
+          f"on the port per cycle, {skipped} samples skipped ({skipped / n:.4f}); emulator CPU "
+          f"{emulator_cpu / n * 1e6:.0f} us/cycle, physics {args.physics_rate:g} Hz; load average {load:.2f}")
     print(json.dumps({"cycles": n, "cpu_us_per_cycle": round(cpu / n * 1e6, 1), "skipped_share": round(skipped / n, 5),
+                      "emulator_cpu_us_per_cycle": round(emulator_cpu / n * 1e6, 1),
                       "physics_rate": args.physics_rate, "load_average": round(load, 2)}))
 
 
