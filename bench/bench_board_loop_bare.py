@@ -3,7 +3,7 @@ on a pty at 2048 Hz / 230400 baud, SCHED_FIFO 80 (the emulator 90), as the contr
 runs it but without its nodes, side publisher or recorder.  It separates what the loop and
 the emulator cost from what ROS adds (compare bench/bench_hardware_rate.py's board run).
 
-    python bench/bench_board_loop_bare.py [--seconds 5] [--physics-rate 8192 (board_emulator's default)]
+    python bench/bench_board_loop_bare.py [--seconds 5] [--physics-rate 8192 (board_emulator's default)] [--firmware c]
 
 Prints the loop's CPU per cycle, waits on the port per cycle, and the share of board samples
 the loop skipped because a newer one came with it (the late share's main part); the last
@@ -41,13 +41,15 @@ def main():
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--physics-rate", type=float, default=DEFAULT_PHYSICS_RATE,
                         help="the emulator's arm integration rate")
+    parser.add_argument("--firmware", choices=("python", "c"), default="python",
+                        help="the emulator's board core: the Python reference or the C core (make firmware)")
     args = parser.parse_args()
     if not (args.seconds > 0 and args.physics_rate > 0):
         sys.exit("bench_board_loop_bare: --seconds and --physics-rate must be positive")
     tmp = tempfile.mkdtemp()
     link = os.path.join(tmp, "board")
     emulator = EmulatorProcess(link, os.path.join(tmp, "trace.csv"), "--baud", BAUD,
-                               "--physics-rate", args.physics_rate)
+                               "--physics-rate", args.physics_rate, "--firmware", args.firmware)
     try:
         try:
             os.sched_setscheduler(emulator.proc.pid, os.SCHED_FIFO, os.sched_param(90))
