@@ -17,7 +17,20 @@ Last line: JSON {case: {"thesis": {"final": [q1, q2], "switches": n, "settling":
 
 prints instead the rule variants we measured on the way to the improved rule (x1 and x_d1,
 `realistic`, the cases whose elbow starts on target), one line each; no JSON.
+
+    nice -n 10 python bench/study_switching.py --search [--samples 150]
+
+searches the rule's own parameters (SwitchingConfig) for one that meets all three targets on
+the four variant cases, on two worker processes: the velocity weights on a grid, eq. 3.37's
+energies with hysteresis and dwell on a grid, and a seeded random sample of weights x
+hysteresis ratio x entry scale x dwell x shoulder terminal radius (the other fields as in the
+improved rule).  One line per rule, '!' after a cell that misses a target, then the earliest
+x_d1 1 kHz settling found, overall and among the rules that meet the targets on the other
+three cases; no JSON.
 """
+import functools
+import random
+from concurrent.futures import ProcessPoolExecutor
 import argparse
 import json
 from dataclasses import replace
@@ -135,11 +148,75 @@ def variants():
                   f"for {length * 1e3:.0f} ms, e2 {e2:+.3f} rad, de2 {de2:+.2f} rad/s", flush=True)
 
 
+def search_space(samples: int, seed: int = 1) -> list:
+    """The SwitchingConfig fields --search tries: three families (see the module's text)."""
+    weights = [dict(velocity_weight1=a, velocity_weight2=b)
+               for a in (1 / 196, 1 / 100, 1 / 49, 1 / 25) for b in (1 / 2500, 1 / 900, 1 / 225, 1 / 100, 1 / 49)]
+    thesis_energies = [dict(velocity_weight1=a, velocity_weight2=b, hysteresis_ratio=r,
+                            hysteresis_scale_to_noncollocated=sc, min_dwell=d)
+                       for a in (1.0, 0.25) for b in (1.0, 0.25) for r in (1.0, 2.0, 4.0)
+                       for sc in (0.25, 1.0) for d in (0.0, 0.01)]
+    grid = [dict(velocity_weight1=a, velocity_weight2=b, hysteresis_ratio=r, hysteresis_scale_to_noncollocated=sc,
+                 min_dwell=d, terminal_shoulder_radius=tr)
+            for a in (1 / 100, 1 / 49, 1 / 25) for b in (1 / 2500, 1 / 900, 1 / 225) for r in (0.5, 1.0, 2.0, 3.0)
+            for sc in (0.0, 0.1, 0.25, 0.5, 1.0) for d in (0.0, 0.005, 0.01, 0.02) for tr in (0.05, 0.1, 0.2)]
+    return weights + thesis_energies + random.Random(seed).sample(grid, min(samples, len(grid)))
+
+
+@functools.lru_cache(maxsize=None)
+def thesis_run(case, rate):
+    """Eq. 3.37 on a case under `realistic`, once per worker process."""
+    return run(case, REALISTIC, "thesis", rate)
+
+
+def searched(fields: dict):
+    """One rule of the search on the four variant cases: (fields, cells, verdicts per case)."""
+    config = replace(IMPROVED_SWITCHING, **fields)
+    cells, verdicts = [], []
+    for case, rate in VARIANT_CASES:
+        th = thesis_run(case, rate)
+        im = run(case, REALISTIC, config, rate)
+        cells.append(im)
+        verdicts.append("MISS" not in verdict(th, im))
+    return fields, cells, verdicts
+
+
+def search(samples: int):
+    print("rule fields (the rest as in the improved rule); per case: worse final |e|, switches, settling "
+          "('!': misses a target against eq. 3.37)")
+    print("cases: " + ", ".join(f"{c} {r:g} Hz" for c, r in VARIANT_CASES))
+    xd1_1k = VARIANT_CASES.index(("xd1", 1000.0))
+    best_any = best_others = None
+    with ProcessPoolExecutor(2) as pool:
+        for fields, cells, ok in pool.map(searched, search_space(samples)):
+            text = "  ".join(f"{max(c['final']):.4f},{c['switches']},{c['settling']}{'' if good else '!'}"
+                             for c, good in zip(cells, ok))
+            print(f"{'ALL ' if all(ok) else '    '}{ {k: round(v, 5) for k, v in fields.items()} }  {text}", flush=True)
+            settle = cells[xd1_1k]["settling"]
+            if settle is None:
+                continue
+            if best_any is None or settle < best_any[0]:
+                best_any = (settle, fields)
+            if all(g for k, g in enumerate(ok) if k != xd1_1k) and (best_others is None or settle < best_others[0]):
+                best_others = (settle, fields)
+    baseline = thesis_run("xd1", 1000.0)["settling"]
+    print(f"x_d1 at 1 kHz: eq. 3.37 settles at {baseline} s; earliest found {best_any}; earliest among the rules "
+          f"that meet the targets on the other three cases {best_others}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variants", action="store_true", help="the rule variants measured on the way; no JSON")
-    if parser.parse_args().variants:
+    parser.add_argument("--search", action="store_true", help="search the rule's parameters; no JSON")
+    parser.add_argument("--samples", type=int, default=150, help="--search: random rules beyond the two grids")
+    args = parser.parse_args()
+    if args.samples < 0:
+        parser.error("--samples must be 0 or more")
+    if args.variants:
         variants()
+        return
+    if args.search:
+        search(args.samples)
         return
     summary = {}
     print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'thesis: final q1 / q2, switches, settling':<42}"
