@@ -109,6 +109,10 @@ def test_bad_arguments_are_one_line_errors():
                             capture_output=True, text=True, timeout=30, env=graph_environment())
     assert result.returncode == 2
     assert result.stderr.strip() == "bringup: --wait-for-readers must be 0 or more, got -1"
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--terminal-radius", "-0.01"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip() == "bringup: --terminal-radius must be a finite number >= 0, got -0.01"
 
 
 @pytest.mark.parametrize("form", ["", "graph"])
@@ -168,3 +172,20 @@ def test_emulate_without_a_board_path_is_a_one_line_error():
                             capture_output=True, text=True, timeout=30, env=graph_environment())
     assert result.returncode == 2
     assert result.stderr.strip() == "bringup: --emulate needs --board PATH (where the emulator's pty link goes)"
+
+
+@pytest.mark.parametrize("form", ["graph", "realtime"])
+def test_a_terminal_radius_given_to_the_improved_rule_reaches_the_supervisor(form):
+    """bringup --switching-rule improved --terminal-radius R: the running supervisor (a node, or
+    the control process's) holds the improved preset with R in place of its 0.004 rad."""
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--form", form, "--duration", "0.1",
+                             "--switching-rule", "improved", "--terminal-radius", "0.0065"],
+                            capture_output=True, text=True, timeout=120, env=graph_environment())
+    out = result.stdout + result.stderr
+    assert result.returncode == 0, out[-2000:]
+    from underact_control.supervisor_node import describe_switching
+    from underact_core.switching import IMPROVED_SWITCHING
+    from dataclasses import replace
+    expected = describe_switching(replace(IMPROVED_SWITCHING, terminal_radius=0.0065))
+    assert "terminal radius 0.0065 rad (shoulder 0.1), velocity weights 0.0204082 0.00444444" in expected
+    assert expected in out, out[-2000:]

@@ -49,10 +49,14 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--conditions", choices=("thesis", "realistic"), default="",
                         help="a named condition set (torque limit, motor); overrides --torque-limit")
     parser.add_argument("--switching-rule", choices=("thesis", "improved"), default="thesis",
-                        help="improved: normalised energies, hysteresis 2, terminal phase (docs/friction.md)")
+                        help="improved: normalised energies, hysteresis 2 out of controller 2 and 0.5 into it, "
+                             "terminal phase (docs/friction.md)")
     parser.add_argument("--hysteresis-ratio", type=float, default=0.0)
     parser.add_argument("--hysteresis-band", type=float, default=0.0)
     parser.add_argument("--min-dwell", type=float, default=0.0, help="s between switches (default 0)")
+    parser.add_argument("--terminal-radius", type=float, default=0.0,
+                        help="rad: the elbow's radius of the terminal phase (default 0: the rule's own, 0.004 for "
+                             "improved; through the board's encoders 0.0065, README)")
     parser.add_argument("--record", nargs="?", const="auto", default="",
                         help="record a rosbag2 bag directory (default name under bags/), or to the path "
                              "given (a bare MCAP file if it ends in .mcap)")
@@ -111,7 +115,7 @@ def run_config_from(args) -> RunConfig:
                      torque_limit=args.torque_limit, plant_arm=args.plant_arm,
                      controller_arm=controller_arm, outer_loop=args.outer_loop,
                      hysteresis_ratio=args.hysteresis_ratio, hysteresis_band=args.hysteresis_band,
-                     min_dwell=args.min_dwell, record=args.record, timing_report=args.timing_report,
+                     min_dwell=args.min_dwell, terminal_radius=args.terminal_radius, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
                      board_frame_set=args.frame_set,
                      emulate_board=args.emulate, conditions=args.conditions, switching_rule=args.switching_rule,

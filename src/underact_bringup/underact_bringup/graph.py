@@ -6,6 +6,7 @@ values go to the recorder as run metadata.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 from dataclasses import asdict, dataclass, field
@@ -72,6 +73,7 @@ class RunConfig:
     hysteresis_ratio: float = 0.0
     hysteresis_band: float = 0.0
     min_dwell: float = 0.0
+    terminal_radius: float = 0.0      # rad; 0: the switching rule's own (none for eq. 3.37)
     record: str = ""                  # "": no recording; a path or "auto" (bag directory bags/<date>_<scenario>/)
     record_topics: tuple = ()         # () = every topic of the graph
     timing_report: str = ""
@@ -113,6 +115,8 @@ class RunConfig:
         from underact_core.switching import SWITCHING_RULES
         if self.switching_rule not in SWITCHING_RULES:
             raise ParameterError(f"switching rule must be one of {sorted(SWITCHING_RULES)}, got {self.switching_rule!r}")
+        if not (math.isfinite(self.terminal_radius) and self.terminal_radius >= 0.0):
+            raise ParameterError(f"--terminal-radius must be a finite number >= 0, got {self.terminal_radius!r}")
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
                 raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")
@@ -209,7 +213,8 @@ def sim_graph(run: RunConfig) -> list:
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
                           params={"desired_state": desired, "switching_rule": run.switching_rule,
                                   "hysteresis_ratio": float(run.hysteresis_ratio),
-                                  "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell)}))
+                                  "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell),
+                                  "terminal_radius": float(run.terminal_radius)}))
     specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
                           params={"desired_state": desired}))
     if run.record:

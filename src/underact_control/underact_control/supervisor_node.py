@@ -15,14 +15,16 @@ drops everything older.
 A non-finite controller output is never forwarded: the last valid command is sent instead
 and the event is logged.
 
-Parameters: desired_state, switching_rule ("thesis" or "improved"), and for the thesis rule the
-optional hysteresis_ratio, hysteresis_band, min_dwell, terminal_radius, ... (all 0 by default:
-exactly eq. 3.37).
+Parameters: desired_state, switching_rule ("thesis" or "improved"), and the rule's fields
+hysteresis_ratio, hysteresis_band, min_dwell, terminal_radius, ...  With "thesis" they are the
+optional brakes of eq. 3.37 (all 0 by default: exactly eq. 3.37).  With "improved" the preset
+applies, and a field given other than its default replaces the preset's value (e.g.
+terminal_radius for the encoders' resolution on the board, README).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import fields, replace
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -59,7 +61,8 @@ def switching_parameters() -> tuple:
     """switching_rule and the thesis rule's optional brakes, one row each (SwitchingConfig's
     fields and defaults)."""
     rows = [Param("switching_rule", "thesis", "thesis: eq. 3.37 with the options below; improved: the preset "
-                  "of underact_core.switching (the options below are then not used)", choices=tuple(SWITCHING_RULES))]
+                  "of underact_core.switching, where an option below given other than its default replaces "
+                  "the preset's value", choices=tuple(SWITCHING_RULES))]
     for f in fields(SwitchingConfig):
         rows.append(Param(f.name, float(getattr(SwitchingConfig(), f.name)),
                           _SWITCHING_DESCRIPTIONS.get(f.name, f"SwitchingConfig.{f.name}"), kind="float",
@@ -70,11 +73,27 @@ def switching_parameters() -> tuple:
 def switching_config_from_parameters(node) -> SwitchingConfig:
     """switching_rule "thesis": eq. 3.37, with the optional brakes (SwitchingConfig's fields,
     all 0 by default) as given.  "improved": the preset of underact_core.switching
-    (docs/friction.md); the individual fields are then not used.  The supervisor node and the
-    realtime control process's supervisor both read their rule here."""
+    (docs/friction.md), with each field given other than its default in place of the preset's
+    (a running control process already takes a set field that way).  The supervisor node and
+    the realtime control process's supervisor both read their rule here."""
     p = declare_parameters(node, switching_parameters())
-    given = SwitchingConfig(**{name: p[name] for name in SWITCHING_FIELDS})
-    return given if p["switching_rule"] == "thesis" else SWITCHING_RULES[p["switching_rule"]]
+    return switching_config(p["switching_rule"], {name: p[name] for name in SWITCHING_FIELDS})
+
+
+def describe_switching(c: SwitchingConfig) -> str:
+    """The rule a supervisor runs, as its start-up log line says it."""
+    return (f"switching: hysteresis ratio {c.hysteresis_ratio:g} (x{c.hysteresis_scale_to_noncollocated:g} into "
+            f"controller 2) band {c.hysteresis_band:g}, min dwell {c.min_dwell:g} s, terminal radius "
+            f"{c.terminal_radius:g} rad (shoulder {c.terminal_shoulder_radius:g}), velocity weights "
+            f"{c.velocity_weight1:g} {c.velocity_weight2:g}")
+
+
+def switching_config(rule: str, values: dict) -> SwitchingConfig:
+    """The rule's SwitchingConfig from the supervisor's field values (switching_config_from_parameters)."""
+    if rule == "thesis":
+        return SwitchingConfig(**values)
+    defaults = SwitchingConfig()
+    return replace(SWITCHING_RULES[rule], **{name: v for name, v in values.items() if v != getattr(defaults, name)})
 
 
 class SupervisorNode(Node):
@@ -97,10 +116,7 @@ class SupervisorNode(Node):
         # outputs are matched, so a plant that waits for it starts only when the whole
         # control path can answer.
         self.ready_timer = self.create_timer(0.02, self.open_command_output)
-        c = self.logic.config
-        self.get_logger().info(f"switching: hysteresis ratio {c.hysteresis_ratio:g} band {c.hysteresis_band:g}, "
-                               f"min dwell {c.min_dwell:g} s, terminal radius {c.terminal_radius:g} rad, "
-                               f"velocity weights {c.velocity_weight1:g} {c.velocity_weight2:g}")
+        self.get_logger().info(describe_switching(self.logic.config))
 
     def open_command_output(self):
         if all(sub.get_publisher_count() >= 1 for sub in self.output_subs):

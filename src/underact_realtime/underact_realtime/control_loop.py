@@ -61,7 +61,7 @@ from underact_ros.parameters import declare, declare_arm, declare_float, declare
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.spin import make_executor, stop_on_signals
 from underact_control.controller_node import controller_model_from_parameters
-from underact_control.supervisor_node import SWITCHING_FIELDS, switching_config_from_parameters
+from underact_control.supervisor_node import SWITCHING_FIELDS, describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import SwitchingConfig
 
@@ -147,6 +147,7 @@ class SupervisorParameters(Node):
         super().__init__("supervisor")
         self.loop_ref = loop_ref
         self.config = switching_config_from_parameters(self)
+        self.get_logger().info(describe_switching(self.config))
         self.desired = declare_vector(self, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
         self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
         self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())

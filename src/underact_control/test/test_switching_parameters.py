@@ -1,0 +1,48 @@
+"""The supervisor's switching rule from its parameters, on a real rclpy node: eq. 3.37 with
+the brakes as given, the improved preset as it is, and the preset with a field given in
+place of its own (terminal_radius for the board's encoders)."""
+from dataclasses import replace
+
+import pytest
+
+from underact_core.errors import ParameterError
+from underact_core.switching import IMPROVED_SWITCHING, SwitchingConfig
+
+
+@pytest.fixture
+def node_with():
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.parameter import Parameter
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    nodes = []
+
+    def make(**values):
+        node = rclpy.create_node(f"supervisor_params_{len(nodes)}", context=context,
+                                 parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+        nodes.append(node)
+        return node
+    yield make
+    for node in nodes:
+        node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def config_of(node):
+    from underact_control.supervisor_node import switching_config_from_parameters
+    return switching_config_from_parameters(node)
+
+
+def test_the_thesis_rule_takes_the_brakes_as_given(node_with):
+    assert config_of(node_with()) == SwitchingConfig()
+    assert config_of(node_with(hysteresis_ratio=1.5, terminal_radius=0.01)) == SwitchingConfig(
+        hysteresis_ratio=1.5, terminal_radius=0.01)
+
+
+def test_the_improved_rule_is_its_preset_with_each_field_given_in_place_of_its_own(node_with):
+    assert config_of(node_with(switching_rule="improved")) == IMPROVED_SWITCHING
+    board = config_of(node_with(switching_rule="improved", terminal_radius=0.0065))
+    assert board == replace(IMPROVED_SWITCHING, terminal_radius=0.0065)
+    assert board.velocity_weight2 == IMPROVED_SWITCHING.velocity_weight2 != 1.0     # the rest is the preset's
+    with pytest.raises(ParameterError, match="terminal_radius"):
+        config_of(node_with(switching_rule="improved", terminal_radius=-0.001))
