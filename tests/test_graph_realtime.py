@@ -1,6 +1,5 @@
 """Realtime mode and run-time reference changes, through the multi-process graph."""
 import statistics
-import time
 
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -38,8 +37,17 @@ def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop(graph_proce
 def test_reference_set_at_run_time_reaches_every_control_node(graph_processes):
     collector = Collector({"joint_states": JointState, "supervisor/energy1": Float64,
                            "supervisor/energy2": Float64, "controller1/torque": Float64})
-    run = RunConfig(initial_state=(0.0, 0.0, 0.0, 0.0), duration=8.0, clock_mode="realtime", extra_subscribers=1)
+    run = RunConfig(initial_state=(0.0, 0.0, 0.0, 0.0), duration=120.0, clock_mode="realtime", extra_subscribers=1)
     group = graph_processes(run)
+    told = "desired state now [0.5, 0.0, 0.3, 0.0]"
+    control_nodes = ("controller1", "controller2", "supervisor")
+
+    def followed():
+        e1 = [m.data for m in collector.messages["supervisor/energy1"]]
+        e2 = [m.data for m in collector.messages["supervisor/energy2"]]
+        return (e1 and e2 and max(e1) >= 0.25 - 1e-9 and max(e2) >= 0.09 - 1e-9
+                and max(s[1][0] for s in collector.states()) > 0.2
+                and all(any(told in line for line in group.lines.get(node, [])) for node in control_nodes))
     try:
         assert wait_for(lambda: len(collector.messages["joint_states"]) > 20), group.lines
         # at rest on target: no error energy, no torque
@@ -55,8 +63,9 @@ def test_reference_set_at_run_time_reaches_every_control_node(graph_processes):
         assert wait_for(future.done, 10)
         assert not future.result().results[0].successful
         assert "4 finite numbers" in future.result().results[0].reason
-        assert group.wait_required(60) == "plant_simulator"
-        time.sleep(0.3)
+        # the run lasts until what is checked below has happened (120 s at most)
+        assert wait_for(followed, 60), group.lines
+        assert all(group.running(node) for node in ("plant_simulator", *control_nodes))
     finally:
         group.stop()
         collector.close()
@@ -65,5 +74,5 @@ def test_reference_set_at_run_time_reaches_every_control_node(graph_processes):
     assert max(e1) >= 0.25 - 1e-9 and max(e2) >= 0.09 - 1e-9   # the supervisor follows the new target
     q1 = [s[1][0] for s in collector.states()]
     assert max(q1) > 0.2                                        # and the arm moves towards it
-    for node in ("controller1", "controller2", "supervisor"):
-        assert any("desired state now [0.5, 0.0, 0.3, 0.0]" in line for line in group.lines[node]), node
+    for node in control_nodes:
+        assert any(told in line for line in group.lines[node]), node
