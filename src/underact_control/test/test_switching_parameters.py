@@ -40,9 +40,18 @@ def test_the_thesis_rule_takes_the_brakes_as_given(node_with):
 
 
 def test_the_improved_rule_is_its_preset_with_each_field_given_in_place_of_its_own(node_with):
-    assert config_of(node_with(switching_rule="improved")) == IMPROVED_SWITCHING
-    board = config_of(node_with(switching_rule="improved", terminal_radius=0.0065))
+    node = node_with(switching_rule="improved")
+    assert config_of(node) == IMPROVED_SWITCHING
+    # the parameters say what is in force (ros2 param get), not the declared defaults
+    assert node.get_parameter("terminal_radius").value == IMPROVED_SWITCHING.terminal_radius == 0.004
+    assert node.get_parameter("velocity_weight2").value == IMPROVED_SWITCHING.velocity_weight2 != 1.0
+    node = node_with(switching_rule="improved", terminal_radius=0.0065)
+    board = config_of(node)
     assert board == replace(IMPROVED_SWITCHING, terminal_radius=0.0065)
     assert board.velocity_weight2 == IMPROVED_SWITCHING.velocity_weight2 != 1.0     # the rest is the preset's
+    assert node.get_parameter("terminal_radius").value == 0.0065
+    # read again from those parameters, the rule is the same
+    assert config_of(node_with(**{name: node.get_parameter(name).value
+                                  for name in ("switching_rule", "terminal_radius", "velocity_weight2")})) == board
     with pytest.raises(ParameterError, match="terminal_radius"):
         config_of(node_with(switching_rule="improved", terminal_radius=-0.001))

@@ -75,9 +75,16 @@ def switching_config_from_parameters(node) -> SwitchingConfig:
     all 0 by default) as given.  "improved": the preset of underact_core.switching
     (docs/friction.md), with each field given other than its default in place of the preset's
     (a running control process already takes a set field that way).  The supervisor node and
-    the realtime control process's supervisor both read their rule here."""
+    the realtime control process's supervisor both read their rule here.  The fields'
+    parameters then hold the values in force, so `ros2 param get` shows the preset's."""
+    from rclpy.parameter import Parameter
     p = declare_parameters(node, switching_parameters())
-    return switching_config(p["switching_rule"], {name: p[name] for name in SWITCHING_FIELDS})
+    config = switching_config(p["switching_rule"], {name: p[name] for name in SWITCHING_FIELDS})
+    in_force = [Parameter(name, value=float(getattr(config, name))) for name in SWITCHING_FIELDS
+                if getattr(config, name) != p[name]]
+    if in_force:
+        node.set_parameters(in_force)
+    return config
 
 
 def describe_switching(c: SwitchingConfig) -> str:
