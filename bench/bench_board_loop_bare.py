@@ -25,15 +25,9 @@ from underact_core.model import SIMULATION_ARM
 from underact_core.switched_controller import SwitchedController
 from underact_testing.board import EmulatorProcess
 
+from bench_hardware_rate import cpu_seconds     # utime + stime of a process, from /proc
+
 RATE, BAUD = 2048.0, 230400
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def process_cpu_seconds(pid: int) -> float:
-    """utime + stime of a process, from /proc."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def main():
@@ -76,14 +70,14 @@ def main():
         waits[0] = 0
         skipped0 = hw.skipped
         cpu0 = time.thread_time()
-        emulator_cpu0 = process_cpu_seconds(emulator.proc.pid)
+        emulator_cpu0 = cpu_seconds(emulator.proc.pid)
         t0 = time.perf_counter()
         for _ in range(n):
             sample = hw.read()
             hw.write(control.step(sample.stamp, sample.x).command)
         wall = time.perf_counter() - t0
         cpu = time.thread_time() - cpu0
-        emulator_cpu = process_cpu_seconds(emulator.proc.pid) - emulator_cpu0
+        emulator_cpu = cpu_seconds(emulator.proc.pid) - emulator_cpu0
         hw.deactivate()
     finally:
         emulator.stop()
