@@ -23,12 +23,14 @@ import os
 import subprocess
 import sys
 import tempfile
+from types import SimpleNamespace
 
 from underact_bag.reader import iter_decoded
 from underact_bringup.processes import executable_path, graph_environment
 from underact_core.cases import PROTOTYPE_CASES
-from underact_core.metrics import DEFAULT_BAND
 from underact_testing.domain import isolate_this_run
+
+from study_switching import fmt, settling_time     # the exact-state study's cells and settling rule
 
 RULES = ("thesis", "improved")
 
@@ -45,23 +47,17 @@ def board_run(case: str, rule: str, duration: float, workdir: str, terminal_radi
     with open(timing) as f:
         switches = json.load(f)["switches"]
     xd = PROTOTYPE_CASES[case]
-    t0, last_out, final = None, None, None
+    run = SimpleNamespace(t=[], x=[])      # the encoder angles as a trajectory: t from the first sample, (q1, 0, q2, 0)
     for _, _, _, msg in iter_decoded(mcap, ["/joint_states"]):
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        t0 = t if t0 is None else t0
-        e = (abs(xd[0] - msg.position[0]), abs(xd[2] - msg.position[1]))
-        if max(e) > DEFAULT_BAND:
-            last_out = t - t0
-        final, t_end = e, t - t0
-    if final is None:
+        run.t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        run.x.append((msg.position[0], 0.0, msg.position[1], 0.0))
+    if not run.x:
         sys.exit(f"study_switching_board: the recording of {case} ({rule}) holds no joint_states")
-    settling = 0.0 if last_out is None else (None if last_out >= t_end else round(last_out, 3))
-    return {"final": [round(v, 5) for v in final], "switches": switches, "settling": settling}
-
-
-def fmt(r):
-    s = "never" if r["settling"] is None else f"{r['settling']:.2f}"
-    return f"{r['final'][0]:.4f} / {r['final'][1]:.4f}  {r['switches']:5d}  {s:>6}"
+    run.t = [t - run.t[0] for t in run.t]
+    settling = settling_time(run, xd)
+    final = (abs(xd[0] - run.x[-1][0]), abs(xd[2] - run.x[-1][2]))
+    return {"final": [round(v, 5) for v in final], "switches": switches,
+            "settling": None if settling is None else round(settling, 3)}
 
 
 def main():
