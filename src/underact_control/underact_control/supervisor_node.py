@@ -27,6 +27,7 @@ import math
 from dataclasses import fields, replace
 
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -77,7 +78,6 @@ def switching_config_from_parameters(node) -> SwitchingConfig:
     (a running control process already takes a set field that way).  The supervisor node and
     the realtime control process's supervisor both read their rule here.  The fields'
     parameters then hold the values in force, so `ros2 param get` shows the preset's."""
-    from rclpy.parameter import Parameter
     p = declare_parameters(node, switching_parameters())
     config = switching_config(p["switching_rule"], {name: p[name] for name in SWITCHING_FIELDS})
     in_force = [Parameter(name, value=float(getattr(config, name))) for name in SWITCHING_FIELDS
