@@ -92,6 +92,7 @@ def test_loop_plays_until_stopped_and_bad_arguments_are_one_line(tmp_path):
     assert listener.values[:45] == [float(k % 20) for k in range(45)]
     assert listener.clock == []
     for args, words in (([str(bag), "--topics", "/nope"], "not in the bag"), ([str(bag), "--rate", "0"], "--rate"),
+                        ([str(bag), "--wait-for-all-acked", "-1"], "--wait-for-all-acked must not be negative"),
                         ([str(tmp_path / "missing.mcap")], "cannot read bag")):
         out = subprocess.run(player(*args), capture_output=True, text=True, timeout=20)
         lines = out.stderr.strip().splitlines()

@@ -321,8 +321,12 @@ def test_bag_record_info_and_play(graph, tmp_path):
                 "Serialization Format: cdr") in out
     graph.listen("/replayed/torque_command", Float64)
     play = underact("bag", "play", str(bag), "-r", "4", "--topics", "/torque_command", "--remap",
-                    "/torque_command:=/replayed/torque_command", "--delay", "3.0", timeout=120)
-    assert play.returncode == 0
+                    "/torque_command:=/replayed/torque_command", "--wait-subscribers", "1",
+                    "--wait-for-all-acked", "60000", timeout=120)
+    # the player starts once its writer has matched the probe, and ends once the probe has
+    # acknowledged every message: all of them are then in the probe's queue (a 3 s delay
+    # instead of the first wait lost some beside a CPU hog)
+    assert play.returncode == 0 and "warning" not in play.stderr, play.stderr
     assert wait_for(lambda: len(graph.received["/replayed/torque_command"]) == held.topics["/torque_command"]["count"], 20)
     missing = underact("bag", "info", str(tmp_path / "nothing"), check=False)
     assert missing.returncode == 1 and missing.stderr.startswith("error: cannot read bag")

@@ -15,7 +15,12 @@ processes without their dropping samples; the recorded timing stays a lower boun
 
 usage: player BAG [--rate F] [--start-offset S] [--loop] [--topics T ...] [--remap FROM:=TO ...]
                   [--clock-rate HZ | --no-clock] [--wait-subscribers N] [--wait-for TOPIC ...]
-                  [--pace-by TOPIC [--pace-timeout S]] [--delay S] [--ros-args ...]
+                  [--pace-by TOPIC [--pace-timeout S]] [--delay S] [--wait-for-all-acked MS]
+                  [--ros-args ...]
+
+Before it exits the player waits until every reliable subscriber has acknowledged every
+message (--wait-for-all-acked, 2000 ms by default, 0 for as long as it takes, as in
+rosbag2), and says so on stderr when one had not.
 """
 from __future__ import annotations
 
@@ -91,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="after each message, wait for one more message on TOPIC (the answer of the nodes fed)")
     parser.add_argument("--pace-timeout", type=float, default=2.0, help="s to wait for each answer (default 2)")
     parser.add_argument("--delay", type=float, default=0.0, help="s to sleep before playing")
+    parser.add_argument("--wait-for-all-acked", type=float, default=2000.0, metavar="MS",
+                        help="ms to wait at the end until every reliable subscriber has acknowledged "
+                             "every message (default 2000; 0: no limit)")
     parser.add_argument("--quiet", action="store_true")
     return parser
 
@@ -105,6 +113,8 @@ def main(argv=None) -> int:
     try:
         if not args.rate > 0:
             raise ValueError(f"--rate must be positive, got {args.rate:g}")
+        if args.wait_for_all_acked < 0:
+            raise ValueError(f"--wait-for-all-acked must not be negative, got {args.wait_for_all_acked:g}")
         if args.start_offset < 0:
             raise ValueError(f"--start-offset must not be negative, got {args.start_offset:g}")
         if not args.clock_rate > 0:
@@ -151,9 +161,14 @@ def _play(args, info, topics, classes, remaps, stop) -> int:
             sent += _play_once(node, info, topics, publishers, clock_pub, args, stop, pace)
             if not args.loop:
                 break
-        # give reliable delivery a moment before the publishers go away
-        for pub in publishers.values():
-            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+        # reliable delivery is done only when the readers have acknowledged: wait for it
+        # before the publishers go away (a negative Duration is rmw's "no limit")
+        limit = rclpy.duration.Duration(nanoseconds=int(args.wait_for_all_acked * 1e6)
+                                        if args.wait_for_all_acked > 0 else -1)
+        unacked = [t for t, pub in publishers.items() if not pub.wait_for_all_acked(limit)]
+        if unacked:
+            print(f"player: warning: not every subscriber acknowledged every message on {', '.join(unacked)} "
+                  f"within {args.wait_for_all_acked:g} ms", file=sys.stderr)
         if not args.quiet:
             late = f"; {pace.missed} answers on {args.pace_by} did not come in time" if pace and pace.missed else ""
             print(f"player: {sent} messages sent from {args.bag}{late}", file=sys.stderr)

@@ -92,6 +92,10 @@ def cmd_play(args):
             argv.append("--no-clock")
     if args.delay:
         argv += ["--delay", str(args.delay)]
+    if args.wait_for_all_acked is not None:
+        argv += ["--wait-for-all-acked", str(args.wait_for_all_acked)]
+    if args.wait_subscribers:
+        argv += ["--wait-subscribers", str(args.wait_subscribers)]
     if args.ros_args:
         argv += ["--ros-args", *args.ros_args]
     return player.main(argv)
@@ -146,6 +150,11 @@ def add_parser(subparsers):
                    help="publish /clock at this frequency in Hz (default 40 when given)")
     p.add_argument("--start-offset", type=float, default=0.0, help="start the playback this many seconds into the bag")
     p.add_argument("-d", "--delay", type=float, default=0.0, help="sleep this many seconds before play")
+    p.add_argument("--wait-for-all-acked", type=float, default=None, metavar="TIMEOUT",
+                   help="ms to wait at the end until every reliable subscriber has acknowledged every "
+                        "message (0: no limit; default: the player's 2000)")
+    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+                   help="(not in ros2) start only when every played topic has N subscribers")
     p.set_defaults(func=cmd_play)
 
     p = verbs.add_parser("record", help="Record ROS data to a bag")
