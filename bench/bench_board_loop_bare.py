@@ -4,6 +4,7 @@ runs it but without its nodes, side publisher or recorder.  It separates what th
 the emulator cost from what ROS adds (compare bench/bench_hardware_rate.py's board run).
 
     python bench/bench_board_loop_bare.py [--seconds 5] [--physics-rate 8192 (board_emulator's default)] [--firmware c]
+                                          [--link pty|socket]
 
 Prints the loop's CPU per cycle, waits on the port per cycle, and the share of board samples
 the loop skipped because a newer one came with it (the late share's main part); the last
@@ -37,13 +38,15 @@ def main():
                         help="the emulator's arm integration rate")
     parser.add_argument("--firmware", choices=("python", "c"), default="python",
                         help="the emulator's board core: the Python reference or the C core (make firmware)")
+    parser.add_argument("--link", choices=("pty", "socket"), default="pty",
+                        help="the emulator's endpoint: a pty (default) or a Unix socket (board_emulator --socket)")
     args = parser.parse_args()
     if not (args.seconds > 0 and args.physics_rate > 0):
         sys.exit("bench_board_loop_bare: --seconds and --physics-rate must be positive")
     tmp = tempfile.mkdtemp()
     link = os.path.join(tmp, "board")
     emulator = EmulatorProcess(link, os.path.join(tmp, "trace.csv"), "--baud", BAUD,
-                               "--physics-rate", args.physics_rate, "--firmware", args.firmware)
+                               "--physics-rate", args.physics_rate, "--firmware", args.firmware, endpoint=args.link)
     try:
         try:
             os.sched_setscheduler(emulator.proc.pid, os.SCHED_FIFO, os.sched_param(90))

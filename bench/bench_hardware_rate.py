@@ -3,6 +3,7 @@
 (the realtime control process, underact_realtime), measured in the same run.
 
     python bench/bench_hardware_rate.py [--seconds 10] [--frame-set compact] [--fast-baud 230400]
+                                        [--link pty|socket]
 
 Runs, each measured over --seconds of steady state (after 2 s of settling):
   board   driver + emulator (pty, 230400 baud, 2048 Hz; and 115200 baud, 1 kHz), prototype
@@ -18,6 +19,8 @@ Runs, each measured over --seconds of steady state (after 2 s of settling):
 With --frame-set compact the board runs use the compact frames (5 bytes each way, PROTOCOL.md)
 at 115200 baud for both rates: the thesis's line at the thesis's 1/2048 s.  --fast-baud sets
 the baud of the 2048 Hz board runs (default 230400 with full frames, 115200 with compact).
+--link socket puts the emulator on a Unix socket instead of a pty (board_emulator --socket):
+the wire's byte timing is the same, the operating system's wake-ups are not.
 
 Definitions
   per-sample CPU   (utime + stime of the process over the window, from /proc) / samples in it
@@ -136,13 +139,13 @@ def wait_for_drive(trace_path, timeout=30.0):
 
 
 def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1, emulator_priority=90,
-              emulator_physics_rate=None, frame_set="full"):
+              emulator_physics_rate=None, frame_set="full", endpoint="pty"):
     link = os.path.join(tmp, f"board_{form}_{int(rate)}")
     trace_path = os.path.join(tmp, f"emulator_{form}_{int(rate)}.csv")
     send_log = os.path.join(tmp, f"sent_{form}_{int(rate)}.csv")
     bag = os.path.join(tmp, f"board_{form}_{int(rate)}.mcap")
     physics = ("--physics-rate", str(emulator_physics_rate)) if emulator_physics_rate else ()
-    emulator = EmulatorProcess(link, trace_path, "--baud", baud, *physics)
+    emulator = EmulatorProcess(link, trace_path, "--baud", baud, *physics, endpoint=endpoint)
     try:
         os.sched_setscheduler(emulator.proc.pid, os.SCHED_FIFO, os.sched_param(emulator_priority))
     except OSError:
@@ -298,6 +301,9 @@ def main():
     parser.add_argument("--frame-set", choices=("full", "compact"), default="full",
                         help="board frames: full (2048 Hz over 230400 baud) or compact (2048 Hz over 115200)")
     parser.add_argument("--fast-baud", type=int, default=None, help="baud of the 2048 Hz board runs")
+    parser.add_argument("--link", choices=("pty", "socket"), default="pty",
+                        help="the emulator's endpoint: a pty (default, as a serial device) or a Unix socket "
+                             "(board_emulator --socket; the wire's timing at the baud is modelled either way)")
     args = parser.parse_args()
     if args.emulator_physics_rate is not None and not args.emulator_physics_rate > 0:
         sys.exit("bench_hardware_rate: --emulator-physics-rate must be positive")
@@ -317,8 +323,8 @@ def main():
             for form in ("realtime", "graph"):
                 results[("board", form, rate)] = r = board_run(form, rate, baud, args.seconds, tmp, counter,
                                                                emulator_physics_rate=args.emulator_physics_rate,
-                                                               frame_set=args.frame_set)
-                print(f"board {form:8s} {rate:6.0f} Hz / {baud} {args.frame_set}: late share {r['late_share']:.4f}, "
+                                                               frame_set=args.frame_set, endpoint=args.link)
+                print(f"board {form:8s} {rate:6.0f} Hz / {baud} {args.frame_set} over a {args.link}: late share {r['late_share']:.4f}, "
                       f"actuation p50 {r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, "
                       f"dropped {r['dropped']}, "
                       f"{r['samples']} samples" + (f"; {r['why']}" if r["why"] else ""), flush=True)

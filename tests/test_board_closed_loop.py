@@ -130,14 +130,15 @@ def test_one_percent_corrupted_bytes_still_converge_and_are_counted(tmp_path):
 def test_lockstep_runs_are_identical(tmp_path):
     """Two runs of the same case through the board, with the same seeded 1 % byte damage,
     give the same arm trajectory to the last digit of the trace: nothing in the loop
-    depends on how fast the processes run."""
+    depends on how fast the processes run, nor on the emulator's endpoint (the first run
+    is on a pty, the second on a Unix socket, board_emulator --socket)."""
     runs = []
-    for k in range(2):
+    for k, endpoint in enumerate(("pty", "socket")):
         workdir = tmp_path / f"run{k}"
         workdir.mkdir()
         loop = ClosedLoop(str(ROOT), str(workdir), CASES["x_d3"], stream_rate=RATE, baud=115200,
                           emulator_args=("--flip-rate", "0.01", "--seed", "5"),
-                          controller_params_files=[str(PROTOTYPE_GAINS)])
+                          controller_params_files=[str(PROTOTYPE_GAINS)], endpoint=endpoint)
         try:
             t0 = loop.wait_closed()
             loop.run(2.0)

@@ -102,7 +102,8 @@ def session_parameters() -> tuple:
 
 
 NODE_PARAMETERS = (
-    Param("port", "/dev/ttyUSB0", "serial device of the board (or board_emulator's --link path)", nonempty=True),
+    Param("port", "/dev/ttyUSB0", "serial device of the board (or board_emulator's --link or --socket path)",
+          nonempty=True),
     _positive("write_timeout", 0.05, "s: a write that blocks longer is dropped (the board's watchdog covers it)"),
     _positive("reconnect_interval", 0.5, "s between attempts to reopen a lost port"),
     _positive("log_period", 10.0, "s between link summaries in the log"),

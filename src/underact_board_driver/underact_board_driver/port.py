@@ -2,11 +2,72 @@
 
 Any failure of the port (unplugged adapter, closed pty, I/O error) becomes PortLost, so
 the driver has one thing to catch before it reconnects.
+
+The port is a serial device (pyserial), or, when the path is a Unix socket, the socket a
+board emulator listens on (board_emulator --socket): UnixSocketLine offers it with the few
+calls of pyserial's Serial this module makes.
 """
 from __future__ import annotations
 
 import os
 import select
+import socket
+import stat
+import time
+
+
+class UnixSocketLine:
+    """A board emulator's Unix socket where a serial device would be."""
+
+    def __init__(self, path: str, write_timeout: float | None):
+        self.write_timeout = write_timeout
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            self.sock.connect(path)
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def reset_input_buffer(self):
+        while True:
+            try:
+                if not self.sock.recv(4096):
+                    return
+            except (BlockingIOError, InterruptedError):
+                return
+
+    def write(self, data: bytes):
+        """All of `data`, or serial.SerialTimeoutException after write_timeout, as pyserial."""
+        import serial
+        deadline = None if self.write_timeout is None else time.monotonic() + self.write_timeout
+        view = memoryview(data)
+        while view:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                raise serial.SerialTimeoutException("Write timeout")
+            _, ready, _ = select.select([], [self.sock], [], left)
+            if ready:
+                try:
+                    view = view[self.sock.send(view):]
+                except (BlockingIOError, InterruptedError):
+                    pass
+
+    def flush(self):
+        """Nothing to drain: what a socket took, its reader gets."""
+
+    def close(self):
+        self.sock.close()
+
+
+def _is_socket(path: str) -> bool:
+    try:
+        return stat.S_ISSOCK(os.stat(path).st_mode)
+    except OSError:
+        return False
 
 
 class PortLost(OSError):
@@ -28,8 +89,11 @@ class SerialPort:
     def open(self):
         import serial
         try:
-            s = serial.Serial(self.path, self.baud, bytesize=8, parity="N", stopbits=1, timeout=0,
-                              write_timeout=self.write_timeout, exclusive=True)
+            if _is_socket(self.path):
+                s = UnixSocketLine(self.path, self.write_timeout)
+            else:
+                s = serial.Serial(self.path, self.baud, bytesize=8, parity="N", stopbits=1, timeout=0,
+                                  write_timeout=self.write_timeout, exclusive=True)
             s.reset_input_buffer()     # bytes queued while nobody listened are stale
         except (serial.SerialException, OSError, ValueError) as exc:
             raise PortLost(f"cannot open {self.path}: {exc}") from None

@@ -100,12 +100,16 @@ def emulator_executable() -> str:
 
 
 class EmulatorProcess:
-    """board_emulator on a pty behind `link`, tracing to `trace`; output kept in .lines."""
+    """board_emulator on a pty behind `link` (endpoint "pty"), or listening on a Unix socket
+    at `link` (endpoint "socket"), tracing to `trace`; output kept in .lines."""
 
-    def __init__(self, link: str, trace: str, *args, env=None):
+    def __init__(self, link: str, trace: str, *args, env=None, endpoint: str = "pty"):
+        if endpoint not in ("pty", "socket"):
+            raise ValueError(f"endpoint must be 'pty' or 'socket', got {endpoint!r}")
         self.link = link
         self.trace = trace
-        cmd = [emulator_executable(), "--link", link, "--trace", trace, *[str(a) for a in args]]
+        where = "--link" if endpoint == "pty" else "--socket"
+        cmd = [emulator_executable(), where, link, "--trace", trace, *[str(a) for a in args]]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                      env=env, start_new_session=True)
         self.lines = []
@@ -151,11 +155,13 @@ class ClosedLoop:
     The controllers get the Table 5.1 arm (config/arm_prototype.yaml), the thesis gains
     unless controller_params_files say otherwise, and control_rate = the stream rate.
     `workspace` is where config/ is (its files are given to the nodes by path).
+    endpoint "socket" puts the emulator on a Unix socket instead of a pty (board_emulator --socket).
     """
 
     def __init__(self, workspace: str, workdir: str, desired, stream_rate: float = 1000.0, baud: int = 115200,
                  emulator_args=(), driver_params=None, supervisor_params=None, output=None,
-                 controller_params_files=(), clock: str = "lockstep", form: str = "graph"):
+                 controller_params_files=(), clock: str = "lockstep", form: str = "graph",
+                 endpoint: str = "pty"):
         from underact_bringup.graph import RunConfig, compose_control_process_params, sim_graph
         from underact_bringup.processes import NodeSpec, ProcessGroup
         if form not in ("graph", "realtime"):
@@ -184,7 +190,8 @@ class ClosedLoop:
         if form == "realtime":
             specs = [NodeSpec("underact_realtime", "control_loop", params_files=[compose_control_process_params(
                 specs, {"hardware": "board"}, os.path.join(workdir, "control_loop.yaml"))])]
-        self.emulator = EmulatorProcess(self.link, self.trace_path, "--baud", baud, "--clock", clock, *emulator_args)
+        self.emulator = EmulatorProcess(self.link, self.trace_path, "--baud", baud, "--clock", clock, *emulator_args,
+                                        endpoint=endpoint)
         self.group = ProcessGroup(output=output if output is not None else open(os.path.join(workdir, "nodes.log"), "w"))
         self.specs = specs
         for spec in specs:

@@ -1,7 +1,8 @@
 """board_emulator: the dsPIC board and the prototype arm behind a serial port.
 
 It plays the board's side of the protocol (firmware.BoardFirmware, or with --firmware c the C core of firmware/core) on a pseudo-terminal
-it creates (it prints the device path to give the driver) or on a given serial port, and
+it creates (it prints the device path to give the driver), on a Unix socket it listens on
+(--socket PATH: the driver's port is then PATH) or on a given serial port, and
 runs the prototype arm (PROTOTYPE_ARM driven by PROTOTYPE_MOTOR: motor voltage -> link
 torque by DCMotor.link_torque, integrated with underact_core.model.integrate) in real
 time at its own physics rate.
@@ -25,12 +26,13 @@ Disconnect on a pty: the emulator closes the pty (the driver's reads fail as on 
 unplugged USB adapter) and removes the --link symlink; after --reconnect-after seconds it
 opens a new pty and points the symlink at it.  The board itself stays powered: the arm
 keeps moving, the counters keep counting and its watchdog trips because no DRIVE frame
-arrives.  Give the driver the symlink path.
+arrives.  Give the driver the symlink path.  On a socket the emulator hangs up on the
+driver and removes the socket file, and listens there again after --reconnect-after.
 
 The package, by responsibility:
   plant.py      ArmPlant: the arm and its motor, integrated between events
   link.py       LinkFaults (byte damage) and UartLine (byte timing of the wire at a baud)
-  endpoints.py  PtyEndpoint, SerialEndpoint: where the bytes go
+  endpoints.py  PtyEndpoint, SocketEndpoint, SerialEndpoint: where the bytes go
   trace.py      Trace: the CSV event trace tests and benchmarks read
   events.py     Event (what can happen) and EventQueue (which happens next)
   board.py      BoardEmulator: the event loops, real time and lockstep

@@ -3,8 +3,6 @@ an event loop on the wall clock (run) or on a virtual clock (run_lockstep)."""
 from __future__ import annotations
 
 import math
-import os
-import select
 import sys
 import time
 
@@ -126,7 +124,7 @@ class BoardEmulator:
         if not self.connected or not data:
             return
         try:
-            os.write(self.endpoint.fd, data)
+            self.endpoint.write(data)
             self.frames_sent += 1
         except BlockingIOError:
             self.tx_overflow += 1       # nobody reads the port: the bytes are lost, as on a UART
@@ -142,19 +140,7 @@ class BoardEmulator:
 
     def read_host(self, wait: float) -> bytes:
         """Whatever the host wrote, waiting up to `wait` s for it."""
-        try:
-            ready, _, _ = select.select([self.endpoint.fd], [], [], wait)
-        except InterruptedError:
-            return b""
-        if not ready:
-            return b""
-        try:
-            return os.read(self.endpoint.fd, 4096)
-        except (BlockingIOError, InterruptedError):
-            return b""
-        except OSError:
-            time.sleep(min(wait, 0.001))   # EIO: no process has the slave open right now
-            return b""
+        return self.endpoint.read(wait)
 
     def disconnect(self, t: float):
         self.endpoint.close()

@@ -11,7 +11,7 @@ import sys
 from ..encoders import EncoderGeometry
 from ..firmware_c import FirmwareLibraryError
 from .board import BoardEmulator
-from .endpoints import PtyEndpoint, SerialEndpoint, UsageError
+from .endpoints import PtyEndpoint, SerialEndpoint, SocketEndpoint, UsageError
 from .link import LinkFaults
 from .trace import Trace
 
@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--link", help="symlink to create pointing at the pty (give this path to the driver; "
                                       "needed for --disconnect-after)")
+    where.add_argument("--socket", help="listen on a Unix socket at this path instead of a pty (give the path to "
+                                        "the driver): a socket wakes its reader sooner and more steadily")
     where.add_argument("--port", help="use this serial port instead of a pty")
     p.add_argument("--baud", type=_baud, default=115200, help="line rate the wire timing models (default 115200)")
     p.add_argument("--physics-rate", type=_positive, default=DEFAULT_PHYSICS_RATE,
@@ -116,16 +118,21 @@ def emulator_from_args(args) -> BoardEmulator:
         raise UsageError("--disconnect-after needs --clock realtime (in lockstep nothing moves while unplugged)")
     if args.reconnect_after is not None and args.disconnect_after is None:
         raise UsageError("--reconnect-after needs --disconnect-after")
-    if args.disconnect_after is not None and not args.link:
-        raise UsageError("--disconnect-after needs --link (the driver must be pointed at a path that survives "
-                         "the pty being replaced)")
+    if args.disconnect_after is not None and not (args.link or args.socket):
+        raise UsageError("--disconnect-after needs --link or --socket (the driver must be pointed at a path that "
+                         "survives the pty being replaced)")
     if args.link:
         parent = os.path.dirname(os.path.abspath(args.link))
         if not os.path.isdir(parent):
             raise UsageError(f"--link {args.link}: directory {parent} does not exist")
         if os.path.exists(args.link) and not os.path.islink(args.link):
             raise UsageError(f"--link {args.link}: exists and is not a symlink; refusing to replace it")
-    endpoint = SerialEndpoint(args.port, args.baud) if args.port else PtyEndpoint(args.link)
+    if args.port:
+        endpoint = SerialEndpoint(args.port, args.baud)
+    elif args.socket:
+        endpoint = SocketEndpoint(args.socket)
+    else:
+        endpoint = PtyEndpoint(args.link)
     to_board = args.faults_direction in ("both", "to-board")
     to_host = args.faults_direction in ("both", "to-host")
     rng = random.Random(args.seed)

@@ -1,0 +1,132 @@
+"""The Unix socket link: board_emulator --socket on the board's side (SocketEndpoint), the
+driver's SerialPort on the host's side, with no emulator process: the two ends in one test.
+
+Nothing here waits on the wall clock for a verdict: every read waits until the bytes it
+checks have come (up to a generous ceiling)."""
+import os
+import socket
+import time
+
+import pytest
+
+from underact_board_driver.emulator.endpoints import SocketEndpoint, UsageError
+from underact_board_driver.port import PortLost, SerialPort
+
+
+def read_until(read, n, ceiling=10.0):
+    """Bytes from `read(wait)` until there are n of them (or the ceiling passes)."""
+    got = b""
+    end = time.monotonic() + ceiling
+    while len(got) < n and time.monotonic() < end:
+        got += read(0.05)
+    return got
+
+
+def accepted(endpoint, ceiling=10.0):
+    end = time.monotonic() + ceiling
+    while endpoint.host is None and time.monotonic() < end:
+        endpoint.read(0.05)
+    return endpoint.host is not None
+
+
+@pytest.fixture
+def board(tmp_path):
+    endpoint = SocketEndpoint(str(tmp_path / "board.sock"))
+    endpoint.open()
+    yield endpoint
+    endpoint.close()
+
+
+def test_bytes_go_both_ways_and_a_second_host_is_hung_up_on(board):
+    port = SerialPort(board.path, 230400, write_timeout=0.5)
+    port.open()
+    try:
+        assert accepted(board)
+        port.write(b"host frame")
+        assert read_until(board.read, 10) == b"host frame"
+        board.write(b"board frame")
+        assert read_until(port.read, 11) == b"board frame"
+        # the device is taken: a second driver is hung up on, and the first one keeps it
+        other = SerialPort(board.path, 230400, write_timeout=0.5)
+        other.open()
+        try:
+            def other_read(wait):
+                assert board.read(0.01) == b""      # the board looks at its socket meanwhile
+                return other.read(wait)
+            with pytest.raises(PortLost, match="disconnected"):
+                read_until(other_read, 1)
+        finally:
+            other.close()
+        board.write(b"still yours")
+        assert read_until(port.read, 11) == b"still yours"
+    finally:
+        port.close()
+
+
+def test_the_board_listens_again_after_the_host_hangs_up(board):
+    port = SerialPort(board.path, 230400, write_timeout=0.5)
+    port.open()
+    assert accepted(board)
+    port.close()
+    end = time.monotonic() + 10
+    while board.host is not None and time.monotonic() < end:
+        board.read(0.05)
+    assert board.host is None
+    board.write(b"nobody")                  # a wire nobody listens to: no error
+    port.open()                             # the driver reconnects, as to a pty it opens again
+    try:
+        assert accepted(board)
+        port.write(b"again")
+        assert read_until(board.read, 5) == b"again"
+    finally:
+        port.close()
+
+
+def test_the_host_loses_the_port_when_the_board_goes_away(board):
+    port = SerialPort(board.path, 230400, write_timeout=0.5)
+    port.open()
+    try:
+        assert accepted(board)
+        board.close()                       # disconnect: hung up, the socket file removed
+        assert not os.path.exists(board.path)
+        with pytest.raises(PortLost, match="disconnected"):
+            read_until(port.read, 1)
+        port.close()
+        with pytest.raises(PortLost, match="cannot open"):
+            port.open()
+    finally:
+        port.close()
+
+
+def test_a_write_the_board_does_not_take_times_out_and_is_counted(board):
+    port = SerialPort(board.path, 230400, write_timeout=0.05)
+    port.open()
+    try:
+        assert accepted(board)
+        # the board reads nothing: the socket's buffers fill, then a frame cannot be written
+        chunk = bytes(65536)
+        for _ in range(200):
+            port.write(chunk)
+            if port.write_timeouts:
+                break
+        assert port.write_timeouts >= 1
+    finally:
+        port.close()
+
+
+def test_a_socket_path_that_cannot_be_used_is_one_line(tmp_path):
+    with pytest.raises(UsageError, match="does not exist"):
+        SocketEndpoint(str(tmp_path / "no_dir" / "board.sock")).open()
+    plain = tmp_path / "a_file"
+    plain.write_text("keep me")
+    with pytest.raises(UsageError, match="is not a socket; refusing to replace it"):
+        SocketEndpoint(str(plain)).open()
+    assert plain.read_text() == "keep me"
+    # a socket left by an emulator that was killed is replaced
+    stale = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    stale.bind(str(tmp_path / "stale.sock"))
+    stale.close()
+    endpoint = SocketEndpoint(str(tmp_path / "stale.sock"))
+    endpoint.open()
+    endpoint.close()
+    assert not os.path.exists(tmp_path / "stale.sock")
