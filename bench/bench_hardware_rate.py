@@ -71,6 +71,29 @@ def cpu_seconds(pid: int) -> float:
         return math.nan
 
 
+def child_pids(pid: int) -> list:
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return []
+    out = []
+    for tid in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/children") as f:
+                out += [int(c) for c in f.read().split()]
+        except OSError:
+            pass
+    return out
+
+
+def command_line(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
 def percentile(values, q):
     values = sorted(values)
     if not values:
@@ -111,6 +134,10 @@ def measure(group, extra_pids, rate, seconds, counter, settle=2.0, started=None)
     time.sleep(settle)
     pids = {label: p.pid for label, p in group.procs.items()}
     pids.update(extra_pids)
+    for label, pid in list(pids.items()):       # the control process's recording process, too
+        for child in child_pids(pid):
+            if "underact_bag.recording_process" in command_line(child):
+                pids[f"{label}: its recording process"] = child
     c0 = {label: cpu_seconds(pid) for label, pid in pids.items()}
     t0 = time.monotonic()
     time.sleep(seconds)

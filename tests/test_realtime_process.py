@@ -43,8 +43,9 @@ def run_until_collected(specs, topics, expected: dict, timeout=240.0):
 
 @pytest.mark.parametrize("case", ["x1", "x2", "x3"])
 def test_lockstep_realtime_process_equals_the_in_process_loop(case, tmp_path):
+    bag = tmp_path / f"{case}.mcap"
     run = RunConfig(scenario=case, initial_state=THESIS_CASES[case], duration=30.0, extra_subscribers=1,
-                    form="realtime")
+                    form="realtime", record=str(bag))
     expected_counts = {t: 3000 for t in ALL_TOPICS}
     expected_counts["joint_states"] = 3001
     codes, collector, group = run_until_collected(realtime_graph(run, str(tmp_path)), ALL_TOPICS, expected_counts)
@@ -68,6 +69,16 @@ def test_lockstep_realtime_process_equals_the_in_process_loop(case, tmp_path):
     chosen = [u1 if a == 1 else u2 for u1, u2, a in zip(data(collector, "controller1/torque"),
                                                         data(collector, "controller2/torque"), expected.active)]
     assert chosen == data(collector, "torque_command")
+    # and its recording process wrote every one of them, as they were published
+    from underact_bag.reader import bag_info, iter_decoded
+    info = bag_info(str(bag))
+    assert info.complete
+    assert {t: v["count"] for t, v in info.topics.items()} == {"/" + t: n for t, n in expected_counts.items()}
+    for topic in ("torque_command", "supervisor/energy2"):
+        assert [m.data for _, _, _, m in iter_decoded(str(bag), ["/" + topic])] == data(collector, topic)
+    recorded_states = [m for _, _, _, m in iter_decoded(str(bag), ["/joint_states"])]
+    assert [(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, tuple(m.position)) for m in recorded_states] \
+        == [(s[0], (s[1][0], s[1][2])) for s in states]
 
 
 def test_a_gain_change_takes_effect_at_one_cycle_boundary(tmp_path):

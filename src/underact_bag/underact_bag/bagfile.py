@@ -149,6 +149,9 @@ class _FileState:
         return sum(self.counts.values())
 
 
+DEFAULT_CHUNK_INTERVAL = 0.5     # s: the oldest message of an open chunk is at most this old
+
+
 class BagWriter:
     """A bag being written (a bag directory, or a bare .mcap file).  Not thread safe: call
     from one thread.
@@ -158,7 +161,7 @@ class BagWriter:
     """
 
     def __init__(self, path: str, compression: str = "zstd", chunk_size: int = 1024 * 1024,
-                 chunk_interval: float = 0.5, min_free_bytes: int = 16 * 1024 * 1024,
+                 chunk_interval: float = DEFAULT_CHUNK_INTERVAL, min_free_bytes: int = 16 * 1024 * 1024,
                  clock=time.monotonic, free_space=free_bytes, max_bag_size: int = 0,
                  max_bag_duration: float = 0.0):
         if compression not in COMPRESSIONS:

@@ -17,7 +17,9 @@ publishes its own topics:
 
 Nothing is published from the loop: each cycle appends its numbers to a queue, and a side
 thread serializes them (cdr.py, once per message), publishes the bytes, and, if asked,
-records the same bytes to MCAP (underact_bag.bagfile, the recorder's conventions).
+hands the same bytes to a recording process of its own (underact_bag.recording_process),
+which writes them to MCAP (underact_bag.bagfile, the recorder's conventions): writing MCAP
+in this process would hold the GIL the loop waits for.
 Parameter changes and `reference` messages are queued and applied at a cycle boundary.
 
 Parameters of node control_loop:
@@ -65,8 +67,13 @@ from underact_control.supervisor_node import SWITCHING_FIELDS, describe_switchin
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import SwitchingConfig
 
+from underact_bag.recording_process import RecordingError, RecordingProcess
 from underact_ros import cdr
 from .loop import ControlLoop
+
+# lockstep (the side publisher runs in the loop's thread): hand the packed messages to the
+# recording process in batches of about this size
+INLINE_HAND_OVER_BYTES = 64 * 1024
 
 GAIN_NAMES = ("kp", "kv", "ki", "integral_limit")
 SWITCHING_NAMES = SWITCHING_FIELDS
@@ -326,8 +333,10 @@ class SidePublisher:
             self.wake.wait(0.05)
             self.wake.clear()
             t = time.thread_time_ns()
-            while q:
-                self._one(*q.popleft())
+            if q:      # (inline, nothing is queued: the loop's thread alone touches the recording)
+                while q:
+                    self._one(*q.popleft())
+                self._hand_over()
             self.cpu_ns += time.thread_time_ns() - t
             if self.closing and not q:
                 return
@@ -351,51 +360,62 @@ class SidePublisher:
         if self.bag is not None and self.bag_error is None:
             t = time.thread_time_ns()
             now = time.time_ns()
-            try:
-                for topic, payload in data:
-                    if topic in self.recorded:
-                        self.bag.write(self.resolved[topic], payload, now, sample.stamp)
-            except Exception as exc:     # BagError: stop recording, never the loop
-                self.bag_error = str(exc)
-                if self.log:
-                    self.log(f"recording stopped: {exc}")
+            for topic, payload in data:
+                if topic in self.recorded:
+                    self.bag.write(topic, payload, now, sample.stamp)
+            if self.inline and len(self.bag.buffer) >= INLINE_HAND_OVER_BYTES:
+                self._hand_over()
             self.record_cpu_ns += time.thread_time_ns() - t
 
+    def _hand_over(self):
+        """The packed messages to the recording process, once per batch."""
+        if self.bag is None or self.bag_error is not None:
+            return
+        t = time.thread_time_ns()
+        try:
+            self.bag.flush()
+        except RecordingError as exc:     # stop recording, never the loop
+            self.bag_error = str(exc)
+            if self.log:
+                self.log(f"recording stopped: {exc}")
+        self.record_cpu_ns += time.thread_time_ns() - t
+
     def close(self, timeout=10.0):
+        if self.inline:
+            self._hand_over()
         self.closing = True
         self.wake.set()
         self.thread.join(timeout)
 
 
 def open_bag(path, topics, publishers, node, scenario, run_metadata_text):
-    """An MCAP writer for the loop's topics, with the recorder's metadata records."""
+    """The recording process for the loop's topics (by relative name), with the recorder's
+    metadata records; ParameterError (one line) when it cannot open the bag."""
     import socket
 
-    from underact_bag.bagfile import RECORDER_RECORD, RUN_RECORD_PREFIX, BagError, BagWriter
+    from underact_bag.bagfile import DEFAULT_CHUNK_INTERVAL, RECORDER_RECORD, RUN_RECORD_PREFIX
     from underact_bag.graph_topics import GRAPH_TOPICS
     from underact_bag.qos import profiles_to_yaml
     from underact_bag.runinfo import RunMetadataError, parse_run_metadata, software_version
     try:
         sections = parse_run_metadata(run_metadata_text)
-        bag = BagWriter(path)
-    except (RunMetadataError, BagError) as exc:
+    except RunMetadataError as exc:
         raise ParameterError(str(exc)) from None
-    bag.add_metadata(RECORDER_RECORD, {
+    metadata = [(RECORDER_RECORD, {
         "node": node.get_fully_qualified_name(), "topics": json.dumps(list(topics)), "record_all": "false",
-        "scenario": scenario, "compression": "zstd", "chunk_interval_s": repr(bag.chunk_interval),
-        "in_process": "true: written by the realtime control process from the loop's own samples",
-        "log_time": "write time, system clock (ns since the epoch)",
+        "scenario": scenario, "compression": "zstd", "chunk_interval_s": repr(DEFAULT_CHUNK_INTERVAL),
+        "in_process": "true: the realtime control process's loop samples, written by its recording process",
+        "log_time": "time the loop's side thread took the sample, system clock (ns since the epoch)",
         "publish_time": "header stamp when the type starts with a std_msgs/Header, else the sample stamp",
-        "start_time_ns": str(time.time_ns()), "host": socket.gethostname()})
+        "start_time_ns": str(time.time_ns()), "host": socket.gethostname()})]
     sections["software"] = {**software_version(), **sections.get("software", {})}
-    for name, section in sections.items():
-        bag.add_metadata(RUN_RECORD_PREFIX + name, section)
-    resolved = {}
-    for topic in topics:
-        pub = publishers[topic]
-        resolved[topic] = pub.topic_name
-        bag.add_topic(pub.topic_name, GRAPH_TOPICS[topic][0], profiles_to_yaml([pub.qos_profile]))
-    return bag, resolved
+    metadata += [(RUN_RECORD_PREFIX + name, section) for name, section in sections.items()]
+    channels = [(publishers[t].topic_name, GRAPH_TOPICS[t][0], profiles_to_yaml([publishers[t].qos_profile]))
+                for t in topics]
+    try:
+        return RecordingProcess(path, channels, metadata, keys=topics)   # written by relative name
+    except RecordingError as exc:
+        raise ParameterError(str(exc)) from None
 
 
 # ----------------------------------------------------------------------------- the process
@@ -453,14 +473,13 @@ class ControlProcess:
                       ENERGY_TOPIC.format(1): self.supervisor.energy_pubs[0],
                       ENERGY_TOPIC.format(2): self.supervisor.energy_pubs[1]}
         self.publishers = publishers
-        bag, resolved = (None, {})
+        bag = None
         if self.record:
-            bag, resolved = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata)
+            bag = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata)
         self.bag = bag
         self.sink = SidePublisher(publishers, self.decimation, max_queue, bag, record_topics,
                                   log=n.get_logger().error, ack_every=500 if virtual_time else 0,
                                   inline=virtual_time)
-        self.sink.resolved = resolved
         self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop,
                                 wait_for_sink=virtual_time)
         self.virtual_time = virtual_time
@@ -523,8 +542,11 @@ class ControlProcess:
         for pub in self.publishers.values():
             from rclpy.duration import Duration
             pub.wait_for_all_acked(Duration(seconds=2.0))
+        recorded = {"messages": 0, "error": None}
         if self.bag is not None:
-            self.bag.finish()
+            recorded = self.bag.finish()
+            if recorded.get("error") and recorded["error"] != self.sink.bag_error:
+                self.node.get_logger().error(f"recording: {recorded['error']}")
         st = self.loop.stats
         report = {"form": "realtime", "mode": self.mode, "rate": self.hardware.rate, "policy": policy, **st.summary(),
                   "wall_s": wall, "real_time_factor": st.cycles / self.hardware.rate / wall if wall > 0 else math.nan,
@@ -532,7 +554,7 @@ class ControlProcess:
                   "publisher_cpu_us_per_sample": (self.sink.cpu_ns - self.sink.record_cpu_ns) / 1e3 / max(st.cycles, 1),
                   "recorder_cpu_us_per_sample": self.sink.record_cpu_ns / 1e3 / max(st.cycles, 1),
                   "messages_published": self.sink.published, "samples_dropped_from_publishing": self.sink.dropped,
-                  "messages_recorded": self.bag.message_count if self.bag is not None else 0,
+                  "messages_recorded": recorded["messages"],
                   "switches": self.control.switches, "final_state": list(getattr(self.hardware, "x", ()))}
         if hasattr(self.hardware, "stats"):
             report["board"] = self.hardware.stats
