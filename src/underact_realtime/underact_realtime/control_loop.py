@@ -282,10 +282,15 @@ class BoardNode(Node):
 # ----------------------------------------------------------------------------- beside the loop
 class SidePublisher:
     """The loop's sink: takes each cycle's numbers, and in its own thread serializes them
-    once, publishes the bytes (every `decimation`th sample) and records them (every sample)."""
+    once, publishes the bytes (every `decimation`th sample) and records them (every sample).
+
+    The side thread is not woken per sample: it sleeps `drain_period` s, then takes whatever
+    the loop queued.  A threading.Event set by every cycle cost the GIL more than the
+    publishing did (its Condition machinery runs in Python, in both threads: py-spy --gil on
+    the board path at 2048 Hz); a sleep releases the GIL with no Python around it."""
 
     def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None,
-                 ack_every: int = 0, inline: bool = False):
+                 ack_every: int = 0, inline: bool = False, drain_period: float = 0.001):
         self.topics = topics                  # relative name -> rclpy publisher
         # inline (virtual time only): publish in the caller's thread, no hand-over; nothing
         # waits on the wall clock there, and two threads taking turns on the GIL cost more
@@ -299,7 +304,7 @@ class SidePublisher:
         self.recorded = set(recorded)
         self.log = log
         self.queue = collections.deque()
-        self.wake = threading.Event()
+        self.drain_period = drain_period
         self.closing = False
         self.dropped = 0
         self.published = 0
@@ -308,7 +313,8 @@ class SidePublisher:
         self.cpu_ns = 0
         self.record_cpu_ns = 0
         self.thread = threading.Thread(target=self._run, name="loop-publisher", daemon=True)
-        self.thread.start()
+        if not inline:          # inline, the loop's thread does it all
+            self.thread.start()
 
     # the loop's side: cheap and never blocking
     def put(self, k, sample, output, t_read, t_done):
@@ -321,7 +327,6 @@ class SidePublisher:
             self.dropped += 1
             return
         self.queue.append((k, sample, output))
-        self.wake.set()
 
     def backlog(self) -> int:
         return len(self.queue)
@@ -330,15 +335,15 @@ class SidePublisher:
     def _run(self):
         q = self.queue
         while True:
-            self.wake.wait(0.05)
-            self.wake.clear()
+            closing = self.closing           # read before the drain: what came before it is taken
+            time.sleep(self.drain_period)
             t = time.thread_time_ns()
-            if q:      # (inline, nothing is queued: the loop's thread alone touches the recording)
+            if q:
                 while q:
                     self._one(*q.popleft())
                 self._hand_over()
             self.cpu_ns += time.thread_time_ns() - t
-            if self.closing and not q:
+            if closing and not q:
                 return
 
     def _one(self, k, sample, output):
@@ -384,8 +389,8 @@ class SidePublisher:
         if self.inline:
             self._hand_over()
         self.closing = True
-        self.wake.set()
-        self.thread.join(timeout)
+        if self.thread.is_alive():
+            self.thread.join(timeout)
 
 
 def open_bag(path, topics, publishers, node, scenario, run_metadata_text):
