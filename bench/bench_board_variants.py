@@ -39,11 +39,6 @@ VARIANTS = (("as-bench", {}), ("physics2048", {"emulator_physics_rate": 2048.0})
 NAMES = [name for name, _ in VARIANTS]
 
 
-def cpu_ticks():
-    """(steal, all) jiffies of the machine so far."""
-    with open("/proc/stat") as f:
-        values = [int(v) for v in f.readline().split()[1:]]
-    return values[7], sum(values)
 
 
 def main():
@@ -66,9 +61,9 @@ def main():
             for name, kwargs in chosen:
                 directory = os.path.join(tmp, f"{name}_{rep}")
                 os.mkdir(directory)
-                steal0, all0 = cpu_ticks()
+                steal0, all0 = hw.steal_ticks()
                 r = hw.board_run("realtime", 2048.0, 230400, args.seconds, directory, counter, **kwargs)
-                steal1, all1 = cpu_ticks()
+                steal1, all1 = hw.steal_ticks()
                 print(json.dumps({"variant": name, "late_share": round(r["late_share"], 5),
                                   "actuation_p50_ms": round(r["actuation_p50_ms"], 3),
                                   "actuation_p99_ms": round(r["actuation_p99_ms"], 3), "dropped": r["dropped"],

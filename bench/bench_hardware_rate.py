@@ -71,6 +71,13 @@ def cpu_seconds(pid: int) -> float:
         return math.nan
 
 
+def steal_ticks() -> tuple:
+    """(steal, all) jiffies of the machine so far, from /proc/stat."""
+    with open("/proc/stat") as f:
+        values = [int(v) for v in f.readline().split()[1:]]
+    return values[7], sum(values)
+
+
 def child_pids(pid: int) -> list:
     try:
         tasks = os.listdir(f"/proc/{pid}/task")
@@ -339,6 +346,7 @@ def main():
     if not args.seconds > 0:
         sys.exit("bench_hardware_rate: --seconds must be positive")
     domain = isolate_this_run()
+    steal_at_start = steal_ticks()
     print(f"ROS_DOMAIN_ID={domain}; {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start; "
           f"emulator physics {args.emulator_physics_rate or DEFAULT_PHYSICS_RATE:g} Hz", flush=True)
     counter = Counter()
@@ -397,7 +405,9 @@ def main():
           f"old form at 2048 Hz: late share {results[('board', 'graph', 2048.0)]['late_share']:.4f}, "
           f"p99 {results[('board', 'graph', 2048.0)]['actuation_p99_ms']:.3f} ms; "
           f"sim old form 2048 Hz late share {results[('sim', 'graph', 2048.0)]['late_share']:.4f}")
-    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    steal, ticks = (b - a for a, b in zip(steal_at_start, steal_ticks()))
+    print(f"load average {os.getloadavg()[0]:.2f} at the end; the hypervisor took {steal / max(ticks, 1):.2%} "
+          "of the CPU time during the bench (steal, /proc/stat)")
     print(json.dumps({"board_late_share": round(new_board["late_share"], 6),
                       "board_actuation_p99_ms": round(new_board["actuation_p99_ms"], 3),
                       "board_dropped_frames": new_board["dropped"],
