@@ -94,6 +94,18 @@ def test_frame_set_compact_reaches_the_board_driver():
     assert "stream_rate:=2048.0" in driver[0]
 
 
+def test_the_emulated_board_runs_above_the_loop_in_real_time_only():
+    def emulator_line(*args):
+        result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", "/tmp/no-board",
+                                 "--emulate", "--print-commands", *args], capture_output=True, text=True, timeout=30,
+                                env=graph_environment())
+        assert result.returncode == 0, result.stderr
+        (line,) = [l for l in result.stdout.splitlines() if "board_emulator" in l]
+        return line
+    assert "--clock realtime --sched-priority 90" in emulator_line("--clock-mode", "realtime")
+    assert "--sched-priority" not in emulator_line()          # lockstep: board time, nothing to hold
+
+
 def test_bad_arguments_are_one_line_errors():
     result = subprocess.run([executable_path("underact_bringup", "bringup"), "--physics-rate", "150",
                              "--control-rate", "100", "--print-commands"],

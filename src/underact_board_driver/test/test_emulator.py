@@ -61,6 +61,7 @@ def run_emulator(*args, timeout=10):
     (["--socket", "/nonexistent-dir/x.sock", "--duration", "1"], "--socket /nonexistent-dir/x.sock: directory"),
     (["--socket", "/tmp/a.sock", "--link", "/tmp/b"], "not allowed with"),
     (["--initial-state", "1,2,3"], "--initial-state"),
+    (["--sched-priority", "100"], "SCHED_FIFO priority 1-99"),
     (["--no-such-option"], "unrecognized"),
     (["--port", "/dev/underact-no-such-port", "--duration", "1"], "cannot open serial port"),
     (["--trace", "/nonexistent-dir/trace.csv"], "trace.csv")])
@@ -69,6 +70,25 @@ def test_bad_arguments_give_one_line_and_exit_2(args, words):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr and words in lines[0], r.stderr
+
+
+def test_the_emulator_asks_for_sched_fifo_in_real_time_and_says_what_it_got(tmp_path):
+    r = run_emulator("--link", str(tmp_path / "board"), "--sched-priority", "50", "--duration", "0.3")
+    assert r.returncode == 0, r.stderr
+    said = [l for l in r.stdout.splitlines() if "SCHED_FIFO 50" in l]
+    assert len(said) == 1
+    # root (or CAP_SYS_NICE) gets it; anyone else is told, and the board runs all the same
+    assert said[0] == "board emulator: SCHED_FIFO 50" or "refused" in said[0], said
+    # in lockstep there is no wall clock to hold: it does not ask
+    # (it would say so before the line naming its device; without a host lockstep waits: stop it)
+    proc = subprocess.Popen([sys.executable, "-m", "underact_board_driver.emulator", "--link", str(tmp_path / "board2"),
+                             "--sched-priority", "50", "--clock", "lockstep"], stdout=subprocess.PIPE, text=True)
+    try:
+        first = proc.stdout.readline()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    assert "serial device" in first, first
 
 
 def test_link_that_is_a_regular_file_is_not_replaced(tmp_path):

@@ -165,6 +165,9 @@ def run_metadata(run: RunConfig) -> dict:
     }
 
 
+EMULATOR_PRIORITY = 90     # board_emulator's SCHED_FIFO priority in real time (the loop asks 80)
+
+
 def plant_specs(run: RunConfig) -> list:
     """The simulator, or on the hardware path the board driver (and the emulator if asked)."""
     subscribers = 3 + run.extra_subscribers + (1 if run.record else 0)
@@ -174,9 +177,11 @@ def plant_specs(run: RunConfig) -> list:
         lockstep = run.emulate_board and run.clock_mode == "lockstep"
         specs = []
         if run.emulate_board:
+            # in real time the emulator stands for the board's own processor: above the loop
             specs.append(NodeSpec("underact_board_driver", "board_emulator", "board_emulator", ros=False,
                                   args=["--link", run.board_port, "--baud", str(run.board_baud),
-                                        "--clock", "lockstep" if lockstep else "realtime"]))
+                                        "--clock", "lockstep" if lockstep else "realtime",
+                                        *(() if lockstep else ("--sched-priority", str(EMULATOR_PRIORITY)))]))
         params = {"port": run.board_port, "baud": int(run.board_baud), "stream_rate": float(run.control_rate),
                   "clock_mode": "lockstep" if lockstep else "realtime", "frame_set": run.board_frame_set}
         if lockstep:

@@ -61,6 +61,16 @@ def _baud(text: str) -> int:
     return v
 
 
+def _priority(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+    if not 0 <= v <= 99:
+        raise argparse.ArgumentTypeError(f"{text!r} must be 0 (do not ask) or a SCHED_FIFO priority 1-99")
+    return v
+
+
 def _state(text: str) -> tuple:
     try:
         v = tuple(float(p) for p in text.split(","))
@@ -108,6 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--firmware", choices=("python", "c"), default="python",
                    help="the board's rules: python (firmware.BoardFirmware, the reference) or c (the firmware "
                         "core in firmware/core, as flashed, via ctypes; built by make -C firmware)")
+    p.add_argument("--sched-priority", type=_priority, default=0,
+                   help="realtime clock: run SCHED_FIFO at this priority (1-99; default 0: do not ask). The "
+                        "emulator stands for the board's own processor, which no host process delays; "
+                        "bringup asks 90, above the control loop's 80")
     p.add_argument("--seed", type=int, default=None, help="seed of the fault generator")
     p.add_argument("--trace", help="write a CSV event trace here (see emulator/trace.py)")
     return p
@@ -162,6 +176,12 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    if args.sched_priority and args.clock == "realtime":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.sched_priority))
+            emulator.say(f"SCHED_FIFO {args.sched_priority}")
+        except (AttributeError, OSError) as exc:
+            emulator.say(f"SCHED_FIFO {args.sched_priority} refused ({exc}); running at normal priority")
     try:
         if args.clock == "lockstep":
             emulator.run_lockstep(args.duration, args.lockstep_timeout)
