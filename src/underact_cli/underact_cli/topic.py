@@ -243,7 +243,10 @@ def cmd_pub(args):
             next_time += period
             while not stop and time.monotonic() < next_time:
                 rclpy.spin_once(node, timeout_sec=max(0.0, min(0.05, next_time - time.monotonic())))
-        # ros2's --keep-alive: let the last message reach the subscribers before leaving
+        # reliable readers have the messages once they acknowledged them (at most 5 s: a reader
+        # that went away meanwhile must not hold the command), then ros2's --keep-alive
+        from rclpy.duration import Duration
+        publisher.wait_for_all_acked(Duration(seconds=5.0))
         spin_for(node, args.keep_alive)
     return 0
 
