@@ -38,8 +38,9 @@ class Listener:
         return [m.data for m in self.collector.received(self.topic)]
 
     @property
-    def arrivals(self):
-        return [t for t, _ in self.collector.timed(self.topic)]
+    def sent(self):
+        """When the player sent each message (its source timestamps), in s."""
+        return [t * 1e-9 for t in self.collector.sent_at(self.topic)]
 
     @property
     def clock(self):
@@ -66,9 +67,10 @@ def test_rate_offset_remap_and_clock(tmp_path):
         listener.close()
     assert out.returncode == 0, out.stderr
     assert listener.values == [float(k) for k in range(50, 300)]
-    # 249 recorded periods of 10 ms (2.49 s), played twice as fast: 1.245 s.  A player that
-    # is starved can only be late, so the upper bound is wide; it still rules out rate 1.
-    span = listener.arrivals[-1] - listener.arrivals[0]
+    # 249 recorded periods of 10 ms (2.49 s), played twice as fast: 1.245 s, timed by the
+    # player's own stamps (a starved reader takes messages late, in bursts).  A player that is
+    # starved can only be late, so the upper bound is wide; it still rules out rate 1.
+    span = listener.sent[-1] - listener.sent[0]
     assert 1.1 <= span <= 2.0, span
     assert listener.clock == sorted(listener.clock)
     assert BASE + 50 * PERIOD_NS - PERIOD_NS <= listener.clock[0] and listener.clock[-1] <= BASE + 300 * PERIOD_NS + PERIOD_NS

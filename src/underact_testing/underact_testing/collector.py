@@ -32,6 +32,7 @@ class Collector:
         self.depth = depth
         self.messages = {topic: [] for topic in topics}
         self.arrivals = {topic: [] for topic in topics}       # time.monotonic() of each message
+        self.sent = {topic: [] for topic in topics}           # its writer's source timestamp, ns
         self.lock = threading.Lock()
         self.subs = {}
         self.publishers = {topic: self.node.create_publisher(msg_type, topic, self.qos.get(topic) or reliable_qos())
@@ -52,7 +53,7 @@ class Collector:
 
     # ------------------------------------------------------------------ subscribing
     def _subscribe(self, topic, msg_type):
-        return self.node.create_subscription(msg_type, topic, lambda m, t=topic: self._keep(t, m),
+        return self.node.create_subscription(msg_type, topic, lambda m, info, t=topic: self._keep(t, m, info),
                                              self.qos.get(topic) or reliable_qos(self.depth))
 
     def _open_states(self):
@@ -67,11 +68,12 @@ class Collector:
             self.timer.cancel()
             self.subs[STATES] = self._subscribe(STATES, self.topics[STATES])
 
-    def _keep(self, topic, msg):
+    def _keep(self, topic, msg, info):
         now = time.monotonic()
         with self.lock:
             self.messages[topic].append(msg)
             self.arrivals[topic].append(now)
+            self.sent[topic].append(info["source_timestamp"])
 
     def _spin(self):
         while not self.stop_flag:
@@ -101,6 +103,12 @@ class Collector:
         """A copy of the messages of `topic` so far, from the `start`-th on."""
         with self.lock:
             return self.messages[topic][start:]
+
+    def sent_at(self, topic) -> list:
+        """The source timestamp (ns, the writer's system clock at publish) of each message of
+        `topic` so far: when it was sent, however late this reader took it."""
+        with self.lock:
+            return list(self.sent[topic])
 
     def timed(self, topic, start: int = 0) -> list:
         """[(arrival monotonic time, message)] of `topic` so far, from the `start`-th on (a
