@@ -62,10 +62,9 @@ class RecordingProcess:
         except OSError:
             pass
         self.buffer = bytearray()
-        self.handed_over = 0
         self.error = None
         self.result = None
-        header = json.dumps({"path": path, "topics": self.topics,
+        header = json.dumps({"path": self.path, "topics": self.topics,
                              "metadata": [[name, record] for name, record in metadata]}).encode()
         try:
             self._write_all(struct.pack("<I", len(header)) + header)
@@ -111,7 +110,6 @@ class RecordingProcess:
         except OSError as exc:
             self.error = f"the recording process stopped taking messages ({exc.strerror or exc})"
             raise RecordingError(self.error) from None
-        self.handed_over += 1
 
     def finish(self, timeout: float = 120.0) -> dict:
         """Close the pipe, wait for the bag to be finished: {"messages": N, "error": text or None}."""

@@ -119,10 +119,6 @@ class SocketEndpoint:
         listener.setblocking(False)
         self.listener = listener
 
-    @property
-    def fd(self):
-        return (self.host or self.listener).fileno()
-
     def describe(self) -> str:
         return f"a Unix socket at {self.path}"
 
