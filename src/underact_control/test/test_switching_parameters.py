@@ -11,21 +11,16 @@ from underact_core.switching import IMPROVED_SWITCHING, SwitchingConfig
 
 @pytest.fixture
 def node_with():
-    rclpy = pytest.importorskip("rclpy")
+    pytest.importorskip("rclpy")
     from rclpy.parameter import Parameter
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    nodes = []
-
-    def make(**values):
-        node = rclpy.create_node(f"supervisor_params_{len(nodes)}", context=context,
-                                 parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
-        nodes.append(node)
-        return node
-    yield make
-    for node in nodes:
-        node.destroy_node()
-    rclpy.shutdown(context=context)
+    from underact_ros.spin import private_context_nodes
+    made = []
+    with private_context_nodes() as make:
+        def with_values(**values):
+            made.append(make(f"supervisor_params_{len(made)}",
+                             parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+            return made[-1]
+        yield with_values
 
 
 def config_of(node):

@@ -74,19 +74,10 @@ def test_the_arm_and_motor_rows_come_from_the_models_fields():
 
 @pytest.fixture
 def ros_node():
-    rclpy = pytest.importorskip("rclpy")
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    nodes = []
-
-    def make(name, **kwargs):
-        node = rclpy.create_node(name, context=context, **kwargs)
-        nodes.append(node)
-        return node
-    yield make
-    for node in nodes:
-        node.destroy_node()
-    rclpy.shutdown(context=context)
+    pytest.importorskip("rclpy")
+    from underact_ros.spin import private_context_nodes
+    with private_context_nodes() as make:
+        yield make
 
 
 TABLE = (

@@ -9,7 +9,8 @@ process exit code (node.exit_code, 0 if it has none).
 
 `ros_session()` is the part of it a program without a node class uses (the player): rclpy
 up, SIGINT/SIGTERM set the yielded Event instead of tearing the context down under running
-callbacks, rclpy down at the end.
+callbacks, rclpy down at the end.  `private_context_nodes()` makes nodes in a context of
+their own, and tears them and it down at the end.
 """
 from __future__ import annotations
 
@@ -71,6 +72,28 @@ def ros_session(args=None):
         finally:
             if rclpy.ok():
                 rclpy.shutdown()
+
+
+@contextlib.contextmanager
+def private_context_nodes():
+    """Nodes in an rclpy context of their own, apart from the default one (the parameter
+    tests make throw-away nodes this way): yields make(name, **create_node keywords); at the
+    end every node made is destroyed and the context shut down."""
+    import rclpy
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    nodes = []
+
+    def make(name, **kwargs):
+        node = rclpy.create_node(name, context=context, **kwargs)
+        nodes.append(node)
+        return node
+    try:
+        yield make
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=context)
 
 
 def run_until_done(node, executor, stop=None, after_stop=None) -> int:
