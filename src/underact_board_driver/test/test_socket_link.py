@@ -29,6 +29,13 @@ def accepted(endpoint, ceiling=10.0):
     return endpoint.host is not None
 
 
+def opened_port(board, write_timeout=0.5):
+    """The driver's port on the board's socket, open (not yet accepted by the board)."""
+    port = SerialPort(board.path, 230400, write_timeout=write_timeout)
+    port.open()
+    return port
+
+
 @pytest.fixture
 def board(tmp_path):
     endpoint = SocketEndpoint(str(tmp_path / "board.sock"))
@@ -38,8 +45,7 @@ def board(tmp_path):
 
 
 def test_bytes_go_both_ways_and_a_second_host_is_hung_up_on(board):
-    port = SerialPort(board.path, 230400, write_timeout=0.5)
-    port.open()
+    port = opened_port(board)
     try:
         assert accepted(board)
         port.write(b"host frame")
@@ -47,8 +53,7 @@ def test_bytes_go_both_ways_and_a_second_host_is_hung_up_on(board):
         board.write(b"board frame")
         assert read_until(port.read, 11) == b"board frame"
         # the device is taken: a second driver is hung up on, and the first one keeps it
-        other = SerialPort(board.path, 230400, write_timeout=0.5)
-        other.open()
+        other = opened_port(board)
         try:
             def other_read(wait):
                 assert board.read(0.01) == b""      # the board looks at its socket meanwhile
@@ -64,8 +69,7 @@ def test_bytes_go_both_ways_and_a_second_host_is_hung_up_on(board):
 
 
 def test_the_board_listens_again_after_the_host_hangs_up(board):
-    port = SerialPort(board.path, 230400, write_timeout=0.5)
-    port.open()
+    port = opened_port(board)
     assert accepted(board)
     port.close()
     end = time.monotonic() + 10
@@ -83,8 +87,7 @@ def test_the_board_listens_again_after_the_host_hangs_up(board):
 
 
 def test_the_host_loses_the_port_when_the_board_goes_away(board):
-    port = SerialPort(board.path, 230400, write_timeout=0.5)
-    port.open()
+    port = opened_port(board)
     try:
         assert accepted(board)
         board.close()                       # disconnect: hung up, the socket file removed
@@ -99,8 +102,7 @@ def test_the_host_loses_the_port_when_the_board_goes_away(board):
 
 
 def test_a_write_the_board_does_not_take_times_out_and_is_counted(board):
-    port = SerialPort(board.path, 230400, write_timeout=0.05)
-    port.open()
+    port = opened_port(board, write_timeout=0.05)
     try:
         assert accepted(board)
         # the board reads nothing: the socket's buffers fill, then a frame cannot be written
