@@ -29,12 +29,20 @@ def state(k):
 
 
 def hand_over(recording, n, t0=1_000_000_000):
+    """Hand over n samples of both topics; returns [(topic, log_time, payload)] as handed over
+    (the bytes themselves: rclpy leaves CDR padding bytes unset, so serializing the same
+    message again may differ in them)."""
+    handed = []
     for k in range(n):
-        recording.write("/joint_states", state(k), t0 + k * 1000, k * 1_000_000)
-        recording.write("/torque_command", serialize_message(Float64(data=0.5 * k)), t0 + k * 1000 + 1, k * 1_000_000)
+        for topic, payload, log_time in (("/joint_states", state(k), t0 + k * 1000),
+                                         ("/torque_command", serialize_message(Float64(data=0.5 * k)),
+                                          t0 + k * 1000 + 1)):
+            recording.write(topic, payload, log_time, k * 1_000_000)
+            handed.append((topic, log_time, payload))
         if k % 100 == 99:
             recording.flush()
     recording.flush()
+    return handed
 
 
 def messages(path):
@@ -44,16 +52,16 @@ def messages(path):
 def test_every_message_handed_over_is_in_the_bag_as_handed_over(tmp_path):
     bag = tmp_path / "run.mcap"
     recording = RecordingProcess(str(bag), TOPICS, [("run_info", {"scenario": "x1", "rate": 1000})])
-    hand_over(recording, 1000)
+    handed = hand_over(recording, 1000)
     assert recording.finish() == {"messages": 2000, "error": None}
     assert recording.proc.returncode == 0
     info = bag_info(str(bag))
     assert info.complete and {t: v["count"] for t, v in info.topics.items()} == {t: 1000 for t, _, _ in TOPICS}
     assert info.metadata["run_info"] == {"scenario": "x1", "rate": "1000"}
     got = messages(bag)
-    assert got[:2] == [("/joint_states", 1_000_000_000, 0, state(0)),
-                       ("/torque_command", 1_000_000_001, 0, serialize_message(Float64(data=0.0)))]
-    assert [m[3] for m in got if m[0] == "/joint_states"] == [state(k) for k in range(1000)]
+    assert got[:2] == [("/joint_states", 1_000_000_000, 0, handed[0][2]),
+                       ("/torque_command", 1_000_000_001, 0, handed[1][2])]
+    assert [(topic, log_time, data) for topic, log_time, _, data in got] == handed
     # the header stamp is the publish time of a message that has one, as the recorder does
     assert [m[2] for m in got if m[0] == "/joint_states"][:3] == [0, 1_000_000, 2_000_000]
 
