@@ -34,6 +34,21 @@ def test_disabled_bridge_coasts_and_duty_zero_brakes():
     assert abs(coast.x[1]) > 5.0
 
 
+def test_the_arm_hardly_depends_on_the_physics_rate_because_back_emf_acts_inside_each_step():
+    # With the link torque held per step (back-EMF sampled at the step's start), 1024 Hz ended
+    # 6e-3 rad and 8192 Hz 7e-4 rad from the converged trajectory; inside the step, 3e-9.
+    def run(rate):
+        plant = ArmPlant(rate, (0.0, 0.0, 0.3, 0.0))
+        plant.set_drive(p.DUTY_FULL_SCALE // 3, True)
+        plant.advance(0.3)
+        plant.set_drive(-p.DUTY_FULL_SCALE // 2, True)
+        plant.advance(0.6)
+        return plant.x
+    coarse, fine = run(1024), run(65536)
+    assert max(abs(a - b) for a, b in zip(coarse, fine)) < 1e-6, (coarse, fine)
+    assert abs(fine[1]) > 10.0          # the shoulder is moving fast: back-EMF matters
+
+
 def test_fault_rates_are_what_was_asked():
     f = LinkFaults(flip_rate=0.01, seed=1)
     data = bytes(200000)

@@ -33,6 +33,8 @@ class BoardFirmware:
         self.enable_request = False
         self.duty_request = (0, 0)
         self.last_drive = None
+        self._deadline_key = None           # (last_drive, watchdog_s) that _deadline is the sum of
+        self._deadline = None
         self.watchdog_tripped = True
         self.watchdog_trips = 0
         self.fault = False
@@ -94,7 +96,13 @@ class BoardFirmware:
     def watchdog_deadline(self) -> float | None:
         if self.watchdog_tripped or self.last_drive is None:
             return None
-        return self.last_drive + self.watchdog_s
+        # the sum once per DRIVE (or watchdog time): a float time plus the Fraction is a
+        # Fraction operation, and the emulator's event loop asks several times a period
+        key = (self.last_drive, self.watchdog_s)
+        if self._deadline_key is None or key[0] is not self._deadline_key[0] or key[1] is not self._deadline_key[1]:
+            self._deadline_key = key
+            self._deadline = self.last_drive + self.watchdog_s
+        return self._deadline
 
     def check_watchdog(self, now: float) -> bool:
         """Trip the watchdog if its deadline has passed; True when it trips now."""

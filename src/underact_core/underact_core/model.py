@@ -200,13 +200,26 @@ def integrate(p: ArmParameters, x: State, tau1: float, dt: float, substeps: int,
     if motor is None:
         drive = (tau1, 0.0)
     else:
-        n_kt_ra = motor.gear_ratio * motor.kt / motor.Ra
-        drive = (n_kt_ra * motor.voltage_for_torque(tau1, x[1]), n_kt_ra * motor.ke * motor.gear_ratio)
+        drive = motor_drive(motor, motor.voltage_for_torque(tau1, x[1]))
+    return integrate_drive(p, x, drive, dt, substeps)
+
+
+def motor_drive(motor: "DCMotor", voltage: float) -> tuple:
+    """(a, b) of the shoulder torque a - b dq1 that the motor gives with its armature voltage
+    held (eqs. 5.5-5.6: n kt (V - ke n dq1) / Ra)."""
+    n_kt_ra = motor.gear_ratio * motor.kt / motor.Ra
+    return (n_kt_ra * voltage, n_kt_ra * motor.ke * motor.gear_ratio)
+
+
+def integrate_drive(p: ArmParameters, x: State, drive: tuple, dt: float, substeps: int) -> State:
+    """Advance `substeps` steps of length dt with the shoulder torque a - b dq1 (drive = (a, b)):
+    a held torque is (tau1, 0), a motor with its voltage held is motor_drive(motor, V); the
+    back-EMF term acts inside each step.  What integrate() does after choosing the drive."""
     try:
         if p.coulomb_velocity_scale > 0.0:
             if drive[1] == 0.0:
                 for _ in range(substeps):
-                    x = rk4_step(p, x, tau1, dt)
+                    x = rk4_step(p, x, drive[0], dt)
                 return x
             for _ in range(substeps):
                 x = _rk4_smooth_drive(p, x, drive, dt)

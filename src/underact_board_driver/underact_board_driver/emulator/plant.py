@@ -3,15 +3,18 @@ from __future__ import annotations
 
 import math
 
-from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, integrate
+from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, integrate_drive, motor_drive
 
 from ..protocol import DUTY_FULL_SCALE
 
+COASTING = (0.0, 0.0)     # bridge disabled: no torque from the motor
+
 
 class ArmPlant:
-    """The prototype arm and its motor (PROTOTYPE_ARM driven by PROTOTYPE_MOTOR: motor voltage ->
-    link torque by DCMotor.link_torque), integrated with underact_core.model.integrate from one
-    event to the next."""
+    """The prototype arm and its motor (PROTOTYPE_ARM driven by PROTOTYPE_MOTOR: the armature
+    voltage of the applied duty, held, gives the link torque n kt (V - ke n dq1) / Ra,
+    back-EMF acting inside each step), integrated with underact_core.model.integrate_drive
+    from one event to the next in steps of at most 1 / physics_rate."""
 
     def __init__(self, physics_rate: float, x0=(0.0, 0.0, 0.0, 0.0), t0: float = 0.0,
                  arm=PROTOTYPE_ARM, motor=PROTOTYPE_MOTOR):
@@ -22,23 +25,21 @@ class ArmPlant:
         self.t = t0
         self.voltage = 0.0
         self.driven = False        # bridge enabled: voltage applied; else the motor coasts
+        self.drive = COASTING      # (a, b): the shoulder torque a - b dq1
 
     def torque(self, x) -> float:
-        return self.motor.link_torque(self.voltage, x[1]) if self.driven else 0.0
+        return self.drive[0] - self.drive[1] * x[1]
 
     def advance(self, t: float):
-        """Integrate from self.t to t with the present voltage (back-EMF updated per step)."""
+        """Integrate from self.t to t with the present voltage."""
         span = t - self.t
         if span <= 0.0:
             return
         n = max(1, math.ceil(span / self.max_step - 1e-9))
-        h = span / n
-        x = self.x
-        for _ in range(n):
-            x = integrate(self.arm, x, self.torque(x), h, 1)
-        self.x = x
+        self.x = integrate_drive(self.arm, self.x, self.drive, span / n, n)
         self.t = t
 
     def set_drive(self, duty: int, driven: bool):
         self.voltage = duty * self.motor.supply_voltage / DUTY_FULL_SCALE
         self.driven = driven
+        self.drive = motor_drive(self.motor, self.voltage) if driven else COASTING
