@@ -104,6 +104,8 @@ def test_the_emulated_board_runs_above_the_loop_in_real_time_only():
         return line
     assert "--clock realtime --sched-priority 90" in emulator_line("--clock-mode", "realtime")
     assert "--sched-priority" not in emulator_line()          # lockstep: board time, nothing to hold
+    assert "--link /tmp/no-board " in emulator_line() and "--socket" not in emulator_line()
+    assert "--socket /tmp/no-board " in emulator_line("--emulator-link", "socket")
 
 
 def test_bad_arguments_are_one_line_errors():
@@ -127,21 +129,23 @@ def test_bad_arguments_are_one_line_errors():
     assert result.stderr.strip() == "bringup: --terminal-radius must be a finite number >= 0, got -0.01"
 
 
-@pytest.mark.parametrize("form", ["", "graph"])
-def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
+@pytest.mark.parametrize("form, link", [("", "pty"), ("graph", "pty"), ("", "socket")])
+def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form, link):
     """The hardware path from the same command: emulator, then the realtime control process
     (the default with --board) or, with --form graph, driver, controllers, supervisor; the
     run ends after --duration (board time: --emulate runs the emulator and the driver in
-    lockstep by default) with every process stopped and the board at duty 0."""
+    lockstep by default) with every process stopped and the board at duty 0.  With
+    --emulator-link socket the emulator listens on a Unix socket at the board path, and the
+    driver opens that as its port."""
     from sensor_msgs.msg import JointState
     from underact_testing.collector import Collector
     collector = Collector({"joint_states": JointState})
-    link = tmp_path / "board"
+    board = tmp_path / "board"
     try:
-        result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(link), "--emulate",
+        result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", str(board), "--emulate",
                                  "--prototype-case", "xd4", "--duration", "7", "--wait-for-readers", "1",
                                  "--record", str(tmp_path / "run.mcap"), "--record-topics", "joint_states"]
-                                + (["--form", form] if form else []),
+                                + (["--form", form] if form else []) + ["--emulator-link", link],
                                 capture_output=True, text=True, timeout=600, env=graph_environment())
     finally:
         collector.close()
@@ -158,6 +162,8 @@ def test_bringup_drives_the_emulated_board_and_stops_clean(tmp_path, form):
         assert re.search(r"\[control_loop\] .*stopped after 7000 samples: motor off \(duty 0 sent and the bridge "
                          r"disabled\)", out), out[-2000:]
     assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-2000:]
+    listening = re.search(r"\[board_emulator\] .*serial device (.*)", out).group(1)
+    assert ("a Unix socket at" in listening) == (link == "socket"), listening
     # the driver streamed every sample at 1 kHz of board time, and the run's recording has
     # each of them, from the first one on, without a gap
     from underact_bag.reader import iter_decoded
@@ -184,6 +190,12 @@ def test_emulate_without_a_board_path_is_a_one_line_error():
                             capture_output=True, text=True, timeout=30, env=graph_environment())
     assert result.returncode == 2
     assert result.stderr.strip() == "bringup: --emulate needs --board PATH (where the emulator's pty link goes)"
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", "/tmp/no-board",
+                             "--emulator-link", "socket"], capture_output=True, text=True, timeout=30,
+                            env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip() == ("bringup: --emulator-link socket needs --emulate (it says where the "
+                                     "emulator listens)")
 
 
 @pytest.mark.parametrize("form", ["graph", "realtime"])

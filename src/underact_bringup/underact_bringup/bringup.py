@@ -81,6 +81,9 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     hw.add_argument("--board", metavar="PORT", default="",
                     help="serial device of the control board, or the link path of --emulate")
     hw.add_argument("--emulate", action="store_true", help="also start board_emulator behind PORT (a pty symlink)")
+    hw.add_argument("--emulator-link", choices=("pty", "socket"), default="pty",
+                    help="--emulate: the emulator behind a pty (default, as a serial device) or listening on a "
+                         "Unix socket at PORT, which the driver opens as its port (no tty layer in the way)")
     hw.add_argument("--baud", type=int, default=115200)
     hw.add_argument("--frame-set", choices=("full", "compact"), default="full",
                     help="board frames: full (10-byte board, 9-byte host frames) or compact (5 bytes each way, "
@@ -107,6 +110,8 @@ def run_config_from(args) -> RunConfig:
         scenario = f"{scenario}_{args.prototype_case}"
     elif args.emulate and not args.board:
         raise ParameterError("--emulate needs --board PATH (where the emulator's pty link goes)")
+    if args.emulator_link != "pty" and not args.emulate:
+        raise ParameterError(f"--emulator-link {args.emulator_link} needs --emulate (it says where the emulator listens)")
     if args.wait_for_readers < 0:
         raise ParameterError(f"--wait-for-readers must be 0 or more, got {args.wait_for_readers}")
     return RunConfig(scenario=scenario, initial_state=initial, desired_state=desired,
@@ -118,7 +123,7 @@ def run_config_from(args) -> RunConfig:
                      min_dwell=args.min_dwell, terminal_radius=args.terminal_radius, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
                      board_frame_set=args.frame_set,
-                     emulate_board=args.emulate, conditions=args.conditions, switching_rule=args.switching_rule,
+                     emulate_board=args.emulate, emulator_link=args.emulator_link, conditions=args.conditions, switching_rule=args.switching_rule,
                      foxglove_port=args.foxglove, form=args.form, publish_decimation=args.publish_decimation,
                      extra_subscribers=args.wait_for_readers)
 

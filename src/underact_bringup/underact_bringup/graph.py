@@ -84,6 +84,7 @@ class RunConfig:
     board_baud: int = 115200
     board_frame_set: str = "full"     # "compact": 5-byte frames each way (PROTOCOL.md), 2048 Hz fits 115200 baud
     emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
+    emulator_link: str = "pty"        # "socket": the emulator listens on a Unix socket at board_port
     conditions: str = ""              # "thesis" / "realistic" (underact_core.conditions): sets the limit and motor
     motor_in_loop: bool = False       # the Table 5.2 motor between command and joint
     switching_rule: str = "thesis"    # or "improved" (underact_core.switching.SWITCHING_RULES)
@@ -106,6 +107,8 @@ class RunConfig:
             raise ParameterError(f"clock mode must be 'lockstep' or 'realtime', got {self.clock_mode!r}")
         if self.board_port and not self.emulate_board and self.clock_mode == "lockstep":
             raise ParameterError("a real board runs in real time: --clock-mode lockstep needs --emulate")
+        if self.emulator_link not in ("pty", "socket"):
+            raise ParameterError(f"emulator link must be 'pty' or 'socket', got {self.emulator_link!r}")
         Rates(self.control_rate, self.physics_rate)   # raises ParameterError naming the rate
         if self.conditions:
             from underact_core.conditions import condition_set
@@ -179,7 +182,8 @@ def plant_specs(run: RunConfig) -> list:
         if run.emulate_board:
             # in real time the emulator stands for the board's own processor: above the loop
             specs.append(NodeSpec("underact_board_driver", "board_emulator", "board_emulator", ros=False,
-                                  args=["--link", run.board_port, "--baud", str(run.board_baud),
+                                  args=["--link" if run.emulator_link == "pty" else "--socket", run.board_port,
+                                        "--baud", str(run.board_baud),
                                         "--clock", "lockstep" if lockstep else "realtime",
                                         *(() if lockstep else ("--sched-priority", str(EMULATOR_PRIORITY)))]))
         params = {"port": run.board_port, "baud": int(run.board_baud), "stream_rate": float(run.control_rate),
