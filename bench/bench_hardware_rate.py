@@ -2,11 +2,11 @@
 2048 Hz through the board and the simulator, old form (separate processes) beside new
 (the realtime control process, underact_realtime), measured in the same run.
 
-    python bench/bench_hardware_rate.py [--seconds 10] [--frame-set compact] [--fast-baud 230400]
-                                        [--link pty|socket]
+    python bench/bench_hardware_rate.py [--seconds 10] [--frame-set compact] [--fast-baud 460800]
+                                        [--link socket|pty]
 
 Runs, each measured over --seconds of steady state (after 2 s of settling):
-  board   driver + emulator (pty, 230400 baud, 2048 Hz; and 115200 baud, 1 kHz), prototype
+  board   driver + emulator (Unix socket, 460800 baud, 2048 Hz; and 115200 baud, 1 kHz), prototype
           case x_d1 with config/gains_prototype.yaml, recording joint_states, torque_command
           and supervisor/active_controller at the full rate: old = board_driver, both
           controller nodes, supervisor and the recorder as processes; new = control_loop
@@ -18,9 +18,12 @@ Runs, each measured over --seconds of steady state (after 2 s of settling):
   lockstep  1 kHz control and physics, 10 s of x3: the graph and the control process.
 With --frame-set compact the board runs use the compact frames (5 bytes each way, PROTOCOL.md)
 at 115200 baud for both rates: the thesis's line at the thesis's 1/2048 s.  --fast-baud sets
-the baud of the 2048 Hz board runs (default 230400 with full frames, 115200 with compact).
---link socket puts the emulator on a Unix socket instead of a pty (board_emulator --socket):
-the wire's byte timing is the same, the operating system's wake-ups are not.
+the baud of the 2048 Hz board runs (default 460800 with full frames, 115200 with compact;
+230400, the lowest standard baud that carries 2048 full frames a second, leaves a DRIVE
+0.1 ms of the period to spare, README "2048 Hz over 460800 baud").
+The emulator listens on a Unix socket (board_emulator --socket; the default); --link pty puts
+it on a pty, as a serial device: the wire's byte timing is the same, the operating system's
+wake-ups are not (the tty layer hands bytes on in a kernel worker that is not real-time).
 
 Definitions
   per-sample CPU   (utime + stime of the process over the window, from /proc) / samples in it
@@ -335,9 +338,9 @@ def main():
     parser.add_argument("--frame-set", choices=("full", "compact"), default="full",
                         help="board frames: full (2048 Hz over 230400 baud) or compact (2048 Hz over 115200)")
     parser.add_argument("--fast-baud", type=int, default=None, help="baud of the 2048 Hz board runs")
-    parser.add_argument("--link", choices=("pty", "socket"), default="pty",
-                        help="the emulator's endpoint: a pty (default, as a serial device) or a Unix socket "
-                             "(board_emulator --socket; the wire's timing at the baud is modelled either way)")
+    parser.add_argument("--link", choices=("socket", "pty"), default="socket",
+                        help="the emulator's endpoint: a Unix socket (default; board_emulator --socket) or a pty "
+                             "(as a serial device); the wire's timing at the baud is modelled either way")
     args = parser.parse_args()
     if args.emulator_physics_rate is not None and not args.emulator_physics_rate > 0:
         sys.exit("bench_hardware_rate: --emulator-physics-rate must be positive")
@@ -352,7 +355,7 @@ def main():
     counter = Counter()
     results = {}
     compact = args.frame_set == "compact"
-    fast_baud = args.fast_baud or (115200 if compact else 230400)
+    fast_baud = args.fast_baud or (115200 if compact else 460800)
     with tempfile.TemporaryDirectory() as tmp:
         for rate, baud in ((2048.0, fast_baud), (1000.0, 115200)):
             for form in ("realtime", "graph"):
