@@ -123,10 +123,12 @@ def test_bad_arguments_are_one_line_errors():
                             capture_output=True, text=True, timeout=30, env=graph_environment())
     assert result.returncode == 2
     assert result.stderr.strip() == "bringup: --wait-for-readers must be 0 or more, got -1"
-    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--terminal-radius", "-0.01"],
-                            capture_output=True, text=True, timeout=30, env=graph_environment())
-    assert result.returncode == 2
-    assert result.stderr.strip() == "bringup: --terminal-radius must be a finite number >= 0, got -0.01"
+    for option, value in (("--terminal-radius", "-0.01"), ("--hysteresis-ratio", "-1"), ("--hysteresis-band", "nan"),
+                          ("--min-dwell", "inf")):
+        result = subprocess.run([executable_path("underact_bringup", "bringup"), option, value, "--print-commands"],
+                                capture_output=True, text=True, timeout=30, env=graph_environment())
+        assert result.returncode == 2
+        assert result.stderr.strip() == f"bringup: {option} must be a finite number >= 0, got {float(value)!r}"
 
 
 @pytest.mark.parametrize("form, link", [("", "pty"), ("graph", "pty"), ("", "socket")])

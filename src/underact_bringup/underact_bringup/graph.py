@@ -118,8 +118,10 @@ class RunConfig:
         from underact_core.switching import SWITCHING_RULES
         if self.switching_rule not in SWITCHING_RULES:
             raise ParameterError(f"switching rule must be one of {sorted(SWITCHING_RULES)}, got {self.switching_rule!r}")
-        if not (math.isfinite(self.terminal_radius) and self.terminal_radius >= 0.0):
-            raise ParameterError(f"--terminal-radius must be a finite number >= 0, got {self.terminal_radius!r}")
+        for option, value in (("--hysteresis-ratio", self.hysteresis_ratio), ("--hysteresis-band", self.hysteresis_band),
+                              ("--min-dwell", self.min_dwell), ("--terminal-radius", self.terminal_radius)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ParameterError(f"{option} must be a finite number >= 0, got {value!r}")
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
                 raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")
