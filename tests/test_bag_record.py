@@ -108,8 +108,12 @@ def test_sigterm_closes_the_file_and_a_topic_list_records_only_those(tmp_path):
 
 
 def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
-    """Frozen for 0.8 s (SIGSTOP) mid-run, the recorder has a backlog in its queues; stopped
-    right after the last message it still takes every one before closing the file."""
+    """Frozen (SIGSTOP) from mid-run until the publisher has sent its last message, the
+    recorder has a backlog in its queues; stopped at once when it resumes, it still takes
+    every message before closing the file.  (The freeze ends on the publisher's word, not
+    after a fixed time: beside a load the publisher was still sending when the recorder was
+    told to stop, and those messages were rightly not recorded.)"""
+    from underact_bag.synthetic import PUBLISHED_LINE
     bag = tmp_path / "behind.mcap"
     rec = start_recorder(tmp_path, output=str(bag))  # with drain_timeout 0.3 some 300 a topic are lost
     pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
@@ -118,9 +122,11 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
             time.sleep(0.05)
-        time.sleep(1.5)                      # about the end of the publishing
+        time.sleep(1.2)                      # mid-run
         rec.send_signal(signal.SIGSTOP)
-        time.sleep(0.8)
+        time.sleep(0.8)                      # at least this long frozen ...
+        while (line := pub.stdout.readline()) and line.strip() != PUBLISHED_LINE:
+            pass                             # ... and until every message is out
         rec.send_signal(signal.SIGCONT)
         rec.send_signal(signal.SIGINT)       # stop at once: the backlog is still queued
         published = json.loads(pub.communicate(timeout=60)[0].strip().splitlines()[-1])
@@ -154,7 +160,10 @@ def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_boun
     assert out.returncode == 0, out.stderr
     recovered = tmp_path / "killed.recovered.mcap"
     info = bag_info(str(recovered))
-    assert info.complete and info.topics["/joint_states"]["count"] > 1000
+    # the kill came 1.5 s after the first chunks were on disk: at least one chunk bound of
+    # messages (500 at 1 kHz) is older than the bound (a publisher slowed by a load beside it
+    # had sent 845 by then, in a parallel run of the suite)
+    assert info.complete and info.topics["/joint_states"]["count"] > 500
     # nothing received more than the bound before the kill is missing ...
     assert info.end_ns >= killed_at - int((bound + 0.15) * 1e9)
     # ... and what is there is the published sequence without a gap

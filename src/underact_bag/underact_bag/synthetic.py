@@ -36,6 +36,7 @@ def stamp_ns(k: int, rate: float) -> int:
 
 
 EXTRA_TOPIC = "extra/status"   # not a graph topic: found by the recorder's discovery
+PUBLISHED_LINE = "published every message; waiting for acknowledgements"   # on stdout, before the counts
 
 
 def extra_value(k: int) -> str:
@@ -107,6 +108,8 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
                 m = joint_state(s, (pos[0], vel[0], pos[1], vel[1]), eff[0])
                 pubs[t].publish(m)
                 counts[t] += 1
+    # said before the acknowledgements are awaited: a test can act once every message is out
+    print(PUBLISHED_LINE, flush=True)
     from rclpy.duration import Duration
     for p in pubs.values():  # reliable delivery finishes before the publishers go away
         p.wait_for_all_acked(Duration(seconds=60.0))

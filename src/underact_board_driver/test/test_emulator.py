@@ -306,3 +306,49 @@ def test_the_event_queue_gives_the_earliest_due_event_and_breaks_ties_by_kind():
     q.at(Event.RECONNECT, None)                           # cancelled
     deadlines["sample"] = None
     assert q.next() is None
+
+
+class _PendingBytes:
+    """An endpoint holding bytes the host wrote before the emulator was told to stop."""
+    path = "pending"
+
+    def __init__(self, data: bytes):
+        self.pending = data
+        self.written = []
+
+    def describe(self):
+        return self.path
+
+    def open(self):
+        pass
+
+    def close(self):
+        pass
+
+    def read(self, wait):
+        data, self.pending = self.pending, b""
+        return data
+
+    def write(self, data):
+        self.written.append(data)
+
+
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_a_stop_request_still_takes_what_the_host_had_written(clock):
+    """A driver that wrote its shutdown and exited just before the emulator was stopped (the
+    bringup stops them in that order) must leave the board with what it sent: the bytes
+    waiting in the endpoint are applied before the emulator exits, on either clock."""
+    from underact_board_driver.emulator.board import BoardEmulator
+    from underact_board_driver.emulator.trace import Trace
+    from underact_board_driver.encoders import EncoderGeometry
+    written = (p.encode_host(0, p.CMD_ZERO, 0, 0, 0)
+               + p.encode_host(1, p.CMD_CONFIGURE, 0, 1000, 100))
+    emu = BoardEmulator(_PendingBytes(written), 115200, 8192.0, EncoderGeometry(1072, 4), EncoderGeometry(1024, 4),
+                        LinkFaults(), LinkFaults(), trace=Trace(None), out=open(os.devnull, "w"))
+    emu.stop_requested = True
+    if clock == "lockstep":
+        emu.run_lockstep()
+    else:
+        emu.run()
+    assert emu.firmware.frames_accepted == 2
+    assert emu.stream_rate == 1000

@@ -16,6 +16,7 @@ from .plant import ArmPlant
 from .trace import Trace
 
 STALL = 0.002     # s between two looks at the port beyond which this process was starved
+DRAIN_LIMIT = 0.1  # s: after a stop request, how long the board still takes what the host wrote
 
 
 class BoardEmulator:
@@ -231,11 +232,32 @@ class BoardEmulator:
                 while (event := queue.pop_due(now)) is not None:
                     self.handle(*event, queue)
                 self.trace.maybe_flush(now)
+            if self.stop_requested:
+                self._drain_real_time(queue)
         finally:
             self.plant.advance(self.clock())
             self.endpoint.close()
             self.trace.close()
             self.say(self.summary(f"{self.stalls} stalls"))
+
+    def _drain_real_time(self, queue: EventQueue):
+        """After a stop request: what the host has already written (its last DRIVE, the
+        duty-0 shutdown of a driver that just exited) still reaches the board, on the line's
+        timing, as it would on a wire.  Without this a driver that wrote its shutdown and
+        exited a moment before the emulator was told to stop could leave the emulated bridge
+        enabled: the bytes sat unread in the endpoint.  At most DRAIN_LIMIT s."""
+        end = self.clock() + DRAIN_LIMIT
+        while self.connected:
+            data = self.read_host(0.0)
+            now = self.clock()
+            if data:
+                self.line.host_bytes(data, now, self.firmware.parser)
+            while (event := queue.pop_due(now)) is not None:
+                self.handle(*event, queue)
+            if (not data and not self.line.rx) or now >= end:
+                return
+            if self.line.rx and not data:
+                time.sleep(min(max(self.line.rx[0][0] - now, 0.0), 0.001))
 
     # ---------------------------------------------------------------- lockstep (virtual time)
     def run_lockstep(self, duration: float | None = None, wall_timeout: float = 30.0, wall=time.monotonic):
@@ -308,6 +330,13 @@ class BoardEmulator:
                     stepper.period_without_answer()
                     waiting_since = wall()
                 self.trace.maybe_flush(wall())
+            if self.stop_requested:
+                # what the host wrote before the stop (the shutdown of a driver that just
+                # exited) is applied at the board's present time, as _drain_real_time does
+                drain_end = wall() + DRAIN_LIMIT
+                while self.connected and wall() < drain_end and (data := self.read_host(0.0)):
+                    for frame, _ in parser.feed_with_ends(to_board.apply(data)):
+                        self.deliver_at(stepper.now, frame)
         finally:
             self.endpoint.close()
             self.trace.close()
