@@ -59,8 +59,12 @@ demo: $(BUILD_STAMP)
 firmware:
 	$(MAKE) -C firmware
 
+# Two workers (pytest-xdist), each taking a whole test file at a time so that a module's
+# graph fixture stays in one process; each worker claims a ROS domain of its own
+# (conftest.py).  PYTEST_WORKERS=0 runs the suite in this one process.
+PYTEST_WORKERS ?= 2
 test: $(BUILD_STAMP) firmware
-	$(ENV) python -m pytest
+	$(ENV) python -m pytest $(if $(filter-out 0,$(PYTEST_WORKERS)),-n $(PYTEST_WORKERS) --dist loadfile)
 
 bench: $(BUILD_STAMP)
 	$(ENV) cd bench && for b in bench_*.py; do echo "== $$b"; python $$b || exit 1; done
