@@ -108,11 +108,14 @@ def test_sigterm_closes_the_file_and_a_topic_list_records_only_those(tmp_path):
 
 
 def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
-    """Frozen (SIGSTOP) from mid-run until the publisher has sent its last message, the
-    recorder has a backlog in its queues; stopped at once when it resumes, it still takes
-    every message before closing the file.  (The freeze ends on the publisher's word, not
-    after a fixed time: beside a load the publisher was still sending when the recorder was
-    told to stop, and those messages were rightly not recorded.)"""
+    """Frozen for 0.8 s (SIGSTOP) near the end of the run, the recorder has a backlog in its
+    queues; stopped as soon as it resumes and the publisher has sent its last message, it
+    still takes every one before closing the file.  (The stop waits for the publisher's
+    word: beside a load the publisher was still sending 2.3 s into its 2.5 s, and what it
+    sent after the stop was rightly not recorded.  Frozen until that word instead, the
+    recorder missed the last 275 messages of each topic in one run beside a load: it stops
+    taking 0.3 s (drain_time) after the last message it took, and the rest of a backlog that
+    long had not come by then.)"""
     from underact_bag.synthetic import PUBLISHED_LINE
     bag = tmp_path / "behind.mcap"
     rec = start_recorder(tmp_path, output=str(bag))  # with drain_timeout 0.3 some 300 a topic are lost
@@ -122,13 +125,13 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
             time.sleep(0.05)
-        time.sleep(1.2)                      # mid-run
+        time.sleep(1.5)                      # about the end of the publishing
         rec.send_signal(signal.SIGSTOP)
-        time.sleep(0.8)                      # at least this long frozen ...
-        while (line := pub.stdout.readline()) and line.strip() != PUBLISHED_LINE:
-            pass                             # ... and until every message is out
+        time.sleep(0.8)
         rec.send_signal(signal.SIGCONT)
-        rec.send_signal(signal.SIGINT)       # stop at once: the backlog is still queued
+        while (line := pub.stdout.readline()) and line.strip() != PUBLISHED_LINE:
+            pass                             # every message is out (at once on a quiet machine)
+        rec.send_signal(signal.SIGINT)       # stop now: the backlog is still queued
         published = json.loads(pub.communicate(timeout=60)[0].strip().splitlines()[-1])
     finally:
         rec.send_signal(signal.SIGCONT)

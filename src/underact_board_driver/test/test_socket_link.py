@@ -86,6 +86,30 @@ def test_the_board_listens_again_after_the_host_hangs_up(board):
         port.close()
 
 
+def test_what_a_host_wrote_before_closing_reaches_the_board_even_after_a_failed_write(board):
+    """A driver's last act is its duty-0 shutdown: written, then the port closed, with the
+    board's next sample unread.  The board's next write then fails (EPIPE); the shutdown must
+    still be read, as bytes on a wire still arrive (it was lost once: the board hung up on
+    the failed write and threw the bytes away)."""
+    port = opened_port(board)
+    assert accepted(board)
+    board.write(b"sample")                  # the host never reads this one
+    port.send_and_close(b"shutdown")
+    end = time.monotonic() + 10
+    failed = False
+    while not failed and time.monotonic() < end:     # until the host's end is surely gone
+        try:
+            board.host.send(b"x")
+        except OSError:
+            failed = True
+    assert failed
+    board.write(b"next sample")             # to nobody: no error, and the host's bytes stay
+    assert read_until(board.read, 8) == b"shutdown"
+    while board.host is not None and time.monotonic() < end:
+        board.read(0.05)
+    assert board.host is None               # then it hangs up, and listens again
+
+
 def test_the_host_loses_the_port_when_the_board_goes_away(board):
     port = opened_port(board)
     try:

@@ -166,7 +166,11 @@ class SocketEndpoint:
         except (BlockingIOError, InterruptedError):
             raise BlockingIOError from None
         except OSError:
-            self._hang_up()
+            # The host closed its end (EPIPE).  What it wrote before closing (a driver's
+            # duty-0 shutdown, sent while this board's next sample was on its way) is still
+            # in the socket, as bytes on a wire would still reach the board: read() takes
+            # them and hangs up at the end of them.  Until then the board talks to nobody.
+            pass
 
     def close(self):
         self._hang_up()
