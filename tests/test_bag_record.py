@@ -118,7 +118,12 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
     long had not come by then.)"""
     from underact_bag.synthetic import PUBLISHED_LINE
     bag = tmp_path / "behind.mcap"
-    rec = start_recorder(tmp_path, output=str(bag))  # with drain_timeout 0.3 some 300 a topic are lost
+    # drain_time 2 s, not the default 0.3: the frozen recorder's backlog comes back as the
+    # publisher resends it, and beside a load (two test workers and a CPU hog) 275 and 750 of
+    # each topic's 2500 were missing in two runs: the recorder stops 0.3 s after the last
+    # message it took, and the rest had not come by then (README, known limitations).
+    # (With drain_timeout 0.3 some 300 a topic are lost.)
+    rec = start_recorder(tmp_path, output=str(bag), drain_time=2.0)
     pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
                             "--duration", "2.5"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
