@@ -118,12 +118,13 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
     long had not come by then.)"""
     from underact_bag.synthetic import PUBLISHED_LINE
     bag = tmp_path / "behind.mcap"
-    # drain_time 2 s, not the default 0.3: the frozen recorder's backlog comes back as the
-    # publisher resends it, and beside a load (two test workers and a CPU hog) 275 and 750 of
-    # each topic's 2500 were missing in two runs: the recorder stops 0.3 s after the last
-    # message it took, and the rest had not come by then (README, known limitations).
-    # (With drain_timeout 0.3 some 300 a topic are lost.)
-    rec = start_recorder(tmp_path, output=str(bag), drain_time=2.0)
+    # drain_time 2 s and drain_timeout 30 s, not the defaults 0.3 and 4: beside a load (two
+    # test workers and a CPU hog) 275, 750 and 360 of each topic's 2500 were missing in three
+    # runs, the last with drain_time 2 s: the starved recorder had not taken its backlog
+    # before one of the two limits ended the drain (README, known limitations).  This test
+    # asks that it catches up when given the time.  (With drain_timeout 0.3 some 300 a topic
+    # are lost.)
+    rec = start_recorder(tmp_path, output=str(bag), drain_time=2.0, drain_timeout=30.0)
     pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
                             "--duration", "2.5"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
@@ -144,6 +145,29 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
     assert code == 0, (tmp_path / "recorder.err").read_text()
     info = bag_info(str(bag))
     assert {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"} == published
+
+
+def test_a_drain_cut_short_by_drain_timeout_says_so(tmp_path):
+    """Stopped while a publisher still sends, with drain_time longer than any pause that
+    publisher makes, the recorder's drain ends on drain_timeout: it says so on stderr, since
+    what had not come is not in the file, and still closes the file cleanly."""
+    bag = tmp_path / "cut.mcap"
+    rec = start_recorder(tmp_path, output=str(bag), drain_time=5.0, drain_timeout=0.5)
+    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
+                            "--duration", "30", "--topics", "joint_states"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
+            time.sleep(0.05)
+        code = stop(rec, signal.SIGINT)
+    finally:
+        pub.kill()
+        pub.wait()
+    err = (tmp_path / "recorder.err").read_text()
+    assert code == 0, err
+    assert "stopped taking queued messages after drain_timeout 0.5 s while they were still coming" in err, err
+    assert bag_info(str(bag)).complete
 
 
 def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_bound(tmp_path):

@@ -280,7 +280,13 @@ def drain(node, executor):
     stopped = time.monotonic()
     while not node.error:
         now = time.monotonic()
-        if now - max(stopped, node.last_message) >= node.drain_time or now - stopped >= node.drain_timeout:
+        if now - max(stopped, node.last_message) >= node.drain_time:
+            break
+        if now - stopped >= node.drain_timeout:
+            # messages were still coming: what had not come yet is not in the file, so say so
+            print(f"recorder: warning: stopped taking queued messages after drain_timeout "
+                  f"{node.drain_timeout:g} s while they were still coming; a larger drain_timeout "
+                  f"would have recorded more", file=sys.stderr, flush=True)
             break
         executor.spin_once(timeout_sec=0.02)
 
