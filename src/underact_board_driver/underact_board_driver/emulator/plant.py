@@ -27,9 +27,6 @@ class ArmPlant:
         self.driven = False        # bridge enabled: voltage applied; else the motor coasts
         self.drive = COASTING      # (a, b): the shoulder torque a - b dq1
 
-    def torque(self, x) -> float:
-        return self.drive[0] - self.drive[1] * x[1]
-
     def advance(self, t: float):
         """Integrate from self.t to t with the present voltage."""
         span = t - self.t
