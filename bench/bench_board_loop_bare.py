@@ -4,7 +4,7 @@ runs it but without its nodes, side publisher or recorder.  It separates what th
 the emulator cost from what ROS adds (compare bench/bench_hardware_rate.py's board run).
 
     python bench/bench_board_loop_bare.py [--seconds 5] [--physics-rate 8192 (board_emulator's default)] [--firmware c]
-                                          [--link pty|socket]
+                                          [--link pty|socket] [--baud 230400]
 
 Prints the loop's CPU per cycle, waits on the port per cycle, and the share of board samples
 the loop skipped because a newer one came with it (the late share's main part); the last
@@ -38,21 +38,22 @@ def main():
                         help="the emulator's arm integration rate")
     parser.add_argument("--firmware", choices=("python", "c"), default="python",
                         help="the emulator's board core: the Python reference or the C core (make firmware)")
+    parser.add_argument("--baud", type=int, default=BAUD, help=f"the line's baud (default {BAUD})")
     parser.add_argument("--link", choices=("pty", "socket"), default="pty",
                         help="the emulator's endpoint: a pty (default) or a Unix socket (board_emulator --socket)")
     args = parser.parse_args()
-    if not (args.seconds > 0 and args.physics_rate > 0):
-        sys.exit("bench_board_loop_bare: --seconds and --physics-rate must be positive")
+    if not (args.seconds > 0 and args.physics_rate > 0 and args.baud > 0):
+        sys.exit("bench_board_loop_bare: --seconds, --physics-rate and --baud must be positive")
     tmp = tempfile.mkdtemp()
     link = os.path.join(tmp, "board")
-    emulator = EmulatorProcess(link, os.path.join(tmp, "trace.csv"), "--baud", BAUD,
+    emulator = EmulatorProcess(link, os.path.join(tmp, "trace.csv"), "--baud", args.baud,
                                "--physics-rate", args.physics_rate, "--firmware", args.firmware, endpoint=args.link)
     try:
         try:
             os.sched_setscheduler(emulator.proc.pid, os.SCHED_FIFO, os.sched_param(90))
         except OSError:
             pass
-        hw = BoardHardware(SessionConfig(stream_rate=RATE, baud=BAUD), link, log=lambda level, text: None)
+        hw = BoardHardware(SessionConfig(stream_rate=RATE, baud=args.baud), link, log=lambda level, text: None)
         control = SwitchedController(SIMULATION_ARM, OuterLoopGains(49.0, 14.0), OuterLoopGains(225.0, 30.0),
                                      control_rate=RATE, x_desired=(0.5, 0.0, 0.0, 0.0))
         waits = [0]

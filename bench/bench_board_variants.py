@@ -2,7 +2,7 @@
 (the realtime control process, 230400 baud, the emulator SCHED_FIFO 90, recording three
 topics) in several variants, each run --repeats times:
 
-    python bench/bench_board_variants.py [--seconds 10] [--repeats 2] [--variants NAME ...]
+    python bench/bench_board_variants.py [--seconds 10] [--repeats 2] [--baud 230400] [--variants NAME ...]
 
   as-bench      as bench_hardware_rate runs it: the emulator's arm at 8192 Hz, every sample
                 published
@@ -45,11 +45,16 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="measured window of each run (s)")
     parser.add_argument("--repeats", type=int, default=2, help="runs of each variant")
+    parser.add_argument("--baud", type=int, default=230400,
+                        help="the line's baud (default 230400, the baud these variants were first measured at; "
+                             "bench_hardware_rate.py runs 2048 Hz at 460800)")
     parser.add_argument("--variants", nargs="+", default=NAMES[:5], metavar="NAME",
                         help=f"which, in this order (default: the first five); one of {NAMES}")
     args = parser.parse_args()
     if not args.seconds > 0 or args.repeats < 1:
         sys.exit("bench_board_variants: --seconds must be positive and --repeats at least 1")
+    if args.baud <= 0:
+        sys.exit("bench_board_variants: --baud must be positive")
     unknown = [v for v in args.variants if v not in NAMES]
     if unknown:
         sys.exit(f"bench_board_variants: unknown variant {unknown[0]!r}; choose from {NAMES}")
@@ -62,7 +67,7 @@ def main():
                 directory = os.path.join(tmp, f"{name}_{rep}")
                 os.mkdir(directory)
                 steal0, all0 = hw.steal_ticks()
-                r = hw.board_run("realtime", 2048.0, 230400, args.seconds, directory, counter, **kwargs)
+                r = hw.board_run("realtime", 2048.0, args.baud, args.seconds, directory, counter, **kwargs)
                 steal1, all1 = hw.steal_ticks()
                 print(json.dumps({"variant": name, "late_share": round(r["late_share"], 5),
                                   "actuation_p50_ms": round(r["actuation_p50_ms"], 3),
