@@ -3,9 +3,9 @@
 It plays the board's side of the protocol (firmware.BoardFirmware, or with --firmware c the C core of firmware/core) on a pseudo-terminal
 it creates (it prints the device path to give the driver), on a Unix socket it listens on
 (--socket PATH: the driver's port is then PATH) or on a given serial port, and
-runs the prototype arm (PROTOTYPE_ARM driven by PROTOTYPE_MOTOR: motor voltage -> link
-torque by DCMotor.link_torque, integrated with underact_core.model.integrate) in real
-time at its own physics rate.
+runs the prototype arm (PROTOTYPE_ARM driven by PROTOTYPE_MOTOR: the armature voltage, held,
+gives the link torque n kt (V - ke n dq1) / Ra, integrated with back-EMF inside each step by
+underact_core.model.integrate_drive) in real time at its own physics rate.
 
 What it models
   - the wire: a pty carries bytes instantly, a UART does not.  Bytes from the host are

@@ -23,9 +23,7 @@ class ArmPlant:
         self.max_step = 1.0 / physics_rate
         self.x = tuple(float(v) for v in x0)
         self.t = t0
-        self.voltage = 0.0
-        self.driven = False        # bridge enabled: voltage applied; else the motor coasts
-        self.drive = COASTING      # (a, b): the shoulder torque a - b dq1
+        self.drive = COASTING      # (a, b): the shoulder torque a - b dq1 (bridge disabled: coasting)
 
     def advance(self, t: float):
         """Integrate from self.t to t with the present voltage."""
@@ -37,6 +35,6 @@ class ArmPlant:
         self.t = t
 
     def set_drive(self, duty: int, driven: bool):
-        self.voltage = duty * self.motor.supply_voltage / DUTY_FULL_SCALE
-        self.driven = driven
-        self.drive = motor_drive(self.motor, self.voltage) if driven else COASTING
+        """The applied duty on an enabled bridge (driven), or a disabled bridge: the motor coasts."""
+        voltage = duty * self.motor.supply_voltage / DUTY_FULL_SCALE
+        self.drive = motor_drive(self.motor, voltage) if driven else COASTING
