@@ -101,10 +101,16 @@ def run_until_done(node, executor, stop=None, after_stop=None) -> int:
     after_stop(node, executor) if given; then node.close() if it has one, however this ends,
     an exception in a callback included, which then propagates.  Returns node.exit_code."""
     import rclpy
+    from rclpy.task import Future
     try:
         while (rclpy.ok(context=node.context) and not getattr(node, "done", False)
                and not (stop is not None and stop.is_set())):
-            executor.spin_once(timeout_sec=0.1)
+            # Up to 0.1 s of callbacks per call without coming back here: the EventsExecutor
+            # then dispatches them in C++, and a lockstep graph node spent 10-25 % less CPU
+            # per sample than with spin_once per callback (bench/bench_lockstep.py, README).
+            # A fresh future each time: an executor adds a done-callback to the one it is
+            # given, so reusing one would grow its list for the life of the node.
+            executor.spin_until_future_complete(Future(), timeout_sec=0.1)
         if after_stop is not None:
             after_stop(node, executor)
         return getattr(node, "exit_code", 0)
