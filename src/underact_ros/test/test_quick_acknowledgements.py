@@ -5,15 +5,17 @@ import sys
 
 import pytest
 
-from underact_ros.qos import HEARTBEAT_PERIOD_NS, quick_acknowledgements
+from underact_ros.qos import HEARTBEAT_PERIOD_NS, NACK_SUPPRESSION_NS, quick_acknowledgements
 
 
-def test_the_profile_sets_only_the_writer_heartbeat_and_is_named_in_the_environment():
+def test_the_profile_sets_only_the_writer_heartbeat_and_nack_suppression_and_is_named_in_the_environment():
     env = {}
     path = quick_acknowledgements(env)
     assert env == {"FASTRTPS_DEFAULT_PROFILES_FILE": path}
     text = open(path).read()
-    assert f"<nanosec>{HEARTBEAT_PERIOD_NS}</nanosec>" in text
+    assert f"<heartbeatPeriod><sec>0</sec><nanosec>{HEARTBEAT_PERIOD_NS}</nanosec></heartbeatPeriod>" in text
+    assert (f"<nackSupressionDuration><sec>0</sec><nanosec>{NACK_SUPPRESSION_NS}</nanosec>"
+            "</nackSupressionDuration>") in text
     assert 'is_default_profile="true"' in text and "<data_writer" in text
     assert "<data_reader" not in text and "<participant" not in text
 

@@ -15,13 +15,16 @@ def reliable_qos(depth: int = 5000, latched: bool = False):
 
 
 HEARTBEAT_PERIOD_NS = 20_000_000
+NACK_SUPPRESSION_NS = 5_000_000
 _WRITER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <!-- written by underact (underact_ros.qos.quick_acknowledgements): Fast DDS's default writer,
-     with a heartbeat every {period_ms:g} ms instead of every 3 s -->
+     with a heartbeat every {period_ms:g} ms instead of every 3 s, and NACKs of a sample
+     ignored for {suppression_ms:g} ms after it is sent instead of 0 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <data_writer profile_name="underact_default_writer" is_default_profile="true">
     <times>
       <heartbeatPeriod><sec>0</sec><nanosec>{period_ns}</nanosec></heartbeatPeriod>
+      <nackSupressionDuration><sec>0</sec><nanosec>{suppression_ns}</nanosec></nackSupressionDuration>
     </times>
   </data_writer>
 </profiles>
@@ -29,12 +32,16 @@ _WRITER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 
 
 def quick_acknowledgements(environ=None) -> str | None:
-    """Before rclpy.init: give this process's Fast DDS writers a 20 ms heartbeat period.
+    """Before rclpy.init: give this process's Fast DDS writers a 20 ms heartbeat period and
+    a 5 ms NACK suppression.
 
     A reliable reader acknowledges only when the writer's heartbeat asks, every 3 s by
     default, so each Publisher.wait_for_all_acked() (the lockstep control process's flow
     control, the end of a run) took up to 3 s: a 3000-sample lockstep run spent 18 of its
-    21 s waiting.  Nothing else changes.  A profiles file the user chose
+    21 s waiting.  With Fast DDS's suppression of 0, every sample sent woke the writer's
+    event thread at once, per reader, to mark it unacknowledged: 24-26 us of CPU per 1 kHz
+    lockstep sample in each graph node, 6-9 us with 5 ms (the README).  A lost sample's
+    repair can wait those 5 ms.  Nothing else changes.  A profiles file the user chose
     (FASTRTPS_DEFAULT_PROFILES_FILE or FASTDDS_DEFAULT_PROFILES_FILE), or another RMW, is
     left alone.  Returns the file now in use by this process, or None."""
     import os
@@ -44,8 +51,10 @@ def quick_acknowledgements(environ=None) -> str | None:
         return None
     if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
         return None
-    text = _WRITER_PROFILE.format(period_ms=HEARTBEAT_PERIOD_NS / 1e6, period_ns=HEARTBEAT_PERIOD_NS)
-    path = os.path.join(tempfile.gettempdir(), f"underact-fastdds-{os.getuid()}-{HEARTBEAT_PERIOD_NS}.xml")
+    text = _WRITER_PROFILE.format(period_ms=HEARTBEAT_PERIOD_NS / 1e6, period_ns=HEARTBEAT_PERIOD_NS,
+                                  suppression_ms=NACK_SUPPRESSION_NS / 1e6, suppression_ns=NACK_SUPPRESSION_NS)
+    path = os.path.join(tempfile.gettempdir(),
+                        f"underact-fastdds-{os.getuid()}-{HEARTBEAT_PERIOD_NS}-{NACK_SUPPRESSION_NS}.xml")
     try:
         with open(path) as f:
             current = f.read()
