@@ -101,16 +101,22 @@ def run_until_done(node, executor, stop=None, after_stop=None) -> int:
     after_stop(node, executor) if given; then node.close() if it has one, however this ends,
     an exception in a callback included, which then propagates.  Returns node.exit_code."""
     import rclpy
+    from rclpy.executors import Executor
     from rclpy.task import Future
+    # rclpy's EventsExecutor (C++, not an rclpy.executors.Executor) is given up to 0.1 s of
+    # callbacks per call and dispatches them without coming back here: a lockstep graph node
+    # spent 10-25 % less CPU per sample than with spin_once per callback (README).  The
+    # Python executors do the same work per callback either way, and more for a future
+    # (a done-callback added each time), so they keep spin_once.  A fresh future each call:
+    # an executor adds a done-callback to the one it is given.
+    in_cpp = not isinstance(executor, Executor)
     try:
         while (rclpy.ok(context=node.context) and not getattr(node, "done", False)
                and not (stop is not None and stop.is_set())):
-            # Up to 0.1 s of callbacks per call without coming back here: the EventsExecutor
-            # then dispatches them in C++, and a lockstep graph node spent 10-25 % less CPU
-            # per sample than with spin_once per callback (bench/bench_lockstep.py, README).
-            # A fresh future each time: an executor adds a done-callback to the one it is
-            # given, so reusing one would grow its list for the life of the node.
-            executor.spin_until_future_complete(Future(), timeout_sec=0.1)
+            if in_cpp:
+                executor.spin_until_future_complete(Future(), timeout_sec=0.1)
+            else:
+                executor.spin_once(timeout_sec=0.1)
         if after_stop is not None:
             after_stop(node, executor)
         return getattr(node, "exit_code", 0)
