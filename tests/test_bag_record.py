@@ -175,13 +175,13 @@ def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_boun
     bound = 0.5
     rec = start_recorder(tmp_path, output=str(bag), chunk_interval=bound)
     pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
-                            "--duration", "6", "--topics", "joint_states", "torque_command"],
+                            "--duration", "11", "--topics", "joint_states", "torque_command"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 20   # until messages flow (the first chunks are on disk)
         while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
             time.sleep(0.05)
-        time.sleep(2.5)
+        time.sleep(5.0)
         killed_at = time.time_ns()
         rec.send_signal(signal.SIGKILL)
         rec.wait(timeout=5)
@@ -192,16 +192,17 @@ def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_boun
     assert out.returncode == 0, out.stderr
     recovered = tmp_path / "killed.recovered.mcap"
     info = bag_info(str(recovered))
-    # the kill came 2.5 s after the first chunks were on disk: at least one chunk bound of
+    # the kill came 5 s after the first chunks were on disk: at least one chunk bound of
     # messages (500 at 1 kHz) is older than the bound (a publisher slowed by a load beside it
-    # had sent 845 by then, in a parallel run of the suite)
+    # had sent 845 by 2.5 s, in a parallel run of the suite)
     assert info.complete and info.topics["/joint_states"]["count"] > 500
     # nothing received more than the bound before the kill is missing: the recorder closes a
     # chunk at the latest `bound` after its first message, so the recovered file ends at most
-    # that long before the kill, plus what the recorder was late in taking messages.  That
-    # lateness is the load's: 0.23 s once, on two test workers beside a CPU hog, so 1 s of
-    # margin (a recorder that wrote only its first chunks would end 2.5 s before the kill)
-    assert info.end_ns >= killed_at - int((bound + 1.0) * 1e9)
+    # that long before the kill, plus the time the recorder was not running before it.  That
+    # is the load's: 0.23 s once on two test workers beside a CPU hog, 1.53 s once beside a
+    # lockstep graph test filling both cores.  So 2.5 s of margin; a recorder that wrote only
+    # its first chunks would end 5 s before the kill.
+    assert info.end_ns >= killed_at - int((bound + 2.5) * 1e9)
     # ... and what is there is the published sequence without a gap
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
               for _, _, _, m in iter_decoded(str(recovered), ["/joint_states"])]
