@@ -85,6 +85,18 @@ def test_command_and_clock_bytes_are_what_rclpy_reads(stamp, torque):
     assert cdr.read_float64(serialize_message(Float64(data=torque))) == torque
 
 
+@pytest.mark.parametrize("stamp,torque", [(0, 0.0), (1_488_281_250, -1.41), (7 * 10**9 + 1, math.inf)])
+def test_a_command_reads_back_by_its_fixed_layout_and_its_near_misses_by_the_general_one(stamp, torque):
+    expected = (stamp, ("shoulder",), (), (), (torque,))
+    assert cdr.read_joint_state(cdr.command(stamp, torque)) == expected
+    assert cdr.read_joint_state(serialize_message(_message(stamp, "", ["shoulder"], [], [], [torque]))) == expected
+    # the same name with two efforts, a position, or another name is not a command's layout
+    for names, position, effort in ((["shoulder"], [], [torque, 2.0]), (["shoulder"], [0.5], [torque]),
+                                    (["elbow"], [], [torque])):
+        data = cdr.joint_state_of(stamp, names, position, [], effort)
+        assert cdr.read_joint_state(data) == (stamp, tuple(names), tuple(position), (), tuple(effort))
+
+
 @pytest.mark.parametrize("data,named", [
     (b"", "0 bytes"),
     (b"\x00\x00\x00\x00" + bytes(40), "encapsulation 0000"),        # big endian: not what we read
