@@ -153,12 +153,11 @@ class PlantSimulator(Node):
 
     # --- lockstep -----------------------------------------------------------------------
     def publish_sample(self):
-        stamp = sample_time_ns(self.k, self.rates.control_rate)
-        if self.mode == "lockstep":
-            self.clock_pub.publish(cdr.clock(stamp))
-        else:
-            stamp = self.get_clock().now().nanoseconds
+        lockstep = self.mode == "lockstep"
+        stamp = sample_time_ns(self.k, self.rates.control_rate) if lockstep else self.get_clock().now().nanoseconds
         self.state_pub.publish(cdr.joint_state(stamp, self.hardware.x, self.hardware.applied))
+        if lockstep:    # after the sample, which the controllers wait for; nothing waits for /clock
+            self.clock_pub.publish(cdr.clock(stamp))
 
     def lockstep_watch(self):
         if self.done:
