@@ -15,6 +15,7 @@ their own, and tears them and it down at the end.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 import sys
@@ -142,6 +143,11 @@ def spin_node(make_node, args=None, *, errors=(ParameterError,), executor=make_e
                 return 2
             spinner = executor()
             spinner.add_node(node)
+            # What exists now (rclpy, numpy, the node) lives as long as the process: out of
+            # the cyclic collector's way, as in the realtime control process.  Its full
+            # passes over those objects were about a tenth of a graph node's CPU per sample.
+            gc.collect()
+            gc.freeze()
             code = run_until_done(node, spinner, stop, after_stop)
             spinner.remove_node(node)
         except (KeyboardInterrupt, ExternalShutdownException):
