@@ -61,17 +61,9 @@ from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_bringup.processes import ProcessGroup
 from underact_testing.domain import isolate_this_run
 
+from graph_bench import cpu_seconds
+
 BOARD_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller")
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def cpu_seconds(pid: int) -> float:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / CLK_TCK
-    except (OSError, IndexError, ValueError):
-        return math.nan
 
 
 def steal_ticks() -> tuple:

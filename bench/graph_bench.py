@@ -1,13 +1,28 @@
 """Shared runner of the graph benchmarks: isolated domain, one run, its timing report."""
 import json
+import math
 import os
 import statistics
 import sys
 import tempfile
+import time
 
 from underact_bringup.bringup import run_graph
 from underact_bringup.graph import RunConfig, sim_graph
+from underact_bringup.processes import ProcessGroup
 from underact_testing.domain import isolate_this_run
+
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process so far (s), from /proc; nan once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK
+    except (OSError, IndexError, ValueError):
+        return math.nan
 
 
 def timed_run(**run_options) -> dict:
@@ -21,8 +36,44 @@ def timed_run(**run_options) -> dict:
             return json.load(f)
 
 
+def timed_run_with_cpu(window: float, **run_options) -> tuple:
+    """A lockstep graph run, and the CPU per sample (us) of each of its processes over a
+    `window` of wall time that starts 1 s after the plant's first sample.  The sample rate
+    in the window is taken as the run's mean (the plant's timing report); a process whose
+    figure is nan ended before the window did.  (report, {label: us per sample})."""
+    with tempfile.TemporaryDirectory() as tmp:
+        report_path = os.path.join(tmp, "timing.json")
+        run = RunConfig(timing_report=report_path, **run_options)
+        group = ProcessGroup(output=None)
+        try:
+            for spec in sim_graph(run):
+                group.start(spec)
+            deadline = time.monotonic() + 120
+            while not any("graph matched" in line for line in group.lines.get("plant_simulator", [])):
+                if time.monotonic() > deadline or not group.running("plant_simulator"):
+                    sys.exit("benchmark run failed to start:\n" + "\n".join(group.lines.get("plant_simulator", [])[-10:]))
+                time.sleep(0.02)
+            time.sleep(0.5 + 1.0)     # the plant's start_delay after "graph matched", then 1 s
+            pids = {label: proc.pid for label, proc in group.procs.items()}
+            c0 = {label: cpu_seconds(pid) for label, pid in pids.items()}
+            t0 = time.monotonic()
+            time.sleep(window)
+            c1 = {label: cpu_seconds(pid) for label, pid in pids.items()}
+            t1 = time.monotonic()
+            ended = group.wait_required(600)
+            code = group.returncodes().get(ended) if ended else 1
+        finally:
+            group.stop()
+        if code != 0 or not os.path.exists(report_path):
+            sys.exit(f"benchmark run failed (exit {code}):\n" + "\n".join(group.lines.get("plant_simulator", [])[-10:]))
+        with open(report_path) as f:
+            report = json.load(f)
+    samples = report["steps_per_s"] * (t1 - t0)
+    return report, {label: (c1[label] - c0[label]) / samples * 1e6 for label in pids}
+
+
 def median(values):
     return statistics.median(values)
 
 
-__all__ = ["timed_run", "median", "isolate_this_run"]
+__all__ = ["timed_run", "timed_run_with_cpu", "cpu_seconds", "median", "isolate_this_run"]
