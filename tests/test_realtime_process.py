@@ -86,6 +86,8 @@ def test_a_gain_change_takes_effect_at_one_cycle_boundary(tmp_path):
     output before some sample used the old gain, every output from it on the new one."""
     run = RunConfig(scenario="x1", initial_state=THESIS_CASES["x1"], duration=0.0, extra_subscribers=1,
                     form="realtime")
+    old = PartlyStableController(COLLOCATED, SIMULATION_ARM, OuterLoopGains(49.0, 14.0))
+    new = PartlyStableController(COLLOCATED, SIMULATION_ARM, OuterLoopGains(100.0, 14.0))
     topics = {"joint_states": JointState, "controller1/torque": Float64}
     collector = Collector(topics)
     group = ProcessGroup(output=None)
@@ -99,17 +101,26 @@ def test_a_gain_change_takes_effect_at_one_cycle_boundary(tmp_path):
         future = client.set_parameters([Parameter("kp", value=100.0)])
         assert wait_for(future.done, 20), "set_parameters did not answer"
         assert future.result().results[0].successful
-        # the loop may be up to ~1000 samples ahead of this reader (it waits for acknowledgements
-        # every 500): collect well past that, so samples after the change are among those taken
-        n = len(collector.messages["joint_states"])
-        assert wait_for(lambda: len(collector.messages["controller1/torque"]) >= n + 3000, 60)
+        # The loop runs ahead of this reader's callbacks by what it may send before waiting for
+        # acknowledgements (500) plus what the reader's DDS history holds, which a loaded
+        # machine fills: in one parallel run 3000 outputs after the change were all older.
+        # So wait until an output of the new gain is taken, then for 500 more.
+        def latest_uses_the_new_gain():
+            k = min(len(collector.messages["joint_states"]), len(collector.messages["controller1/torque"])) - 1
+            if k < 0:
+                return False
+            m = collector.messages["joint_states"][k]
+            x = (m.position[0], m.velocity[0], m.position[1], m.velocity[1])
+            u = collector.messages["controller1/torque"][k].data
+            return u == new.torque(x, (0, 0, 0, 0), 0.01) != old.torque(x, (0, 0, 0, 0), 0.01)
+        assert wait_for(latest_uses_the_new_gain, 120), "no output of the new gain within 120 s"
+        n = len(collector.messages["controller1/torque"])
+        assert wait_for(lambda: len(collector.messages["controller1/torque"]) >= n + 500, 60)
     finally:
         group.stop()
         collector.close()
     states = collector.states()
     outputs = data(collector, "controller1/torque")
-    old = PartlyStableController(COLLOCATED, SIMULATION_ARM, OuterLoopGains(49.0, 14.0))
-    new = PartlyStableController(COLLOCATED, SIMULATION_ARM, OuterLoopGains(100.0, 14.0))
     used = []
     for (_, x, _), u in zip(states, outputs):    # PD: no integral state, a pure function of x
         a, b = old.torque(x, (0, 0, 0, 0), 0.01), new.torque(x, (0, 0, 0, 0), 0.01)
