@@ -170,19 +170,35 @@ def test_a_drain_cut_short_by_drain_timeout_says_so(tmp_path):
     assert bag_info(str(bag)).complete
 
 
-def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_bound(tmp_path):
+def log_times_in_complete_chunks(path) -> list:
+    """Log times of the messages in an MCAP file's whole records, read with the mcap
+    library until the file is cut short (a killed recorder's last, unfinished chunk)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+    times = []
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                if isinstance(record, Message):
+                    times.append(record.log_time)
+        except (McapError, EOFError, ValueError):
+            pass
+    return times
+
+
+def test_after_sigkill_bag_recover_restores_every_message_the_recorder_put_on_disk(tmp_path):
     bag = tmp_path / "killed.mcap"
     bound = 0.5
     rec = start_recorder(tmp_path, output=str(bag), chunk_interval=bound)
     pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
-                            "--duration", "11", "--topics", "joint_states", "torque_command"],
+                            "--duration", "6", "--topics", "joint_states", "torque_command"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 20   # until messages flow (the first chunks are on disk)
         while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
             time.sleep(0.05)
-        time.sleep(5.0)
-        killed_at = time.time_ns()
+        time.sleep(2.5)
         rec.send_signal(signal.SIGKILL)
         rec.wait(timeout=5)
     finally:
@@ -192,17 +208,20 @@ def test_after_sigkill_bag_recover_restores_everything_older_than_the_chunk_boun
     assert out.returncode == 0, out.stderr
     recovered = tmp_path / "killed.recovered.mcap"
     info = bag_info(str(recovered))
-    # the kill came 5 s after the first chunks were on disk: at least one chunk bound of
+    # the kill came 2.5 s after the first chunks were on disk: at least one chunk bound of
     # messages (500 at 1 kHz) is older than the bound (a publisher slowed by a load beside it
-    # had sent 845 by 2.5 s, in a parallel run of the suite)
+    # had sent 845 by then, in a parallel run of the suite)
     assert info.complete and info.topics["/joint_states"]["count"] > 500
-    # nothing received more than the bound before the kill is missing: the recorder closes a
-    # chunk at the latest `bound` after its first message, so the recovered file ends at most
-    # that long before the kill, plus the time the recorder was not running before it.  That
-    # is the load's: 0.23 s once on two test workers beside a CPU hog, 1.53 s once beside a
-    # lockstep graph test filling both cores.  So 2.5 s of margin; a recorder that wrote only
-    # its first chunks would end 5 s before the kill.
-    assert info.end_ns >= killed_at - int((bound + 2.5) * 1e9)
+    # nothing of what reached the disk is lost: every message of the killed file's complete
+    # chunks, read by the mcap library itself up to the cut, is in the recovered file.  (That
+    # the recorder closes each chunk `bound` after its oldest message is tested on a virtual
+    # clock in test_bagfile.py.  Measured here against the kill's wall time, it failed beside a
+    # hog and a second test worker: the recovered file ended 1.5 and 3.4 s before the kill,
+    # the recorder having had no CPU to take and flush messages.)
+    on_disk = log_times_in_complete_chunks(bag)
+    recovered_times = sorted(t for _, t, _, _ in iter_decoded(str(recovered)))
+    assert len(on_disk) > 1000 and recovered_times == sorted(on_disk)
+    assert info.end_ns == max(on_disk)
     # ... and what is there is the published sequence without a gap
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
               for _, _, _, m in iter_decoded(str(recovered), ["/joint_states"])]
