@@ -25,15 +25,24 @@ def cpu_seconds(pid: int) -> float:
         return math.nan
 
 
+def _plant_lines(group) -> str:
+    return "\n".join(group.lines.get("plant_simulator", [])[-10:])
+
+
+def _read_report(path, code, group) -> dict:
+    """The plant's timing report, or exit naming the failure with the plant's last lines."""
+    if code != 0 or not os.path.exists(path):
+        sys.exit(f"benchmark run failed (exit {code}):\n" + _plant_lines(group))
+    with open(path) as f:
+        return json.load(f)
+
+
 def timed_run(**run_options) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         report = os.path.join(tmp, "timing.json")
         run = RunConfig(timing_report=report, **run_options)
         code, group = run_graph(sim_graph(run), output=None, timeout=600)
-        if code != 0 or not os.path.exists(report):
-            sys.exit(f"benchmark run failed (exit {code}):\n" + "\n".join(group.lines.get("plant_simulator", [])[-10:]))
-        with open(report) as f:
-            return json.load(f)
+        return _read_report(report, code, group)
 
 
 def timed_run_with_cpu(window: float, **run_options) -> tuple:
@@ -51,7 +60,7 @@ def timed_run_with_cpu(window: float, **run_options) -> tuple:
             deadline = time.monotonic() + 120
             while not any("graph matched" in line for line in group.lines.get("plant_simulator", [])):
                 if time.monotonic() > deadline or not group.running("plant_simulator"):
-                    sys.exit("benchmark run failed to start:\n" + "\n".join(group.lines.get("plant_simulator", [])[-10:]))
+                    sys.exit("benchmark run failed to start:\n" + _plant_lines(group))
                 time.sleep(0.02)
             time.sleep(0.5 + 1.0)     # the plant's start_delay after "graph matched", then 1 s
             pids = {label: proc.pid for label, proc in group.procs.items()}
@@ -64,10 +73,7 @@ def timed_run_with_cpu(window: float, **run_options) -> tuple:
             code = group.returncodes().get(ended) if ended else 1
         finally:
             group.stop()
-        if code != 0 or not os.path.exists(report_path):
-            sys.exit(f"benchmark run failed (exit {code}):\n" + "\n".join(group.lines.get("plant_simulator", [])[-10:]))
-        with open(report_path) as f:
-            report = json.load(f)
+        report = _read_report(report_path, code, group)
     samples = report["steps_per_s"] * (t1 - t0)
     return report, {label: (c1[label] - c0[label]) / samples * 1e6 for label in pids}
 
