@@ -246,7 +246,7 @@ class SteppedDriver:
         self.commands = []                        # (virtual time, torque) handed to the driver
         self._to_board = 0                        # bytes the driver wrote that the board has not read
         node = self.node
-        self._capture(node.state_pub, lambda data: self.states.append(       # the driver publishes bytes
+        self._capture(node.state_out, lambda data: self.states.append(       # the driver publishes bytes
             (self.now, *read_joint_state(data)[2:])))
         self._capture(node.status_pub, lambda m: self.status.append(m.data))
         self._capture(node.diag_pub, lambda m: self.diagnostics.append(

@@ -41,6 +41,7 @@ from underact_core.errors import ParameterError
 from underact_ros import cdr
 from underact_ros.parameters import Param, declare_motor, declare_parameters
 from underact_ros.qos import reliable_qos
+from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 
 from .drive import CommandError
@@ -197,6 +198,7 @@ class BoardDriverNode(Node):
         self.first_stamp = None
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
+        self.state_out = SamplePublisher(self.state_pub)     # only while a reader is matched
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos(depth=10))
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
         # raw, and joint_states published as bytes (underact_ros/cdr.py), as in the graph's nodes
@@ -359,7 +361,7 @@ class BoardDriverNode(Node):
         if stamp <= self.last_stamp:
             stamp = self.last_stamp + 1     # stamps are keys downstream: strictly increasing
         self.last_stamp = stamp
-        self.state_pub.publish(cdr.joint_state(stamp, s.x, s.effort))
+        self.state_out.publish(cdr.joint_state(stamp, s.x, s.effort))
         if self.first_stamp is None:
             self.first_stamp = stamp
         if self.duration > 0.0 and (stamp - self.first_stamp) * 1e-9 >= self.duration and not self.done:

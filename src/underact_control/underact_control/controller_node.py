@@ -29,6 +29,7 @@ from underact_ros import cdr
 from underact_ros.messages import accepted_state
 from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_parameter, declare_parameters
 from underact_ros.qos import reliable_qos
+from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 
 from .reference_input import ReferenceFollower
@@ -70,8 +71,12 @@ class ControllerNode(Node):
         self.reference = ReferenceFollower(self)
         self.last_stamp = None
         self.last_torque = 0.0
-        self.torque_pub = self.create_publisher(Float64, CONTROLLER_TORQUE_TOPIC.format(which), reliable_qos())
-        self.command_pub = self.create_publisher(JointState, CONTROLLER_COMMAND_TOPIC.format(which), reliable_qos())
+        # published only while a reader is matched (sample_publisher.py): the torque topic
+        # is for people and recorders, the command for the supervisor
+        self.torque_out = SamplePublisher(
+            self.create_publisher(Float64, CONTROLLER_TORQUE_TOPIC.format(which), reliable_qos()))
+        self.command_out = SamplePublisher(
+            self.create_publisher(JointState, CONTROLLER_COMMAND_TOPIC.format(which), reliable_qos()))
         # raw: the state is read from its bytes and the outputs published as bytes (cdr.py),
         # rclpy's conversion of each message being most of a node's time per sample
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
@@ -87,8 +92,9 @@ class ControllerNode(Node):
         if stamp != self.last_stamp:
             self.last_torque = float(self.controller.torque(x, self.reference.value, self.dt))
             self.last_stamp = stamp
-        self.command_pub.publish(cdr.command(stamp, self.last_torque))
-        self.torque_pub.publish(cdr.float64(self.last_torque))
+        self.command_out.publish(cdr.command(stamp, self.last_torque))
+        if self.torque_out.readers():
+            self.torque_out.send(cdr.float64(self.last_torque))
 
 
 def collocated_main(args=None):

@@ -37,6 +37,7 @@ from underact_ros import cdr
 from underact_ros.messages import accepted_state
 from underact_ros.parameters import Param, declare_parameters
 from underact_ros.qos import reliable_qos
+from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 from underact_core.switched_controller import CommandPairing  # noqa: F401  (the pairing lives in core)
 from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig
@@ -110,9 +111,11 @@ class SupervisorNode(Node):
         self.reference = ReferenceFollower(self)
         self.pairing = CommandPairing()
         self.last_valid = 0.0
-        self.command_pub = None   # created once both controllers are matched, see below
-        self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
-        self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
+        self.command_out = None   # created once both controllers are matched, see below
+        # the diagnostics are published only while a reader is matched (sample_publisher.py)
+        self.active_out = SamplePublisher(self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos()))
+        self.energy_outs = [SamplePublisher(self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()))
+                            for i in (1, 2)]
         # raw subscriptions and serialized publishing (cdr.py), as in the controller nodes
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
         self.output_subs = [
@@ -127,7 +130,7 @@ class SupervisorNode(Node):
 
     def open_command_output(self):
         if all(sub.get_publisher_count() >= 1 for sub in self.output_subs):
-            self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
+            self.command_out = SamplePublisher(self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos()))
             self.ready_timer.cancel()
             self.get_logger().info("both controllers matched; torque_command open")
 
@@ -147,9 +150,12 @@ class SupervisorNode(Node):
         self.send(self.pairing.add_decision(stamp, active))
         # after the command (if it could go already): keep the diagnostics off the
         # state-to-command path where possible
-        self.active_pub.publish(cdr.float64(float(active)))
-        for pub, e in zip(self.energy_pubs, energies):
-            pub.publish(cdr.float64(float(e)))
+        f = cdr.float64
+        if self.active_out.readers():
+            self.active_out.send(f(float(active)))
+        for out, e in zip(self.energy_outs, energies):
+            if out.readers():
+                out.send(f(float(e)))
 
     def on_output(self, which, data: bytes):
         try:
@@ -165,7 +171,7 @@ class SupervisorNode(Node):
     def send(self, torque):
         if torque is None:
             return
-        if self.command_pub is None:
+        if self.command_out is None:
             self.get_logger().warning("a command is ready before both controllers matched; dropped")
             return
         if not math.isfinite(torque):
@@ -173,7 +179,7 @@ class SupervisorNode(Node):
                                     f"{self.last_valid:g} N m instead")
             torque = self.last_valid
         self.last_valid = torque
-        self.command_pub.publish(cdr.float64(float(torque)))
+        self.command_out.publish(cdr.float64(float(torque)))
 
 
 def main(args=None):

@@ -61,6 +61,7 @@ from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TO
 from underact_core.errors import ParameterError
 from underact_ros.parameters import declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector
 from underact_ros.qos import quick_acknowledgements, reliable_qos
+from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import make_executor, stop_on_signals
 from underact_control.controller_node import controller_model_from_parameters
 from underact_control.supervisor_node import SWITCHING_FIELDS, describe_switching, switching_config_from_parameters
@@ -80,6 +81,9 @@ SWITCHING_NAMES = SWITCHING_FIELDS
 # every topic the process publishes, by relative name
 LOOP_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC.format(1), CONTROLLER_TORQUE_TOPIC.format(2),
                ACTIVE_TOPIC, ENERGY_TOPIC.format(1), ENERGY_TOPIC.format(2))
+# SidePublisher's order: the sample, then the cycle's outputs (u1, u2, command, active, E1, E2)
+SAMPLE_TOPICS = (STATE_TOPIC, CONTROLLER_TORQUE_TOPIC.format(1), CONTROLLER_TORQUE_TOPIC.format(2), COMMAND_TOPIC,
+                 ACTIVE_TOPIC, ENERGY_TOPIC.format(1), ENERGY_TOPIC.format(2))
 
 
 def _number(value, name):
@@ -292,6 +296,10 @@ class SidePublisher:
     def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None,
                  ack_every: int = 0, inline: bool = False, drain_period: float = 0.001):
         self.topics = topics                  # relative name -> rclpy publisher
+        # each topic published only while a reader is matched (sample_publisher.py): with
+        # none, as in a lockstep run or beside the in-process recorder, the 7 publishes were
+        # about half the control process's CPU per sample (README)
+        self.outs = {topic: SamplePublisher(pub) for topic, pub in topics.items()}
         # inline (virtual time only): publish in the caller's thread, no hand-over; nothing
         # waits on the wall clock there, and two threads taking turns on the GIL cost more
         self.inline = inline
@@ -347,27 +355,36 @@ class SidePublisher:
                 return
 
     def _one(self, k, sample, output):
-        data = [(STATE_TOPIC, cdr.joint_state(sample.stamp, sample.x, sample.effort))]
-        if output is not None:
-            f = cdr.float64
-            data += [(CONTROLLER_TORQUE_TOPIC.format(1), f(output.u1)), (CONTROLLER_TORQUE_TOPIC.format(2), f(output.u2)),
-                     (COMMAND_TOPIC, f(output.command)), (ACTIVE_TOPIC, f(float(output.active))),
-                     (ENERGY_TOPIC.format(1), f(output.energies[0])), (ENERGY_TOPIC.format(2), f(output.energies[1]))]
+        """One sample's messages, each serialized only if it is published to a matched
+        reader now or recorded."""
         self.taken += 1
-        if k % self.decimation == 0 or output is None:
-            for topic, payload in data:
-                self.topics[topic].publish(payload)
-            self.published += len(data)
-            if self.ack_every and k % self.ack_every == 0:
-                from rclpy.duration import Duration
-                for pub in self.topics.values():
-                    pub.wait_for_all_acked(Duration(seconds=5.0))
-        if self.bag is not None and self.bag_error is None:
+        publishing = k % self.decimation == 0 or output is None
+        recording = self.bag is not None and self.bag_error is None
+        values = (None,) if output is None else (None, output.u1, output.u2, output.command, float(output.active),
+                                                 output.energies[0], output.energies[1])
+        outs, recorded = self.outs, self.recorded
+        kept = []
+        for topic, value in zip(SAMPLE_TOPICS, values):
+            out = outs[topic]
+            send = publishing and out.readers() > 0
+            keep = recording and topic in recorded
+            if send or keep:
+                payload = (cdr.joint_state(sample.stamp, sample.x, sample.effort) if value is None
+                           else cdr.float64(value))
+                if send:
+                    out.send(payload)
+                    self.published += 1
+                if keep:
+                    kept.append((topic, payload))
+        if publishing and self.ack_every and k % self.ack_every == 0:
+            from rclpy.duration import Duration
+            for pub in self.topics.values():
+                pub.wait_for_all_acked(Duration(seconds=5.0))
+        if recording:
             t = time.thread_time_ns()
             now = time.time_ns()
-            for topic, payload in data:
-                if topic in self.recorded:
-                    self.bag.write(topic, payload, now, sample.stamp)
+            for topic, payload in kept:
+                self.bag.write(topic, payload, now, sample.stamp)
             if self.inline and len(self.bag.buffer) >= INLINE_HAND_OVER_BYTES:
                 self._hand_over()
             self.record_cpu_ns += time.thread_time_ns() - t

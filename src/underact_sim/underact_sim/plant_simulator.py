@@ -41,6 +41,7 @@ from underact_core.hardware import HardwareError, SimulatedHardware
 from underact_ros import cdr
 from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_motor_in_loop, declare_parameters
 from underact_ros.qos import reliable_qos
+from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 
 CLOCK_MODES = ("lockstep", "realtime")
@@ -87,6 +88,7 @@ class PlantSimulator(Node):
         self.exit_code = 0
 
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
+        self.state_out = SamplePublisher(self.state_pub)     # only while a reader is matched
         # raw, and the samples published as bytes (cdr.py): no rclpy message conversion per sample
         self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos(), raw=True)
         self.get_logger().info(
@@ -95,7 +97,7 @@ class PlantSimulator(Node):
             f"motor {'Table 5.2' if self.motor else 'none'}, Coulomb "
             f"{'tanh' if arm.coulomb_velocity_scale > 0 else 'stick-slip'}")
         if self.mode == "lockstep":
-            self.clock_pub = self.create_publisher(Clock, "/clock", reliable_qos(10))
+            self.clock_out = SamplePublisher(self.create_publisher(Clock, "/clock", reliable_qos(10)))
             self.awaiting = False
             self.ready_since = None
             self.last_publish_wall = 0.0
@@ -155,9 +157,9 @@ class PlantSimulator(Node):
     def publish_sample(self):
         lockstep = self.mode == "lockstep"
         stamp = sample_time_ns(self.k, self.rates.control_rate) if lockstep else self.get_clock().now().nanoseconds
-        self.state_pub.publish(cdr.joint_state(stamp, self.hardware.x, self.hardware.applied))
-        if lockstep:    # after the sample, which the controllers wait for; nothing waits for /clock
-            self.clock_pub.publish(cdr.clock(stamp))
+        self.state_out.publish(cdr.joint_state(stamp, self.hardware.x, self.hardware.applied))
+        if lockstep and self.clock_out.readers():   # after the sample, which the controllers wait for
+            self.clock_out.send(cdr.clock(stamp))
 
     def lockstep_watch(self):
         if self.done:
