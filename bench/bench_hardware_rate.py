@@ -149,7 +149,9 @@ def measure(group, extra_pids, rate, seconds, counter, settle=2.0, started=None)
     cost = {label: (c1[label] - c0[label]) / samples * 1e6 for label in pids}
     readers = counter.readers(LOOP_TOPICS)
     writers = counter.writers(LOOP_TOPICS)
-    published = sum(1 for t in LOOP_TOPICS if writers[t])     # each topic carries one message per sample
+    # a loop topic carries one message per sample while it has a reader, none without one
+    # (underact_ros.sample_publisher)
+    published = sum(1 for t in LOOP_TOPICS if writers[t] and readers[t])
     taken = sum(readers[t] for t in LOOP_TOPICS if writers[t])
     return {"cost_us": cost, "published": published, "taken": taken, "window": (t0, t1), "t_start": t_start}
 
