@@ -226,9 +226,12 @@ def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1
             dropped = int(found.group(1))
             break
     board = {}
+    loop_report = {}
     for line in lines:
         if "timing: {" in line:
-            board = json.loads(line.split("timing: ", 1)[1]).get("board", {})
+            loop_report = json.loads(line.split("timing: ", 1)[1])
+            board = loop_report.get("board", {})
+    m["loop_report"] = loop_report
     m["why"] = (f"the loop skipped {board['skipped_samples']} samples that came with a newer one, and sent "
                 f"{board['drive_frames_sent']} DRIVE frames for {board['frames']} board frames"
                 if board else "")
@@ -236,6 +239,15 @@ def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1
              actuation_p99_ms=percentile(actuation, 0.99) * 1e3, dropped=dropped, samples=len(samples),
              stalls=emulator.summary())
     return m
+
+
+def _cycle_time(r) -> str:
+    """The control process's own read-to-write time per cycle, from its timing report."""
+    rep = r.get("loop_report") or {}
+    if "cycle_time_p50_s" not in rep:
+        return ""
+    return (f"; its cycle (sample read -> DRIVE written) p50 {rep['cycle_time_p50_s'] * 1e3:.3f} ms "
+            f"p99 {rep['cycle_time_p99_s'] * 1e3:.3f} ms")
 
 
 def sim_run(form, rate, seconds, tmp, counter):
@@ -359,7 +371,7 @@ def main():
                 print(f"board {form:8s} {rate:6.0f} Hz / {baud} {args.frame_set} over a {args.link}: late share {r['late_share']:.4f}, "
                       f"actuation p50 {r['actuation_p50_ms']:.3f} ms p99 {r['actuation_p99_ms']:.3f} ms, "
                       f"dropped {r['dropped']}, "
-                      f"{r['samples']} samples" + (f"; {r['why']}" if r["why"] else ""), flush=True)
+                      f"{r['samples']} samples" + (f"; {r['why']}" if r["why"] else "") + _cycle_time(r), flush=True)
         for rate in (2048.0, 1000.0):
             for form in ("realtime", "graph"):
                 results[("sim", form, rate)] = r = sim_run(form, rate, args.seconds, tmp, counter)
