@@ -39,7 +39,6 @@ Parameters of node control_loop:
 from __future__ import annotations
 
 import collections
-import gc
 import json
 import math
 import os
@@ -62,7 +61,7 @@ from underact_core.errors import ParameterError
 from underact_ros.parameters import declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
-from underact_ros.spin import make_executor, stop_on_signals
+from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
 from underact_control.controller_node import controller_model_from_parameters
 from underact_control.supervisor_node import SWITCHING_FIELDS, describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
@@ -547,8 +546,7 @@ class ControlProcess:
             return 0
         policy = self.ask_for_realtime([self.sink.thread, *helper_threads])
         sys.setswitchinterval(1e-4)     # the loop waits at most this long for the GIL
-        gc.collect()
-        gc.freeze()                     # long-lived objects out of the collector's way
+        freeze_startup_objects()
         t0 = time.perf_counter()
         cpu0 = time.thread_time_ns()
         self.loop.run()

@@ -42,6 +42,14 @@ class stop_on_signals:
         return False
 
 
+def freeze_startup_objects():
+    """Collect once, then move every object that exists now (rclpy, numpy, the nodes: they
+    live as long as the process) out of the cyclic collector's way.  Its full passes over
+    them were about a tenth of a graph node's CPU per sample (README)."""
+    gc.collect()
+    gc.freeze()
+
+
 def make_executor():
     """rclpy's EventsExecutor (its per-callback cost is a fraction of the
     SingleThreadedExecutor's, which matters at 1-2 kHz); UNDERACT_EXECUTOR=single, or an
@@ -143,11 +151,7 @@ def spin_node(make_node, args=None, *, errors=(ParameterError,), executor=make_e
                 return 2
             spinner = executor()
             spinner.add_node(node)
-            # What exists now (rclpy, numpy, the node) lives as long as the process: out of
-            # the cyclic collector's way, as in the realtime control process.  Its full
-            # passes over those objects were about a tenth of a graph node's CPU per sample.
-            gc.collect()
-            gc.freeze()
+            freeze_startup_objects()
             code = run_until_done(node, spinner, stop, after_stop)
             spinner.remove_node(node)
         except (KeyboardInterrupt, ExternalShutdownException):
