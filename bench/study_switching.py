@@ -18,6 +18,13 @@ Last line: JSON {case: {"thesis": {"final": [q1, q2], "switches": n, "settling":
 prints instead the rule variants we measured on the way to the improved rule (x1 and x_d1,
 `realistic`, the cases whose elbow starts on target), one line each; no JSON.
 
+    nice -n 10 python bench/study_switching.py --integral
+
+runs every case (both sets, every rate, without and with model error) with eq. 3.37 on PD
+outer loops against the improved rule on PD and the improved rule with an integral on
+controller 2's elbow error everywhere (ki = that case's kp2, clamp 0.2 rad s), two worker
+processes, one line each; no JSON.  (Whether the model-error integral could be a default.)
+
     nice -n 10 python bench/study_switching.py --search [--samples 150]
 
 searches the rule's own parameters (SwitchingConfig) for one that meets all three targets on
@@ -204,10 +211,42 @@ def search(samples: int):
           f"that meet the targets on the other three cases {best_others}")
 
 
+def integral_gains2(case) -> OuterLoopGains:
+    """Controller 2's gains of a case, with an integral of gain kp2 and clamp 0.2 rad s."""
+    g = CASES[case][6].get("gains2", OuterLoopGains(225.0, 30.0))
+    return OuterLoopGains(g.kp, g.kv, ki=g.kp, integral_limit=0.2)
+
+
+def _integral_job(job):
+    cname, case, rate, model_error = job
+    cond = CONDITION_SETS[cname]
+    return (run(case, cond, "thesis", rate, model_error), run(case, cond, "improved", rate, model_error),
+            run(case, cond, "improved", rate, model_error, integral_gains2(case)))
+
+
+def integral_everywhere():
+    jobs = [(cname, case, rate, model_error) for model_error in (False, True) for cname in CONDITION_SETS
+            for case, spec in CASES.items() for rate in spec[5]]
+    print(f"{'set':<10}{'model':<7}{'case':<6}{'ctrl Hz':>7}  {'eq. 3.37, PD':<33}{'improved, PD':<33}"
+          f"{'verdict':<27}{'improved, integral on C2':<33}verdict")
+    misses = {"PD": 0, "integral": 0}
+    with ProcessPoolExecutor(2) as pool:
+        for (cname, case, rate, model_error), (th, im, imi) in zip(jobs, pool.map(_integral_job, jobs)):
+            v, vi = verdict(th, im), verdict(th, imi)
+            misses["PD"] += "MISS" in v
+            misses["integral"] += "MISS" in vi
+            print(f"{cname:<10}{'error' if model_error else 'exact':<7}{case:<6}{rate:>7g}  {fmt(th):<33}{fmt(im):<33}"
+                  f"{v:<27}{fmt(imi):<33}{vi}", flush=True)
+    print(f"runs that miss a target, of {len(jobs)}: improved on PD {misses['PD']}, "
+          f"with the integral on controller 2 {misses['integral']}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variants", action="store_true", help="the rule variants measured on the way; no JSON")
     parser.add_argument("--search", action="store_true", help="search the rule's parameters; no JSON")
+    parser.add_argument("--integral", action="store_true",
+                        help="every case with an integral on controller 2 as well; no JSON")
     parser.add_argument("--samples", type=int, default=150, help="--search: random rules beyond the two grids")
     args = parser.parse_args()
     if args.samples < 0:
@@ -217,6 +256,9 @@ def main():
         return
     if args.search:
         search(args.samples)
+        return
+    if args.integral:
+        integral_everywhere()
         return
     summary = {}
     print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'thesis: final q1 / q2, switches, settling':<42}"
