@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 
+from bench_messages import per_call_us
 from graph_bench import isolate_this_run
 
 _READER = """
@@ -33,14 +34,6 @@ try:
 except BaseException:
     pass
 """
-
-
-def per_call_us(fn, n):
-    fn()
-    start = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - start) / n * 1e6
 
 
 def figures(pub, out, data, n, suffix):
