@@ -151,3 +151,28 @@ def test_model_error_x1_sticks_without_and_converges_with_an_integral_on_control
     print(f"model error x1: PD {runs['pd']:.4f} rad, integral on controller 2 {runs['pid']:.4f} rad")
     assert runs["pd"] > 0.05
     assert runs["pid"] <= 0.005
+
+
+BREAKAWAY_GAINS2 = OuterLoopGains(225.0, 30.0, ki=225.0, integral_limit=0.2, integral_stuck_speed=0.01,
+                                  integral_deadband=0.004)
+
+
+@pytest.mark.parametrize("model_error", [False, True])
+def test_the_breakaway_integral_on_controller_2_brings_x1_home_with_and_without_model_error(model_error):
+    """Improved rule, x1 under `realistic`, controller 2 with the breakaway integral (it builds up
+    only while the elbow is at rest outside 4 mrad): within 5 mrad, 5x fewer switches than
+    eq. 3.37 on PD, and settled no later, with the controllers on Table 5.1 and without
+    (docs/friction.md section 6).  The plain integral settles the exact case at 6.9 s."""
+    x0 = (2.0, 0.0, 0.0, 0.0)
+    model = PROTOTYPE_ARM if model_error else None
+    thesis = simulate(SIMULATION_ARM, x0, ORIGIN, 30.0, controller_model=model, switching=SWITCHING_RULES["thesis"],
+                      **REALISTIC.simulate_kwargs(100.0))
+    tr = simulate(SIMULATION_ARM, x0, ORIGIN, 30.0, controller_model=model, switching=IMPROVED_SWITCHING,
+                  gains2=BREAKAWAY_GAINS2, **REALISTIC.simulate_kwargs(100.0))
+    final = max(abs(tr.x[-1][0]), abs(tr.x[-1][2]))
+    settled, settled_thesis = _both_joints_settled(tr, ORIGIN), _both_joints_settled(thesis, ORIGIN)
+    print(f"x1, model error {model_error}: {final:.4f} rad, {tr.switches} switches, settled {settled} s; "
+          f"eq. 3.37 {thesis.switches} switches, settled {settled_thesis} s")
+    assert final <= 0.005
+    assert 5 * tr.switches <= thesis.switches
+    assert settled is not None and (settled_thesis is None or settled <= settled_thesis)

@@ -165,7 +165,35 @@ def test_pd_does_not_accumulate_integral():
     assert c.integral == 0.0
 
 
-@pytest.mark.parametrize("name", ["kp", "kv", "ki", "integral_limit"])
+def test_the_breakaway_integral_builds_up_only_at_rest_away_from_the_target_and_holds_while_moving():
+    gains = OuterLoopGains(kp=0.0, kv=0.0, ki=1.0, integral_limit=1.0, integral_stuck_speed=0.01,
+                           integral_deadband=0.004)
+    c = PartlyStableController(NONCOLLOCATED, SIMULATION_ARM, gains)
+    xd = (0.0, 0.0, 0.0, 0.0)
+    stuck = (0.0, 0.0, -0.05, 0.0)               # e2 = 0.05 rad, at rest
+    for _ in range(3):
+        c.auxiliary_input(stuck, xd, 0.01)
+    assert c.integral == pytest.approx(3 * 0.05 * 0.01, rel=1e-12)
+    held = c.integral
+    moving = (0.0, 0.0, -0.04, -0.5)             # broken loose: dq2 = -0.5 rad/s
+    assert c.auxiliary_input(moving, xd, 0.01) == pytest.approx(held, rel=1e-12)   # still pushes
+    assert c.integral == held                    # and does not grow while the joint moves
+    inside = (0.0, 0.0, -0.003, 0.0)             # at rest within the deadband
+    c.auxiliary_input(inside, xd, 0.01)
+    assert c.integral == held
+    across = (0.0, 0.0, 0.02, 0.0)               # the joint went past its target and stuck there
+    assert c.auxiliary_input(across, xd, 0.01) == 0.0    # the push of the other side is dropped first
+    assert c.integral == pytest.approx(-0.02 * 0.01, rel=1e-12)
+
+
+def test_the_plain_integral_is_the_default_and_builds_up_while_the_joint_moves():
+    c = PartlyStableController(NONCOLLOCATED, SIMULATION_ARM, OuterLoopGains(kp=0.0, kv=0.0, ki=1.0,
+                                                                             integral_limit=1.0))
+    c.auxiliary_input((0.0, 0.0, -0.04, -0.5), (0.0, 0.0, 0.0, 0.0), 0.01)
+    assert c.integral == pytest.approx(0.04 * 0.01, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["kp", "kv", "ki", "integral_limit", "integral_stuck_speed", "integral_deadband"])
 @pytest.mark.parametrize("value", [-1.0, math.nan, math.inf, True, "1", None])
 def test_invalid_gains_raise_parameter_error_naming_them(name, value):
     kwargs = dict(kp=1.0, kv=1.0, ki=0.0, integral_limit=0.5)

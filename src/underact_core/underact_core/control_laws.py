@@ -78,15 +78,23 @@ def joint_error(which: int, x, x_desired) -> tuple:
     return (x_desired[i] - x[i], x_desired[i + 1] - x[i + 1])
 
 
+GAIN_FIELDS = ("kp", "kv", "ki", "integral_limit", "integral_stuck_speed", "integral_deadband")
+
+
 @dataclass(frozen=True)
 class OuterLoopGains:
     kp: float
     kv: float
     ki: float = 0.0                # 0 gives the PD outer loop of the thesis
     integral_limit: float = DEFAULT_INTEGRAL_LIMIT  # |integral of e dt| clamp (rad s): anti-windup
+    # > 0: the integral builds up only while the joint is at rest (|de| below this, rad/s) and
+    # more than integral_deadband from its target, holds while it moves, and starts over at 0
+    # when the error changes sign; 0: it integrates every sample (the plain PID)
+    integral_stuck_speed: float = 0.0
+    integral_deadband: float = 0.0  # rad; with integral_stuck_speed only
 
     def __post_init__(self):
-        for name in ("kp", "kv", "ki", "integral_limit"):
+        for name in GAIN_FIELDS:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ParameterError(f"gain {name} must be a finite number, got {value!r}")
@@ -100,6 +108,13 @@ class PartlyStableController:
     Holds the integral state of the PID option; `torque` is otherwise a pure function of
     (model, state, reference).  The integral integrates e over the control period dt with
     the left-rectangle rule and is clamped to +-integral_limit (anti-windup).
+
+    With integral_stuck_speed > 0 it is a breakaway integral: it builds up only while the
+    joint is at rest away from its target, as a joint that dry friction holds is, until the
+    torque breaks it loose; it holds while the joint moves, and starts over when the error
+    changes sign.  With the controllers on the other parameter table than the arm, this is
+    what brings a stuck elbow home without changing the cases that need no integral
+    (docs/friction.md, section 6).
     """
 
     def __init__(self, which: int, model: ArmParameters, gains: OuterLoopGains, stiction_aware: bool = True):
@@ -120,9 +135,17 @@ class PartlyStableController:
         v = ddq_desired + g.kv * de + g.kp * e
         ki = g.ki
         if ki.any() if isinstance(ki, _ndarray) else ki > 0.0:   # per-arm gains: ki 0 adds 0 * integral
-            v += ki * self.integral
             lim = g.integral_limit
-            self.integral = am.clip(self.integral + e * dt, -lim, lim)
+            stuck_speed = getattr(g, "integral_stuck_speed", 0.0)   # BatchGains: the plain PID
+            if stuck_speed > 0.0:
+                crossed = e * self.integral < 0.0     # the push built up on the other side
+                self.integral = am.select(crossed, 0.0 * self.integral, self.integral)
+                v += ki * self.integral
+                at_rest = (abs(de) < stuck_speed) & (abs(e) > g.integral_deadband)
+                self.integral = am.select(at_rest, am.clip(self.integral + e * dt, -lim, lim), self.integral)
+            else:
+                v += ki * self.integral
+                self.integral = am.clip(self.integral + e * dt, -lim, lim)
         return v
 
     def torque(self, x, x_desired, dt: float, ddq_desired: float = 0.0) -> float:
