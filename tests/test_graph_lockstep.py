@@ -67,6 +67,31 @@ def test_lockstep_graph_with_pid_hysteresis_and_model_error_matches_in_process_l
     assert all(math.isfinite(v) for v in states[-1][1])
 
 
+def test_the_breakaway_gains_file_brings_x1_home_through_the_graph_despite_model_error():
+    """config/gains_breakaway.yaml reaches controller 2 through the bringup (ki, clamp and the
+    at-rest condition), and the graph equals the in-process loop with the same gains: x1 under
+    `realistic`, controllers on Table 5.1, improved rule, both joints home within 5 mrad."""
+    from underact_core.conditions import REALISTIC
+    from underact_core.model import PROTOTYPE_ARM
+    from underact_core.switching import IMPROVED_SWITCHING
+    run = RunConfig(scenario="x1", initial_state=THESIS_CASES["x1"], duration=30.0, conditions="realistic",
+                    controller_arm="arm_prototype.yaml", switching_rule="improved",
+                    controller_gains="gains_breakaway.yaml", extra_subscribers=1)
+    codes, collector, group = run_specs(sim_graph(run), TOPICS)
+    assert codes["plant_simulator"] == 0, group.lines["plant_simulator"][-5:]
+    gains2 = OuterLoopGains(225.0, 30.0, ki=225.0, integral_limit=0.2, integral_stuck_speed=0.01,
+                            integral_deadband=0.004)
+    expected = simulate(SIMULATION_ARM, THESIS_CASES["x1"], (0, 0, 0, 0), 30.0, controller_model=PROTOTYPE_ARM,
+                        switching=IMPROVED_SWITCHING, gains2=gains2, **REALISTIC.simulate_kwargs(100.0))
+    states = collector.states()
+    assert len(states) == len(expected.x) == 3001
+    worst = max(abs(a - b) for (_, x, _), xe in zip(states, expected.x) for a, b in zip(x, xe))
+    assert worst <= 1e-9, f"graph departs from the in-process loop by {worst:g}"
+    q1, _, q2, _ = states[-1][1]
+    print(f"x1, model error, breakaway integral: final q1 {q1:+.4f} rad, q2 {q2:+.4f} rad")
+    assert abs(q1) <= 0.005 and abs(q2) <= 0.005
+
+
 def test_lockstep_graph_at_the_thesis_hardware_rate_2048_hz():
     """Control at 1/2048 s (chapter V's sample time), physics at 4096 Hz: stamps that are not
     whole nanoseconds still pair, and the graph still equals the in-process loop."""

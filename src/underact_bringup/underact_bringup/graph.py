@@ -152,7 +152,7 @@ def run_metadata(run: RunConfig) -> dict:
 
     plant_file = config_file(run.plant_arm)
     controller_file = config_file(run.controller_arm) if run.controller_arm else plant_file
-    ki1, ki2 = (PID_INTEGRAL_GAINS[1], PID_INTEGRAL_GAINS[2]) if run.outer_loop == "pid" else (0.0, 0.0)
+    ki = {1: 0.0, 2: 0.0}
     gains = {1: THESIS_GAINS[1], 2: THESIS_GAINS[2]}
     if run.controller_gains:
         with open(config_file(run.controller_gains)) as f:
@@ -160,6 +160,10 @@ def run_metadata(run: RunConfig) -> dict:
         for which in (1, 2):
             p = doc.get(f"controller{which}", {}).get("ros__parameters", {})
             gains[which] = (float(p.get("kp", gains[which][0])), float(p.get("kv", gains[which][1])))
+            ki[which] = float(p.get("ki", 0.0))
+    if run.outer_loop == "pid":
+        ki = dict(PID_INTEGRAL_GAINS)
+    ki1, ki2 = ki[1], ki[2]
     return {
         "run": {k: json.dumps(v) if not isinstance(v, str) else v for k, v in asdict(run).items()},
         "plant_arm": {k: repr(v) for k, v in arm_of(plant_file).items()},
@@ -215,10 +219,12 @@ def sim_graph(run: RunConfig) -> list:
     desired = [float(v) for v in run.desired_state]
     specs = plant_specs(run)
     for which, exe in ((1, "collocated_controller"), (2, "noncollocated_controller")):
-        ki = PID_INTEGRAL_GAINS[which] if run.outer_loop == "pid" else 0.0
+        # --outer-loop pid sets ki; pd leaves it to the files (0 in graph.yaml; a gains file
+        # such as gains_breakaway.yaml may set it)
+        pid = {"ki": PID_INTEGRAL_GAINS[which]} if run.outer_loop == "pid" else {}
         specs.append(NodeSpec("underact_control", exe, f"controller{which}",
                               params_files=[graph_file, controller_arm, *gains],
-                              params={"ki": ki, "control_rate": float(run.control_rate), "desired_state": desired,
+                              params={**pid, "control_rate": float(run.control_rate), "desired_state": desired,
                                       "compensation_velocity_scale":
                                           BOARD_COMPENSATION_VELOCITY_SCALE if run.board_port else 0.0}))
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],

@@ -22,8 +22,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains,
-                                        PartlyStableController)
+from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, GAIN_FIELDS, NONCOLLOCATED, THESIS_GAINS,
+                                        OuterLoopGains, PartlyStableController)
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
 from underact_ros import cdr
 from underact_ros.messages import accepted_state
@@ -47,7 +47,12 @@ def gain_parameters(which: int) -> tuple:
             Param("kv", kv, "velocity gain of the outer loop, 1/s", low=0.0),
             Param("ki", 0.0, "integral gain, 1/s^3; 0 = the thesis's PD", low=0.0),
             Param("integral_limit", DEFAULT_INTEGRAL_LIMIT, "clamp of |integral of e dt|, rad s (anti-windup)",
-                  low=0.0))
+                  low=0.0),
+            Param("integral_stuck_speed", 0.0, "> 0: integrate only while |dq_d - dq| is below this, rad/s, "
+                  "hold while the joint moves, restart when e changes sign (a breakaway integral); 0: always",
+                  low=0.0),
+            Param("integral_deadband", 0.0, "with integral_stuck_speed: no integration within this of the "
+                  "target, rad", low=0.0))
 
 
 def controller_model_from_parameters(node):
@@ -65,7 +70,7 @@ class ControllerNode(Node):
         super().__init__(f"controller{which}")
         self.which = which
         p = declare_parameters(self, gain_parameters(which) + (control_rate_param(100.0),))
-        gains = OuterLoopGains(kp=p["kp"], kv=p["kv"], ki=p["ki"], integral_limit=p["integral_limit"])
+        gains = OuterLoopGains(**{name: p[name] for name in GAIN_FIELDS})
         self.dt = 1.0 / p["control_rate"]
         self.controller = PartlyStableController(which, controller_model_from_parameters(self), gains)
         self.reference = ReferenceFollower(self)

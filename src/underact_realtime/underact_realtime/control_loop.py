@@ -52,7 +52,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.closed_loop import STALL_TORQUE, Rates, steps_for
-from underact_core.control_laws import COLLOCATED, DEFAULT_INTEGRAL_LIMIT, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains
+from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, GAIN_FIELDS, NONCOLLOCATED, THESIS_GAINS,
+                                        OuterLoopGains)
 from underact_core.hardware import SimulatedHardware
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC,
                                       JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC, MessageError,
@@ -75,7 +76,7 @@ from .loop import ControlLoop
 # recording process in batches of about this size
 INLINE_HAND_OVER_BYTES = 64 * 1024
 
-GAIN_NAMES = ("kp", "kv", "ki", "integral_limit")
+GAIN_NAMES = GAIN_FIELDS
 SWITCHING_NAMES = SWITCHING_FIELDS
 # every topic the process publishes, by relative name
 LOOP_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC.format(1), CONTROLLER_TORQUE_TOPIC.format(2),
@@ -116,7 +117,9 @@ class ControllerParameters(Node):
         kp, kv = THESIS_GAINS[which]
         self.gains = OuterLoopGains(kp=declare_float(self, "kp", kp), kv=declare_float(self, "kv", kv),
                                     ki=declare_float(self, "ki", 0.0),
-                                    integral_limit=declare_float(self, "integral_limit", DEFAULT_INTEGRAL_LIMIT))
+                                    integral_limit=declare_float(self, "integral_limit", DEFAULT_INTEGRAL_LIMIT),
+                                    integral_stuck_speed=declare_float(self, "integral_stuck_speed", 0.0),
+                                    integral_deadband=declare_float(self, "integral_deadband", 0.0))
         self.control_rate = declare_float(self, "control_rate", 0.0)
         self.arm = controller_model_from_parameters(self)
         self.desired = declare_vector(self, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
