@@ -22,8 +22,9 @@ prints instead the rule variants we measured on the way to the improved rule (x1
 
 runs every case (both sets, every rate, without and with model error) with eq. 3.37 on PD
 outer loops against the improved rule on PD and the improved rule with an integral on
-controller 2's elbow error everywhere (ki = that case's kp2, clamp 0.2 rad s), two worker
-processes, one line each; no JSON.  (Whether the model-error integral could be a default.)
+controller 2's elbow error everywhere (ki = that case's kp2, clamp 0.2 rad s), plain and in
+its breakaway form (it builds up only while the elbow is at rest away from its target), two
+worker processes, one line each, then the count of runs that miss a target; no JSON.
 
     nice -n 10 python bench/study_switching.py --search [--samples 150]
 
@@ -79,6 +80,9 @@ def settling_time(tr, xd, band=DEFAULT_BAND):
 # Model error on x1..x3 (Table 5.1 controllers, Table 4.1 arm): controller 2 with an integral on the
 # elbow error, so that its torque grows until the stuck elbow breaks loose (docs/friction.md section 6).
 MODEL_ERROR_GAINS2 = OuterLoopGains(225.0, 30.0, ki=225.0, integral_limit=0.2)
+# The breakaway form of that integral (OuterLoopGains.integral_stuck_speed): it builds up only
+# while the elbow is at rest (|dq2| < 0.01 rad/s) more than the terminal radius from its target.
+BREAKAWAY_INTEGRAL = {"integral_stuck_speed": 0.01, "integral_deadband": 0.004}
 
 # --variants: the rules measured on the way (name: SwitchingConfig).
 VARIANTS = {
@@ -211,34 +215,41 @@ def search(samples: int):
           f"that meet the targets on the other three cases {best_others}")
 
 
-def integral_gains2(case) -> OuterLoopGains:
-    """Controller 2's gains of a case, with an integral of gain kp2 and clamp 0.2 rad s."""
+def integral_gains2(case, breakaway: bool = False) -> OuterLoopGains:
+    """Controller 2's gains of a case with an integral of gain kp2 and clamp 0.2 rad s: the
+    plain one, or (breakaway) one that builds up only while the elbow is at rest more than
+    the terminal radius (0.004 rad) away (BREAKAWAY_INTEGRAL)."""
     g = CASES[case][6].get("gains2", OuterLoopGains(225.0, 30.0))
-    return OuterLoopGains(g.kp, g.kv, ki=g.kp, integral_limit=0.2)
+    extra = BREAKAWAY_INTEGRAL if breakaway else {}
+    return OuterLoopGains(g.kp, g.kv, ki=g.kp, integral_limit=0.2, **extra)
 
 
 def _integral_job(job):
     cname, case, rate, model_error = job
     cond = CONDITION_SETS[cname]
     return (run(case, cond, "thesis", rate, model_error), run(case, cond, "improved", rate, model_error),
-            run(case, cond, "improved", rate, model_error, integral_gains2(case)))
+            run(case, cond, "improved", rate, model_error, integral_gains2(case)),
+            run(case, cond, "improved", rate, model_error, integral_gains2(case, breakaway=True)))
 
 
 def integral_everywhere():
     jobs = [(cname, case, rate, model_error) for model_error in (False, True) for cname in CONDITION_SETS
             for case, spec in CASES.items() for rate in spec[5]]
-    print(f"{'set':<10}{'model':<7}{'case':<6}{'ctrl Hz':>7}  {'eq. 3.37, PD':<33}{'improved, PD':<33}"
-          f"{'verdict':<27}{'improved, integral on C2':<33}verdict")
-    misses = {"PD": 0, "integral": 0}
+    columns = ("improved, PD", "improved, integral on C2", "improved, breakaway integral on C2")
+    print(f"{'set':<10}{'model':<7}{'case':<6}{'ctrl Hz':>7}  {'eq. 3.37, PD':<33}"
+          + "".join(f"{c + ' ':<33}{'verdict':<27}" for c in columns))
+    misses = {c: {"thesis arm": 0, "prototype arm": 0} for c in columns}
     with ProcessPoolExecutor(2) as pool:
-        for (cname, case, rate, model_error), (th, im, imi) in zip(jobs, pool.map(_integral_job, jobs)):
-            v, vi = verdict(th, im), verdict(th, imi)
-            misses["PD"] += "MISS" in v
-            misses["integral"] += "MISS" in vi
-            print(f"{cname:<10}{'error' if model_error else 'exact':<7}{case:<6}{rate:>7g}  {fmt(th):<33}{fmt(im):<33}"
-                  f"{v:<27}{fmt(imi):<33}{vi}", flush=True)
-    print(f"runs that miss a target, of {len(jobs)}: improved on PD {misses['PD']}, "
-          f"with the integral on controller 2 {misses['integral']}")
+        for (cname, case, rate, model_error), (th, *others) in zip(jobs, pool.map(_integral_job, jobs)):
+            line = f"{cname:<10}{'error' if model_error else 'exact':<7}{case:<6}{rate:>7g}  {fmt(th):<33}"
+            for column, r in zip(columns, others):
+                v = verdict(th, r)
+                misses[column]["prototype arm" if case.startswith("xd") else "thesis arm"] += "MISS" in v
+                line += f"{fmt(r):<33}{v:<27}"
+            print(line, flush=True)
+    n_thesis = sum(1 for job in jobs if not job[1].startswith("xd"))
+    print(f"runs that miss a target, of {n_thesis} on x1..x3 and {len(jobs) - n_thesis} on x_d1..x_d4: "
+          + "; ".join(f"{c} {m['thesis arm']} and {m['prototype arm']}" for c, m in misses.items()))
 
 
 def main():
