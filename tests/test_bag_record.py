@@ -125,8 +125,9 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
     # asks that it catches up when given the time.  (With drain_timeout 0.3 some 300 a topic
     # are lost.)
     rec = start_recorder(tmp_path, output=str(bag), drain_time=2.0, drain_timeout=30.0)
+    pub_err = open(tmp_path / "publisher.err", "w")
     pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
-                            "--duration", "2.5"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                            "--duration", "2.5"], stdout=subprocess.PIPE, stderr=pub_err, text=True)
     try:
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not (bag.exists() and os.path.getsize(bag) > 20000):
@@ -138,10 +139,15 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
         while (line := pub.stdout.readline()) and line.strip() != PUBLISHED_LINE:
             pass                             # every message is out (at once on a quiet machine)
         rec.send_signal(signal.SIGINT)       # stop now: the backlog is still queued
-        published = json.loads(pub.communicate(timeout=60)[0].strip().splitlines()[-1])
+        counts_line = pub.stdout.readline()  # the counts, said right after (and again at the end)
+        pub.communicate(timeout=60)
     finally:
         rec.send_signal(signal.SIGCONT)
         code = rec.wait(timeout=20)
+        pub_err.close()
+    assert counts_line.strip(), ("the publisher said no counts; exit code "
+                                 f"{pub.returncode}: " + (tmp_path / "publisher.err").read_text()[-2000:])
+    published = json.loads(counts_line)
     assert code == 0, (tmp_path / "recorder.err").read_text()
     info = bag_info(str(bag))
     assert {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"} == published

@@ -108,8 +108,11 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
                 m = joint_state(s, (pos[0], vel[0], pos[1], vel[1]), eff[0])
                 pubs[t].publish(m)
                 counts[t] += 1
-    # said before the acknowledgements are awaited: a test can act once every message is out
+    # said before the acknowledgements are awaited: a test can act once every message is out,
+    # and knows the counts even if this process does not live through the waiting and the
+    # shutdown (main prints them again at the end)
     print(PUBLISHED_LINE, flush=True)
+    print(json.dumps(counts), flush=True)
     from rclpy.duration import Duration
     for p in pubs.values():  # reliable delivery finishes before the publishers go away
         p.wait_for_all_acked(Duration(seconds=60.0))
