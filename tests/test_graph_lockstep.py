@@ -92,6 +92,16 @@ def test_the_breakaway_gains_file_brings_x1_home_through_the_graph_despite_model
     assert abs(q1) <= 0.005 and abs(q2) <= 0.005
 
 
+def test_a_runs_metadata_records_the_integral_its_gains_file_sets():
+    from underact_bringup.graph import run_metadata
+    controllers = run_metadata(RunConfig(scenario="x1", controller_gains="gains_breakaway.yaml"))["controllers"]
+    assert (controllers["kp2"], controllers["ki2"], controllers["ki1"]) == ("225.0", "225.0", "0.0")
+    assert (controllers["integral_limit2"], controllers["integral_stuck_speed2"],
+            controllers["integral_deadband2"]) == ("0.2", "0.01", "0.004")
+    assert "integral_stuck_speed1" not in controllers
+    assert "integral_stuck_speed2" not in run_metadata(RunConfig(scenario="x1"))["controllers"]
+
+
 def test_lockstep_graph_at_the_thesis_hardware_rate_2048_hz():
     """Control at 1/2048 s (chapter V's sample time), physics at 4096 Hz: stamps that are not
     whole nanoseconds still pair, and the graph still equals the in-process loop."""

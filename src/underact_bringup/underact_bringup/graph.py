@@ -154,6 +154,7 @@ def run_metadata(run: RunConfig) -> dict:
     controller_file = config_file(run.controller_arm) if run.controller_arm else plant_file
     ki = {1: 0.0, 2: 0.0}
     gains = {1: THESIS_GAINS[1], 2: THESIS_GAINS[2]}
+    integral = {}     # what a gains file sets of the integral's other fields (gains_breakaway.yaml)
     if run.controller_gains:
         with open(config_file(run.controller_gains)) as f:
             doc = yaml.safe_load(f) or {}
@@ -161,6 +162,8 @@ def run_metadata(run: RunConfig) -> dict:
             p = doc.get(f"controller{which}", {}).get("ros__parameters", {})
             gains[which] = (float(p.get("kp", gains[which][0])), float(p.get("kv", gains[which][1])))
             ki[which] = float(p.get("ki", 0.0))
+            integral.update({f"{name}{which}": repr(float(p[name]))
+                             for name in ("integral_limit", "integral_stuck_speed", "integral_deadband") if name in p})
     if run.outer_loop == "pid":
         ki = dict(PID_INTEGRAL_GAINS)
     ki1, ki2 = ki[1], ki[2]
@@ -169,7 +172,7 @@ def run_metadata(run: RunConfig) -> dict:
         "plant_arm": {k: repr(v) for k, v in arm_of(plant_file).items()},
         "controller_arm": {k: repr(v) for k, v in arm_of(controller_file).items()},
         "controllers": {"kp1": repr(gains[1][0]), "kv1": repr(gains[1][1]), "ki1": repr(ki1),
-                        "kp2": repr(gains[2][0]), "kv2": repr(gains[2][1]), "ki2": repr(ki2)},
+                        "kp2": repr(gains[2][0]), "kv2": repr(gains[2][1]), "ki2": repr(ki2), **integral},
         "software": {"version": software_version()},
     }
 
