@@ -52,18 +52,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.closed_loop import STALL_TORQUE, Rates, steps_for
-from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, GAIN_FIELDS, NONCOLLOCATED, THESIS_GAINS,
-                                        OuterLoopGains)
+from underact_core.control_laws import COLLOCATED, GAIN_FIELDS, NONCOLLOCATED, OuterLoopGains
 from underact_core.hardware import SimulatedHardware
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC,
                                       JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC, MessageError,
                                       reference_from_arrays)
 from underact_core.errors import ParameterError
-from underact_ros.parameters import declare, declare_arm, declare_float, declare_motor_in_loop, declare_vector
+from underact_ros.parameters import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_parameters,
+                                     declare_vector)
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
-from underact_control.controller_node import controller_model_from_parameters
+from underact_control.controller_node import controller_model_from_parameters, gain_parameters
 from underact_control.supervisor_node import SWITCHING_FIELDS, describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import SwitchingConfig
@@ -114,12 +114,8 @@ class ControllerParameters(Node):
         super().__init__(f"controller{which}")
         self.which = which
         self.loop_ref = loop_ref
-        kp, kv = THESIS_GAINS[which]
-        self.gains = OuterLoopGains(kp=declare_float(self, "kp", kp), kv=declare_float(self, "kv", kv),
-                                    ki=declare_float(self, "ki", 0.0),
-                                    integral_limit=declare_float(self, "integral_limit", DEFAULT_INTEGRAL_LIMIT),
-                                    integral_stuck_speed=declare_float(self, "integral_stuck_speed", 0.0),
-                                    integral_deadband=declare_float(self, "integral_deadband", 0.0))
+        p = declare_parameters(self, gain_parameters(which))    # the graph's controller node's table
+        self.gains = OuterLoopGains(**{name: p[name] for name in GAIN_FIELDS})
         self.control_rate = declare_float(self, "control_rate", 0.0)
         self.arm = controller_model_from_parameters(self)
         self.desired = declare_vector(self, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
