@@ -81,9 +81,6 @@ SWITCHING_NAMES = SWITCHING_FIELDS
 # every topic the process publishes, by relative name
 LOOP_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC.format(1), CONTROLLER_TORQUE_TOPIC.format(2),
                ACTIVE_TOPIC, ENERGY_TOPIC.format(1), ENERGY_TOPIC.format(2))
-# SidePublisher's order: the sample, then the cycle's outputs (u1, u2, command, active, E1, E2)
-SAMPLE_TOPICS = (STATE_TOPIC, CONTROLLER_TORQUE_TOPIC.format(1), CONTROLLER_TORQUE_TOPIC.format(2), COMMAND_TOPIC,
-                 ACTIVE_TOPIC, ENERGY_TOPIC.format(1), ENERGY_TOPIC.format(2))
 
 
 def _number(value, name):
@@ -293,7 +290,6 @@ class SidePublisher:
 
     def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None,
                  ack_every: int = 0, inline: bool = False, drain_period: float = 0.001):
-        self.topics = topics                  # relative name -> rclpy publisher
         # each topic published only while a reader is matched (sample_publisher.py): with
         # none, as in a lockstep run or beside the in-process recorder, the 7 publishes were
         # about half the control process's CPU per sample (README)
@@ -358,11 +354,12 @@ class SidePublisher:
         self.taken += 1
         publishing = k % self.decimation == 0 or output is None
         recording = self.bag is not None and self.bag_error is None
-        values = (None,) if output is None else (None, output.u1, output.u2, output.command, float(output.active),
+        # in LOOP_TOPICS' order: the sample (None: its JointState), then the cycle's outputs
+        values = (None,) if output is None else (None, output.command, output.u1, output.u2, float(output.active),
                                                  output.energies[0], output.energies[1])
         outs, recorded = self.outs, self.recorded
         kept = []
-        for topic, value in zip(SAMPLE_TOPICS, values):
+        for topic, value in zip(LOOP_TOPICS, values):
             out = outs[topic]
             send = publishing and out.readers() > 0
             keep = recording and topic in recorded
@@ -376,8 +373,8 @@ class SidePublisher:
                     kept.append((topic, payload))
         if publishing and self.ack_every and k % self.ack_every == 0:
             from rclpy.duration import Duration
-            for pub in self.topics.values():
-                pub.wait_for_all_acked(Duration(seconds=5.0))
+            for out in self.outs.values():
+                out.publisher.wait_for_all_acked(Duration(seconds=5.0))
         if recording:
             t = time.thread_time_ns()
             now = time.time_ns()
