@@ -13,17 +13,21 @@ Parameters: arm.<field> (the controller's model; may differ from the plant's), k
 control_rate (Hz; the PID integration step), desired_state, compensation_velocity_scale
 (0: compensate Coulomb friction with the arm's own law; > 0: with tanh(dq / this), for
 measured velocities: the board path sets 0.02, docs/friction.md section 7).
+The gains and desired_state can be set while the node runs, and take effect from the next
+sample; the rest is refused then (runtime_parameters.py).
 """
 from __future__ import annotations
 
 from dataclasses import replace
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, GAIN_FIELDS, NONCOLLOCATED, THESIS_GAINS,
                                         OuterLoopGains, PartlyStableController)
+from underact_core.errors import ParameterError
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
 from underact_ros import cdr
 from underact_ros.messages import accepted_state
@@ -33,6 +37,7 @@ from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 
 from .reference_input import ReferenceFollower
+from .runtime_parameters import desired_after, gains_after
 
 
 COMPENSATION_VELOCITY_SCALE = Param(
@@ -85,9 +90,30 @@ class ControllerNode(Node):
         # raw: the state is read from its bytes and the outputs published as bytes (cdr.py),
         # rclpy's conversion of each message being most of a node's time per sample
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
+        # a set parameter is checked here and applied after it is stored (runtime_parameters.py):
+        # the executor runs these between two samples' callbacks
+        self.add_on_set_parameters_callback(self.check_parameters)
+        self.add_post_set_parameters_callback(self.apply_parameters)
         kind = "collocated" if which == COLLOCATED else "non-collocated"
         self.get_logger().info(f"{kind} PFL, kp {gains.kp:g} kv {gains.kv:g} ki {gains.ki:g}, "
                                f"desired {list(self.reference.value)}")
+
+    def check_parameters(self, params):
+        try:
+            gains_after(self.controller.gains, params)
+            desired_after(params)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def apply_parameters(self, params):
+        gains = gains_after(self.controller.gains, params)
+        if gains != self.controller.gains:
+            self.controller.gains = gains          # the integral state is kept
+            self.get_logger().info(f"gains now kp {gains.kp:g} kv {gains.kv:g} ki {gains.ki:g}")
+        desired = desired_after(params)
+        if desired is not None:
+            self.reference.set(desired)
 
     def on_state(self, data: bytes):
         sample = accepted_state(self, data)

@@ -1,8 +1,8 @@
 """The desired state every control node shares: a parameter, changeable at run time.
 
 Each control node declares `desired_state` = [qd1, dqd1, qd2, dqd2] and follows the
-`reference` topic (sensor_msgs/JointState, transient local): a message there replaces the
-desired state from then on.
+`reference` topic (sensor_msgs/JointState, transient local): a message there, or a set of the
+node's desired_state parameter, replaces the desired state from then on.
 """
 from __future__ import annotations
 
@@ -35,6 +35,10 @@ class ReferenceFollower:
         except MessageError as exc:
             self.node.get_logger().warning(f"reference rejected: {exc}")
             return
+        self.set(value)
+
+    def set(self, value):
+        """A new desired state, from the topic or from the node's desired_state parameter."""
         if value != self.value:
             self.node.get_logger().info(f"desired state now {list(value)}")
         self.value = value

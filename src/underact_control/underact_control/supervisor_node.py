@@ -19,18 +19,22 @@ Parameters: desired_state, switching_rule ("thesis" or "improved"), and the rule
 hysteresis_ratio, hysteresis_band, min_dwell, terminal_radius, ...  With "thesis" they are the
 optional brakes of eq. 3.37 (all 0 by default: exactly eq. 3.37).  With "improved" the preset
 applies, and a field given other than its default replaces the preset's value (e.g.
-terminal_radius for the encoders' resolution on the board, README).
+terminal_radius for the encoders' resolution on the board, README).  The rule's fields and
+desired_state can be set while the node runs, and take effect from the next sample;
+switching_rule is refused then (runtime_parameters.py).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import fields, replace
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from underact_core.errors import ParameterError
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       STATE_TOPIC, MessageError)
 from underact_ros import cdr
@@ -43,8 +47,8 @@ from underact_core.switched_controller import CommandPairing  # noqa: F401  (the
 from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig
 
 from .reference_input import ReferenceFollower
+from .runtime_parameters import SWITCHING_FIELDS, desired_after, switching_after
 
-SWITCHING_FIELDS = tuple(f.name for f in fields(SwitchingConfig))
 _SWITCHING_DESCRIPTIONS = {
     "hysteresis_ratio": "switch only when the other energy exceeds (1 + this) times the active one's "
                         "(0: eq. 3.37)",
@@ -126,7 +130,27 @@ class SupervisorNode(Node):
         # outputs are matched, so a plant that waits for it starts only when the whole
         # control path can answer.
         self.ready_timer = self.create_timer(0.02, self.open_command_output)
+        # set parameters: checked, then applied between two samples (runtime_parameters.py)
+        self.add_on_set_parameters_callback(self.check_parameters)
+        self.add_post_set_parameters_callback(self.apply_parameters)
         self.get_logger().info(describe_switching(self.logic.config))
+
+    def check_parameters(self, params):
+        try:
+            switching_after(self.logic.config, params)
+            desired_after(params)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def apply_parameters(self, params):
+        config = switching_after(self.logic.config, params)
+        if config != self.logic.config:
+            self.logic.config = config
+            self.get_logger().info(describe_switching(config))
+        desired = desired_after(params)
+        if desired is not None:
+            self.reference.set(desired)
 
     def open_command_output(self):
         if all(sub.get_publisher_count() >= 1 for sub in self.output_subs):

@@ -64,9 +64,9 @@ from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
 from underact_control.controller_node import controller_model_from_parameters, gain_parameters
-from underact_control.supervisor_node import SWITCHING_FIELDS, describe_switching, switching_config_from_parameters
+from underact_control.runtime_parameters import desired_after, gains_after, switching_after
+from underact_control.supervisor_node import describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
-from underact_core.switching import SwitchingConfig
 
 from underact_bag.recording_process import RecordingError, RecordingProcess
 from underact_ros import cdr
@@ -76,17 +76,10 @@ from .loop import ControlLoop
 # recording process in batches of about this size
 INLINE_HAND_OVER_BYTES = 64 * 1024
 
-GAIN_NAMES = GAIN_FIELDS
-SWITCHING_NAMES = SWITCHING_FIELDS
 # every topic the process publishes, by relative name
 LOOP_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC.format(1), CONTROLLER_TORQUE_TOPIC.format(2),
                ACTIVE_TOPIC, ENERGY_TOPIC.format(1), ENERGY_TOPIC.format(2))
 
-
-def _number(value, name):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(f"parameter {name} must be a finite number, got {value!r}")
-    return float(value)
 
 
 def declare_string(node, name, default) -> str:
@@ -120,20 +113,9 @@ class ControllerParameters(Node):
         self.add_on_set_parameters_callback(self.on_parameters)
 
     def on_parameters(self, params):
-        values = {name: getattr(self.gains, name) for name in GAIN_NAMES}
-        reference = None
-        for p in params:
-            try:
-                if p.name in GAIN_NAMES:
-                    values[p.name] = _number(p.value, p.name)
-                elif p.name == "desired_state":
-                    reference = SwitchedController._state(p.value, "desired_state")
-                elif p.name in ("control_rate",) or p.name.startswith("arm."):
-                    return SetParametersResult(successful=False, reason=f"{p.name} cannot change while running")
-            except ParameterError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
         try:
-            gains = OuterLoopGains(**values)
+            gains = gains_after(self.gains, params)
+            reference = desired_after(params)
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         loop = self.loop_ref()
@@ -172,19 +154,11 @@ class SupervisorParameters(Node):
             loop.submit(lambda c, r=value: c.set_reference(r))
 
     def on_parameters(self, params):
-        values = {name: getattr(self.config, name) for name in SWITCHING_NAMES}
-        reference = None
-        for p in params:
-            try:
-                if p.name in SWITCHING_NAMES:
-                    values[p.name] = _number(p.value, p.name)
-                elif p.name == "switching_rule":
-                    return SetParametersResult(successful=False, reason="switching_rule cannot change while running")
-                elif p.name == "desired_state":
-                    reference = SwitchedController._state(p.value, "desired_state")
-                config = SwitchingConfig(**values)
-            except ParameterError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+        try:
+            config = switching_after(self.config, params)
+            reference = desired_after(params)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         loop = self.loop_ref()
         if config != self.config:
             self.config = config

@@ -1,0 +1,74 @@
+"""What a parameter set on a running controller or supervisor changes: one rule for both forms.
+
+`ros2 param set /controller1 kp 60.0` reaches a node of the separate-process graph
+(controller_node, supervisor_node) or a node of the realtime control process
+(underact_realtime.control_loop); in both it takes effect at a sample boundary and is
+refused, with the reason, where it cannot:
+
+- the outer-loop gains (kp, kv, ki, integral_limit, integral_stuck_speed, integral_deadband)
+  and the switching rule's fields take effect from the next sample; a controller keeps its
+  integral state;
+- desired_state becomes the node's desired state (in the control process, the loop's);
+- the model (arm.*), control_rate, compensation_velocity_scale and switching_rule are fixed
+  once the node runs: a set is refused with "<name> cannot change while running".
+
+Parameters are (name, value) pairs, rclpy's Parameter objects or plain tuples.  Each function
+returns the new value, or raises ParameterError naming what is wrong.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import fields, replace
+
+from underact_core.control_laws import GAIN_FIELDS, OuterLoopGains
+from underact_core.errors import ParameterError
+from underact_core.switched_controller import SwitchedController
+from underact_core.switching import SwitchingConfig
+
+SWITCHING_FIELDS = tuple(f.name for f in fields(SwitchingConfig))
+FIXED_WHILE_RUNNING = ("control_rate", "compensation_velocity_scale", "switching_rule")
+
+
+def _pairs(params):
+    for p in params:
+        if isinstance(p, tuple):
+            yield p
+        else:
+            yield p.name, p.value
+
+
+def _number(value, name) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(f"parameter {name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def refuse_fixed(params):
+    """ParameterError for the first parameter that cannot change while the node runs."""
+    for name, _ in _pairs(params):
+        if name in FIXED_WHILE_RUNNING or name.startswith("arm."):
+            raise ParameterError(f"{name} cannot change while running")
+
+
+def gains_after(gains: OuterLoopGains, params) -> OuterLoopGains:
+    """The controller's gains once `params` are set (refuse_fixed first)."""
+    refuse_fixed(params)
+    changed = {name: _number(value, name) for name, value in _pairs(params) if name in GAIN_FIELDS}
+    return replace(gains, **changed) if changed else gains
+
+
+def switching_after(config: SwitchingConfig, params) -> SwitchingConfig:
+    """The supervisor's rule once `params` are set (refuse_fixed first).  Under the improved
+    preset a set field replaces the preset's value, as at start-up."""
+    refuse_fixed(params)
+    changed = {name: _number(value, name) for name, value in _pairs(params) if name in SWITCHING_FIELDS}
+    return SwitchingConfig(**{**{f: getattr(config, f) for f in SWITCHING_FIELDS}, **changed}) if changed else config
+
+
+def desired_after(params):
+    """The desired state [q1, dq1, q2, dq2] that `params` set, or None if they set none."""
+    value = None
+    for name, v in _pairs(params):
+        if name == "desired_state":
+            value = SwitchedController._state(v, "parameter desired_state")
+    return value
