@@ -1,6 +1,6 @@
 """Parameters set on the graph's running controller and supervisor nodes take effect from one
-sample on, as in the realtime control process (test_realtime_process.py); what cannot change
-while running is refused with the reason.  Lockstep: nothing here depends on timing."""
+sample on, as in the realtime control process (test_realtime_process.py); what a node would
+not apply while running (its model, the plant's limit, the rule's name) is refused with the reason.  Lockstep: nothing here depends on timing."""
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
@@ -47,6 +47,8 @@ def test_gains_and_switching_fields_set_on_running_graph_nodes_take_effect_betwe
         assert not refused.successful and refused.reason == "arm.m1 cannot change while running"
         refused = set_on(collector, "supervisor", Parameter("switching_rule", value="improved"))[0]
         assert not refused.successful and refused.reason == "switching_rule cannot change while running"
+        refused = set_on(collector, "plant_simulator", Parameter("torque_limit", value=3.0))[0]
+        assert not refused.successful and refused.reason == "torque_limit cannot change while running"
         assert all(r.successful for r in set_on(collector, "controller1", Parameter("kp", value=100.0)))
         assert all(r.successful for r in set_on(collector, "supervisor", Parameter("velocity_weight1", value=0.25)))
         n = collector.count("joint_states")

@@ -98,6 +98,9 @@ def test_a_gain_change_takes_effect_at_one_cycle_boundary(tmp_path):
         from rclpy.parameter_client import AsyncParameterClient
         client = AsyncParameterClient(collector.node, "controller1")
         assert client.wait_for_services(timeout_sec=20.0)
+        future = client.set_parameters([Parameter("arm.m1", value=2.0)])
+        assert wait_for(future.done, 20), "set_parameters did not answer"
+        assert future.result().results[0].reason == "arm.m1 cannot change while running"
         future = client.set_parameters([Parameter("kp", value=100.0)])
         assert wait_for(future.done, 20), "set_parameters did not answer"
         assert future.result().results[0].successful

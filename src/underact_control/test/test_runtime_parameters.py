@@ -2,7 +2,7 @@
 the rule the graph's nodes and the realtime control process share."""
 import pytest
 
-from underact_control.runtime_parameters import desired_after, gains_after, refuse_fixed, switching_after
+from underact_control.runtime_parameters import desired_after, gains_after, switching_after
 from underact_core.control_laws import OuterLoopGains
 from underact_core.errors import ParameterError
 from underact_core.switching import IMPROVED_SWITCHING, SwitchingConfig
@@ -21,16 +21,6 @@ def test_a_gain_set_changes_that_gain_only():
 def test_a_bad_gain_is_refused_with_its_name(name, value, reason):
     with pytest.raises(ParameterError, match=reason):
         gains_after(OuterLoopGains(49.0, 14.0), [(name, value)])
-
-
-@pytest.mark.parametrize("name", ["arm.m1", "control_rate", "compensation_velocity_scale", "switching_rule"])
-def test_the_model_rate_and_rule_cannot_change_while_running(name):
-    with pytest.raises(ParameterError, match=f"^{name} cannot change while running$"):
-        refuse_fixed([(name, 1.0)])
-    with pytest.raises(ParameterError, match="cannot change while running"):
-        gains_after(OuterLoopGains(49.0, 14.0), [("kp", 60.0), (name, 1.0)])
-    with pytest.raises(ParameterError, match="cannot change while running"):
-        switching_after(SwitchingConfig(), [(name, 1.0)])
 
 
 def test_a_switching_field_set_replaces_the_presets_value_and_keeps_the_rest():

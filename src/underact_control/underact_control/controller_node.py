@@ -20,18 +20,17 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, GAIN_FIELDS, NONCOLLOCATED, THESIS_GAINS,
                                         OuterLoopGains, PartlyStableController)
-from underact_core.errors import ParameterError
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
 from underact_ros import cdr
 from underact_ros.messages import accepted_state
-from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_parameter, declare_parameters
+from underact_ros.parameters import (Param, add_set_check, control_rate_param, declare_arm, declare_parameter,
+                                     declare_parameters)
 from underact_ros.qos import reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
@@ -48,16 +47,16 @@ COMPENSATION_VELOCITY_SCALE = Param(
 def gain_parameters(which: int) -> tuple:
     """The outer loop's gains (eqs. 3.26, 3.32); the thesis's PD by default."""
     kp, kv = THESIS_GAINS[which]
-    return (Param("kp", kp, "proportional gain of the outer loop, 1/s^2", low=0.0),
-            Param("kv", kv, "velocity gain of the outer loop, 1/s", low=0.0),
-            Param("ki", 0.0, "integral gain, 1/s^3; 0 = the thesis's PD", low=0.0),
+    return (Param("kp", kp, "proportional gain of the outer loop, 1/s^2", low=0.0, runtime=True),
+            Param("kv", kv, "velocity gain of the outer loop, 1/s", low=0.0, runtime=True),
+            Param("ki", 0.0, "integral gain, 1/s^3; 0 = the thesis's PD", low=0.0, runtime=True),
             Param("integral_limit", DEFAULT_INTEGRAL_LIMIT, "clamp of |integral of e dt|, rad s (anti-windup)",
-                  low=0.0),
+                  low=0.0, runtime=True),
             Param("integral_stuck_speed", 0.0, "> 0: integrate only while |dq_d - dq| is below this, rad/s, "
                   "hold while the joint moves, restart when e changes sign (a breakaway integral); 0: always",
-                  low=0.0),
+                  low=0.0, runtime=True),
             Param("integral_deadband", 0.0, "with integral_stuck_speed: no integration within this of the "
-                  "target, rad", low=0.0))
+                  "target, rad", low=0.0, runtime=True))
 
 
 def controller_model_from_parameters(node):
@@ -92,19 +91,15 @@ class ControllerNode(Node):
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
         # a set parameter is checked here and applied after it is stored (runtime_parameters.py):
         # the executor runs these between two samples' callbacks
-        self.add_on_set_parameters_callback(self.check_parameters)
+        add_set_check(self, self.check_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
         kind = "collocated" if which == COLLOCATED else "non-collocated"
         self.get_logger().info(f"{kind} PFL, kp {gains.kp:g} kv {gains.kv:g} ki {gains.ki:g}, "
                                f"desired {list(self.reference.value)}")
 
     def check_parameters(self, params):
-        try:
-            gains_after(self.controller.gains, params)
-            desired_after(params)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+        gains_after(self.controller.gains, params)
+        desired_after(params)
 
     def apply_parameters(self, params):
         gains = gains_after(self.controller.gains, params)

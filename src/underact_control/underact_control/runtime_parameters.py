@@ -9,8 +9,9 @@ refused, with the reason, where it cannot:
   and the switching rule's fields take effect from the next sample; a controller keeps its
   integral state;
 - desired_state becomes the node's desired state (in the control process, the loop's);
-- the model (arm.*), control_rate, compensation_velocity_scale and switching_rule are fixed
-  once the node runs: a set is refused with "<name> cannot change while running".
+- every other parameter (the model arm.*, control_rate, compensation_velocity_scale,
+  switching_rule, ...) is fixed once the node runs: its row is not marked `runtime`, and
+  underact_ros.parameters refuses a set of it with "<name> cannot change while running".
 
 Parameters are (name, value) pairs, rclpy's Parameter objects or plain tuples.  Each function
 returns the new value, or raises ParameterError naming what is wrong.
@@ -26,7 +27,6 @@ from underact_core.switched_controller import SwitchedController
 from underact_core.switching import SwitchingConfig
 
 SWITCHING_FIELDS = tuple(f.name for f in fields(SwitchingConfig))
-FIXED_WHILE_RUNNING = ("control_rate", "compensation_velocity_scale", "switching_rule")
 
 
 def _pairs(params):
@@ -43,24 +43,15 @@ def _number(value, name) -> float:
     return float(value)
 
 
-def refuse_fixed(params):
-    """ParameterError for the first parameter that cannot change while the node runs."""
-    for name, _ in _pairs(params):
-        if name in FIXED_WHILE_RUNNING or name.startswith("arm."):
-            raise ParameterError(f"{name} cannot change while running")
-
-
 def gains_after(gains: OuterLoopGains, params) -> OuterLoopGains:
-    """The controller's gains once `params` are set (refuse_fixed first)."""
-    refuse_fixed(params)
+    """The controller's gains once `params` are set."""
     changed = {name: _number(value, name) for name, value in _pairs(params) if name in GAIN_FIELDS}
     return replace(gains, **changed) if changed else gains
 
 
 def switching_after(config: SwitchingConfig, params) -> SwitchingConfig:
-    """The supervisor's rule once `params` are set (refuse_fixed first).  Under the improved
-    preset a set field replaces the preset's value, as at start-up."""
-    refuse_fixed(params)
+    """The supervisor's rule once `params` are set.  Under the improved preset a set field
+    replaces the preset's value, as at start-up."""
     changed = {name: _number(value, name) for name, value in _pairs(params) if name in SWITCHING_FIELDS}
     return SwitchingConfig(**{**{f: getattr(config, f) for f in SWITCHING_FIELDS}, **changed}) if changed else config
 

@@ -28,18 +28,16 @@ from __future__ import annotations
 import math
 from dataclasses import fields, replace
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from underact_core.errors import ParameterError
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       STATE_TOPIC, MessageError)
 from underact_ros import cdr
 from underact_ros.messages import accepted_state
-from underact_ros.parameters import Param, declare_parameters
+from underact_ros.parameters import Param, add_set_check, declare_parameters
 from underact_ros.qos import reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
@@ -72,7 +70,7 @@ def switching_parameters() -> tuple:
     for f in fields(SwitchingConfig):
         rows.append(Param(f.name, float(getattr(SwitchingConfig(), f.name)),
                           _SWITCHING_DESCRIPTIONS.get(f.name, f"SwitchingConfig.{f.name}"), kind="float",
-                          low=1.0 if f.name == "terminal_exit_ratio" else 0.0))
+                          low=1.0 if f.name == "terminal_exit_ratio" else 0.0, runtime=True))
     return tuple(rows)
 
 
@@ -131,17 +129,13 @@ class SupervisorNode(Node):
         # control path can answer.
         self.ready_timer = self.create_timer(0.02, self.open_command_output)
         # set parameters: checked, then applied between two samples (runtime_parameters.py)
-        self.add_on_set_parameters_callback(self.check_parameters)
+        add_set_check(self, self.check_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
         self.get_logger().info(describe_switching(self.logic.config))
 
     def check_parameters(self, params):
-        try:
-            switching_after(self.logic.config, params)
-            desired_after(params)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+        switching_after(self.logic.config, params)
+        desired_after(params)
 
     def apply_parameters(self, params):
         config = switching_after(self.logic.config, params)

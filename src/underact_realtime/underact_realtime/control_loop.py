@@ -46,7 +46,6 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -59,7 +58,8 @@ from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TO
                                       reference_from_arrays)
 from underact_core.errors import ParameterError
 from underact_ros.parameters import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_parameters,
-                                     declare_vector)
+                                     declare_parameter, declare_vector, desired_state_param, add_set_check,
+                                     mark_running)
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
@@ -108,16 +108,18 @@ class ControllerParameters(Node):
         self.gains = OuterLoopGains(**{name: p[name] for name in GAIN_FIELDS})
         self.control_rate = declare_float(self, "control_rate", 0.0)
         self.arm = controller_model_from_parameters(self)
-        self.desired = declare_vector(self, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
+        self.desired = declare_parameter(self, desired_state_param())     # the graph node's row
         self.torque_pub = self.create_publisher(Float64, CONTROLLER_TORQUE_TOPIC.format(which), reliable_qos())
-        self.add_on_set_parameters_callback(self.on_parameters)
+        add_set_check(self, self.check_parameters)     # after the rows' own checks
+        self.add_post_set_parameters_callback(self.apply_parameters)
 
-    def on_parameters(self, params):
-        try:
-            gains = gains_after(self.gains, params)
-            reference = desired_after(params)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+    def check_parameters(self, params):
+        gains_after(self.gains, params)
+        desired_after(params)
+
+    def apply_parameters(self, params):
+        gains = gains_after(self.gains, params)
+        reference = desired_after(params)
         loop = self.loop_ref()
         if gains != self.gains:
             self.gains = gains
@@ -125,7 +127,6 @@ class ControllerParameters(Node):
                 loop.submit(lambda c, w=self.which, g=gains: c.set_gains(w, g))
         if reference is not None and loop is not None:
             loop.submit(lambda c, r=reference: c.set_reference(r))
-        return SetParametersResult(successful=True)
 
 
 class SupervisorParameters(Node):
@@ -136,12 +137,13 @@ class SupervisorParameters(Node):
         self.loop_ref = loop_ref
         self.config = switching_config_from_parameters(self)
         self.get_logger().info(describe_switching(self.config))
-        self.desired = declare_vector(self, "desired_state", (0.0, 0.0, 0.0, 0.0), 4)
+        self.desired = declare_parameter(self, desired_state_param())     # the graph node's row
         self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
         self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
         self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
         self.create_subscription(JointState, REFERENCE_TOPIC, self.on_reference, reliable_qos(1, latched=True))
-        self.add_on_set_parameters_callback(self.on_parameters)
+        add_set_check(self, self.check_parameters)     # after the rows' own checks
+        self.add_post_set_parameters_callback(self.apply_parameters)
 
     def on_reference(self, msg):
         try:
@@ -153,12 +155,13 @@ class SupervisorParameters(Node):
         if loop is not None:
             loop.submit(lambda c, r=value: c.set_reference(r))
 
-    def on_parameters(self, params):
-        try:
-            config = switching_after(self.config, params)
-            reference = desired_after(params)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+    def check_parameters(self, params):
+        switching_after(self.config, params)
+        desired_after(params)
+
+    def apply_parameters(self, params):
+        config = switching_after(self.config, params)
+        reference = desired_after(params)
         loop = self.loop_ref()
         if config != self.config:
             self.config = config
@@ -166,7 +169,6 @@ class SupervisorParameters(Node):
                 loop.submit(lambda c, s=config: c.set_switching(s))
         if reference is not None and loop is not None:
             loop.submit(lambda c, r=reference: c.set_reference(r))
-        return SetParametersResult(successful=True)
 
 
 class SimulatedPlantNode(Node):
@@ -474,6 +476,8 @@ class ControlProcess:
         self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop,
                                 wait_for_sink=virtual_time)
         self.virtual_time = virtual_time
+        for node in self.nodes:     # from now on only the rows marked runtime may be set
+            mark_running(node)
         n.get_logger().info(f"{kind} hardware at {rate:g} Hz, {mode} loop, publishing every {self.decimation} "
                             f"sample(s)" + (f", recording {record_topics} to {bag.path}" if bag else ""))
 

@@ -105,6 +105,23 @@ def test_a_declared_table_is_described_and_refuses_a_set_out_of_bounds(ros_node)
     assert node.get_parameter("rate").value == 250
 
 
+def test_once_the_node_runs_only_a_runtime_row_may_be_set(ros_node):
+    """A node that would not apply a set must not answer 'successful' (mark_running)."""
+    from rclpy.parameter import Parameter
+    from underact_ros.parameters import mark_running
+    node = ros_node("running_table_node")
+    declare_parameters(node, TABLE + (Param("gain", 1.0, "a tunable gain", low=0.0, runtime=True),))
+    assert node.set_parameters([Parameter("rate", value=200.0)])[0].successful     # still being set up
+    mark_running(node)
+    refused = node.set_parameters([Parameter("rate", value=300.0)])[0]
+    assert not refused.successful and refused.reason == "rate cannot change while running"
+    assert node.get_parameter("rate").value == 200.0
+    assert node.set_parameters([Parameter("gain", value=2.0)])[0].successful
+    refused = node.set_parameters([Parameter("gain", value=-2.0)])[0]       # a runtime row keeps its bounds
+    assert not refused.successful and "gain must be a finite number >= 0" in refused.reason
+    assert node.get_parameter("gain").value == 2.0
+
+
 def test_a_bad_value_at_start_is_a_parameter_error_naming_the_parameter(ros_node):
     from rclpy.parameter import Parameter
     node = ros_node("bad_table_node", parameter_overrides=[Parameter("mode", value="warp")])

@@ -6,7 +6,10 @@ description and its bounds as `additional_constraints`, so the describe_paramete
 (`ros2 param describe`, `underact param describe`) says what each one is.  The same row
 checks a value: at start an invalid value is a ParameterError (one line naming the
 parameter: the node stops with exit code 2), at run time a set outside the bounds is
-refused with that line as the reason.
+refused with that line as the reason.  Once the node runs (`mark_running`, which spin_node
+calls when the node is built), a set of a row not marked `runtime` is refused with
+"<name> cannot change while running": a node that would not apply it must not answer
+"successful".
 
 Parameters are declared with dynamic typing, so a params file may write 1 where 1.0 is
 meant; the row does the type check itself and names the parameter when it fails.
@@ -36,6 +39,7 @@ class Param:
     length: int | None = None     # float_list: exactly this many finite numbers
     nonempty: bool = False        # string: must not be empty
     finite: bool = True           # float: False lets +-inf through (e.g. "no limit")
+    runtime: bool = False         # the node applies a set of it while it runs (else refused then)
 
     def __post_init__(self):
         if not self.kind:
@@ -174,17 +178,38 @@ def declare_parameter(node, row: Param):
     return declare_parameters(node, [row])[row.name]
 
 
+def mark_running(node):
+    """From now on a set of a parameter whose row is not `runtime` is refused."""
+    node._underact_running = True
+
+
 def _check_set(node, rows, params):
     from rcl_interfaces.msg import SetParametersResult
     for p in params:
         row = rows.get(p.name)
         if row is None or not node.has_parameter(p.name):
             continue            # being declared: declare_parameters checks it and names it
+        if getattr(node, "_underact_running", False) and not row.runtime:
+            return SetParametersResult(successful=False, reason=f"{p.name} cannot change while running")
         try:
             row.check(p.value)
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+    for check in getattr(node, "_underact_set_checks", ()):
+        try:
+            check(params)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
     return SetParametersResult(successful=True)
+
+
+def add_set_check(node, check):
+    """After the rows' checks pass, `check(params)` may refuse a set by raising ParameterError
+    (a node's check of the values together, e.g. its gains: runtime_parameters.py).  Call it
+    once the node's table is declared."""
+    if getattr(node, "_underact_parameter_rows", None) is None:
+        raise RuntimeError("add_set_check before declare_parameters")
+    node.__dict__.setdefault("_underact_set_checks", []).append(check)
 
 
 def model_parameters(prefix: str, defaults) -> list:
@@ -238,7 +263,7 @@ def control_rate_param(default: float = 100.0) -> Param:
 
 def desired_state_param(default=(0.0, 0.0, 0.0, 0.0)) -> Param:
     return Param("desired_state", tuple(default), "the desired state [q1, dq1, q2, dq2] (rad, rad/s) until a "
-                 "reference message says otherwise", kind="float_list", length=4)
+                 "reference message says otherwise", kind="float_list", length=4, runtime=True)
 
 
 # ---------------------------------------------------------------------------- one row on the spot

@@ -23,6 +23,7 @@ import threading
 
 from underact_core.errors import ParameterError
 
+from .parameters import mark_running
 from .qos import quick_acknowledgements
 
 
@@ -149,6 +150,7 @@ def spin_node(make_node, args=None, *, errors=(ParameterError,), executor=make_e
             except errors as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
+            mark_running(node)       # a set of a parameter the node would not apply is refused now
             spinner = executor()
             spinner.add_node(node)
             freeze_startup_objects()
