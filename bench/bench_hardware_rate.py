@@ -60,6 +60,7 @@ from underact_bringup.graph import RunConfig, realtime_graph, sim_graph
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_bringup.processes import ProcessGroup
 from underact_testing.domain import isolate_this_run
+from underact_ros.cpu_affinity import move_off
 
 from graph_bench import cpu_seconds
 
@@ -185,6 +186,10 @@ def board_run(form, rate, baud, seconds, tmp, counter, record=True, decimation=1
                     physics_rate=rate, board_port=link, board_baud=baud, controller_arm="arm_prototype.yaml", clock_mode="realtime",
                     controller_gains="gains_prototype.yaml", form=form, record=bag if record else "",
                     record_topics=BOARD_TOPICS, publish_decimation=decimation, board_frame_set=frame_set)
+    if form == "realtime" and run.loop_cpu() >= 0:
+        # the emulator stands for the board's own processor: off the loop's CPU, as bringup's
+        # --emulate keeps it (underact_ros/cpu_affinity.py)
+        move_off(run.loop_cpu(), [emulator.proc.pid])
     if form == "realtime":
         specs = realtime_graph(run, tmp)
         params_file = specs[0].params_files[0]

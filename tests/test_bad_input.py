@@ -37,6 +37,8 @@ def start_alone(package, executable, params, timeout=20):
     ("underact_control", "collocated_controller", {"compensation_velocity_scale": -0.02}, "compensation_velocity_scale"),
     ("underact_sim", "plant_simulator", {"motor_in_loop": "yes"}, "motor_in_loop"),
     ("underact_sim", "plant_simulator", {"motor_in_loop": True, "motor.Ra": 0.0}, "Ra"),
+    ("underact_realtime", "control_loop", {"cpu_affinity": 4096}, "cpu_affinity"),
+    ("underact_realtime", "control_loop", {"cpu_affinity": -3}, "cpu_affinity"),
 ])
 def test_invalid_parameter_stops_node_with_one_line(package, executable, params, named):
     result = start_alone(package, executable, params)

@@ -108,6 +108,36 @@ def test_the_emulated_board_runs_above_the_loop_in_real_time_only():
     assert "--socket /tmp/no-board " in emulator_line("--emulator-link", "socket")
 
 
+def test_the_realtime_form_in_real_time_pins_the_loop_and_keeps_the_emulator_off_its_cpu():
+    import os
+    import yaml
+
+    def commands(*args):
+        result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", "/tmp/no-board",
+                                 "--emulate", "--print-commands", *args], capture_output=True, text=True, timeout=30,
+                                env=graph_environment())
+        assert result.returncode == 0, result.stderr
+        lines = result.stdout.splitlines()
+        (emulator,) = [l for l in lines if "board_emulator" in l]
+        (loop,) = [l for l in lines if "control_loop" in l]
+        with open(loop.split("--params-file ", 1)[1].split()[0]) as f:
+            cpu = yaml.safe_load(f)["control_loop"]["ros__parameters"]["cpu_affinity"]
+        return emulator, cpu
+    last = sorted(os.sched_getaffinity(0))[-1] if len(os.sched_getaffinity(0)) >= 2 else -1
+    emulator, cpu = commands("--clock-mode", "realtime")
+    assert cpu == last and (f"--avoid-cpu {last}" in emulator if last >= 0 else "--avoid-cpu" not in emulator)
+    emulator, cpu = commands("--clock-mode", "realtime", "--cpu-affinity", "0")
+    assert cpu == 0 and emulator.endswith("--avoid-cpu 0")
+    emulator, cpu = commands("--clock-mode", "realtime", "--cpu-affinity", "-1")
+    assert cpu == -1 and "--avoid-cpu" not in emulator
+    emulator, cpu = commands()                        # lockstep on board time: no deadline, no pinning
+    assert cpu == -1 and "--avoid-cpu" not in emulator
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--cpu-affinity", "-2", "--print-commands"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip() == "bringup: cpu affinity must be a CPU number >= 0, or -1 (do not pin), got -2"
+
+
 def test_bad_arguments_are_one_line_errors():
     result = subprocess.run([executable_path("underact_bringup", "bringup"), "--physics-rate", "150",
                              "--control-rate", "100", "--print-commands"],

@@ -4,6 +4,7 @@ changes land between two samples, and a signal stops it with the motor off.
 
 No assertion here depends on timing: lockstep runs have no wall clock, and the realtime
 runs only check what happens, not how fast."""
+import json
 import math
 import os
 import signal
@@ -152,6 +153,49 @@ def test_sigint_stops_the_realtime_loop_with_the_motor_off(tmp_path):
     assert "motor off" in log and "SCHED_" in log
     # it published the whole time it ran, from both nodes' publishers
     assert all(math.isfinite(m.data) for m in collector.messages["torque_command"])
+
+
+def cpus_of(pid) -> list:
+    """The CPU mask of every thread of process `pid`, as sorted lists."""
+    return [sorted(os.sched_getaffinity(int(t))) for t in os.listdir(f"/proc/{pid}/task")]
+
+
+def children_of(pid) -> list:
+    kids = []
+    for stat in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{stat}/stat") as f:
+                if stat.isdigit() and f.read().rsplit(")", 1)[1].split()[1] == str(pid):
+                    kids.append(int(stat))
+        except (OSError, IndexError):
+            pass
+    return kids
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
+def test_in_real_time_the_process_runs_on_its_cpu_and_its_recording_process_off_it(tmp_path):
+    cpu = sorted(os.sched_getaffinity(0))[-1]
+    report = tmp_path / "timing.json"
+    run = RunConfig(scenario="x3", initial_state=THESIS_CASES["x3"], duration=0.0, clock_mode="realtime",
+                    control_rate=500.0, physics_rate=1000.0, form="realtime", record=str(tmp_path / "run.mcap"),
+                    timing_report=str(report))
+    assert run.loop_cpu() == cpu                      # the default in real time: the last CPU
+    collector = Collector({"joint_states": JointState})
+    group = ProcessGroup(output=None)
+    try:
+        proc = group.start(realtime_graph(run, str(tmp_path))[0])
+        assert wait_for(lambda: len(collector.messages["joint_states"]) >= 200, 60), group.lines
+        mine = cpus_of(proc.pid)
+        recorders = children_of(proc.pid)
+        theirs = [mask for kid in recorders for mask in cpus_of(kid)]
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)
+    finally:
+        group.stop()
+        collector.close()
+    assert mine and all(mask == [cpu] for mask in mine), mine
+    assert len(recorders) == 1 and theirs and all(cpu not in mask for mask in theirs), theirs
+    assert f"CPU {cpu} " in json.loads(report.read_text())["policy"]
 
 
 def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):

@@ -74,6 +74,9 @@ def add_run_arguments(parser: argparse.ArgumentParser):
                              "process at the hardware rate (default with --board)")
     parser.add_argument("--publish-decimation", type=int, default=1,
                         help="realtime form: publish every Nth sample (recording takes every sample)")
+    parser.add_argument("--cpu-affinity", type=int, default=None, metavar="CPU",
+                        help="realtime form in real time: run the loop's thread on this CPU, and the rest of "
+                             "the run off it (default: the last CPU when there are two or more; -1: do not pin)")
     parser.add_argument("--wait-for-readers", type=int, default=0, metavar="N",
                         help="lockstep: start only when N readers of joint_states besides the run's own are "
                              "matched (a ros2 topic echo, a test), so that they see the run from its first sample")
@@ -125,7 +128,7 @@ def run_config_from(args) -> RunConfig:
                      board_frame_set=args.frame_set,
                      emulate_board=args.emulate, emulator_link=args.emulator_link, conditions=args.conditions, switching_rule=args.switching_rule,
                      foxglove_port=args.foxglove, form=args.form, publish_decimation=args.publish_decimation,
-                     extra_subscribers=args.wait_for_readers)
+                     extra_subscribers=args.wait_for_readers, cpu_affinity=args.cpu_affinity)
 
 
 def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:

@@ -94,6 +94,20 @@ class RunConfig:
     # simulator, realtime for the board (only it holds the board's rate)
     form: str = ""
     publish_decimation: int = 1       # realtime form: publish every Nth sample (recording takes all)
+    # realtime form in real time: the CPU of the loop's thread (underact_ros/cpu_affinity.py);
+    # None = the last CPU when this process may use two or more, -1 = do not pin
+    cpu_affinity: int | None = None
+
+    def real_time(self) -> bool:
+        """Whether the run keeps the wall clock (not lockstep, not the emulator's board time)."""
+        return self.clock_mode == "realtime" or bool(self.board_port and not self.emulate_board)
+
+    def loop_cpu(self) -> int:
+        """The realtime form's loop CPU: cpu_affinity, or by default the last CPU in real time."""
+        if self.cpu_affinity is not None:
+            return self.cpu_affinity
+        from underact_ros.cpu_affinity import NO_PINNING, default_loop_cpu
+        return default_loop_cpu() if self.real_time() else NO_PINNING
 
     def __post_init__(self):
         if self.outer_loop not in ("pd", "pid"):
@@ -116,6 +130,9 @@ class RunConfig:
             self.torque_limit = c.torque_limit
             self.motor_in_loop = c.motor_in_loop
         from underact_core.switching import SWITCHING_RULES
+        if self.cpu_affinity is not None and (isinstance(self.cpu_affinity, bool) or not isinstance(
+                self.cpu_affinity, int) or self.cpu_affinity < -1):
+            raise ParameterError(f"cpu affinity must be a CPU number >= 0, or -1 (do not pin), got {self.cpu_affinity!r}")
         if self.switching_rule not in SWITCHING_RULES:
             raise ParameterError(f"switching rule must be one of {sorted(SWITCHING_RULES)}, got {self.switching_rule!r}")
         for option, value in (("--hysteresis-ratio", self.hysteresis_ratio), ("--hysteresis-band", self.hysteresis_band),
@@ -333,7 +350,8 @@ def realtime_params_file(run: RunConfig, directory: str | None = None) -> str:
             if spec.executable == "board_driver":
                 spec.params = {**spec.params, "duration": float(run.duration)}
     loop = {"hardware": "board" if run.board_port else "sim", "publish_decimation": int(run.publish_decimation),
-            "wait_for_subscribers": int(run.extra_subscribers), "timing_report": run.timing_report}
+            "wait_for_subscribers": int(run.extra_subscribers), "timing_report": run.timing_report,
+            "cpu_affinity": int(run.loop_cpu())}
     if run.record:
         from underact_bag.bagfile import default_bag_name
         from underact_bag.runinfo import default_bag_dir
@@ -369,6 +387,9 @@ def realtime_graph(run: RunConfig, directory: str | None = None) -> list:
     """The realtime form: one control process (plus the board emulator, if asked, and the
     reference node, so `ros2 param set /reference desired_state` works as in the graph)."""
     specs = [s for s in plant_specs(run) if s.executable == "board_emulator"] if run.board_port else []
+    if run.loop_cpu() >= 0 and run.real_time():
+        for spec in specs:          # the emulator stands for the board's processor: off the loop's CPU
+            spec.args = [*spec.args, "--avoid-cpu", str(run.loop_cpu())]
     board_time = run.board_port and run.emulate_board and run.clock_mode == "lockstep"
     specs.append(NodeSpec("underact_realtime", "control_loop",   # no __node remap: it holds several nodes
                           params_files=[realtime_params_file(run, directory)],

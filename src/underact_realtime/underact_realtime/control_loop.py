@@ -32,6 +32,9 @@ Parameters of node control_loop:
   wait_for_subscribers  readers of joint_states to wait for before sample 0 (0)
   start_delay        s after they matched (0.5)
   sched_priority     SCHED_FIFO priority of the loop thread (80; 0 = do not ask)
+  cpu_affinity       CPU of this process in real time (its threads share the loop's GIL); its
+                     recording process runs on the other CPUs (-1 = do not pin, the default;
+                     bringup gives the realtime form the last CPU: underact_ros/cpu_affinity.py)
   timing_report      JSON file for the loop's figures ('' = none)
   max_queue          samples the side thread may fall behind before the realtime loop
                      drops a sample's messages (counted; lockstep waits instead) (20000)
@@ -60,6 +63,7 @@ from underact_core.errors import ParameterError
 from underact_ros.parameters import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_parameters,
                                      declare_parameter, declare_vector, desired_state_param, add_set_check,
                                      mark_running)
+from underact_ros.cpu_affinity import NO_PINNING, pin_loop, split
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
@@ -434,6 +438,11 @@ class ControlProcess:
         self.wait_for = declare_count(n, "wait_for_subscribers", 0)
         self.start_delay = declare_float(n, "start_delay", 0.5)
         self.priority = declare_count(n, "sched_priority", 80)
+        self.cpu = declare(n, "cpu_affinity", NO_PINNING)
+        if isinstance(self.cpu, bool) or not isinstance(self.cpu, int) or self.cpu < NO_PINNING:
+            raise ParameterError(f"parameter cpu_affinity must be a CPU number >= 0, or -1 (do not pin), got {self.cpu!r}")
+        if self.cpu != NO_PINNING:
+            split(self.cpu, os.sched_getaffinity(0))      # a CPU this process cannot pin to: one line now
         self.timing_report = declare_string(n, "timing_report", "")
         max_queue = declare_count(n, "max_queue", 20000, low=1)
         requested_mode = declare_string(n, "clock_mode", "")
@@ -514,11 +523,23 @@ class ControlProcess:
             self.node.get_logger().warning(f"SCHED_FIFO refused ({exc}); the loop runs at normal priority")
             return "SCHED_OTHER (SCHED_FIFO refused)"
 
+    def pin_to_cpu(self) -> str:
+        """The loop's thread on cpu_affinity, the other threads and its recording process off it
+        (cpu_affinity.py); not in virtual time, where nothing waits for a deadline."""
+        if self.virtual_time or self.cpu == NO_PINNING:
+            return "any CPU"
+        recorder = [self.bag.proc.pid] if self.bag is not None else []
+        try:
+            return pin_loop(self.cpu, recorder)
+        except (OSError, ParameterError) as exc:
+            self.node.get_logger().warning(f"cpu_affinity {self.cpu} not applied ({exc}); the loop runs on any CPU")
+            return "any CPU (cpu_affinity refused)"
+
     def run(self, helper_threads=()) -> int:
         self.wait_for_readers()
         if self.stop.is_set():
             return 0
-        policy = self.ask_for_realtime([self.sink.thread, *helper_threads])
+        policy = self.ask_for_realtime([self.sink.thread, *helper_threads]) + ", " + self.pin_to_cpu()
         sys.setswitchinterval(1e-4)     # the loop waits at most this long for the GIL
         freeze_startup_objects()
         t0 = time.perf_counter()

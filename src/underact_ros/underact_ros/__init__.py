@@ -7,4 +7,6 @@
   messages.py    JointState <-> (stamp, state)
   cdr.py         the graph's messages as serialized bytes, written and read with struct
   qos.py         the reliable, deep QoS profile every graph topic uses
+  sample_publisher.py  per-sample publishing of serialized bytes, only while a reader is matched
+  cpu_affinity.py      the control loop's thread on a CPU of its own, the rest of ours off it
 """

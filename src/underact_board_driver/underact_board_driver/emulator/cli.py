@@ -8,6 +8,8 @@ import random
 import signal
 import sys
 
+from underact_core.errors import ParameterError
+
 from ..encoders import EncoderGeometry
 from ..firmware_c import FirmwareLibraryError
 from .board import BoardEmulator
@@ -122,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="realtime clock: run SCHED_FIFO at this priority (1-99; default 0: do not ask). The "
                         "emulator stands for the board's own processor, which no host process delays; "
                         "bringup asks 90, above the control loop's 80")
+    p.add_argument("--avoid-cpu", type=int, default=-1,
+                   help="realtime clock: keep off this CPU, the one the host's control loop is pinned to "
+                        "(control_loop's cpu_affinity): the board has a processor of its own (default -1: anywhere)")
     p.add_argument("--seed", type=int, default=None, help="seed of the fault generator")
     p.add_argument("--trace", help="write a CSV event trace here (see emulator/trace.py)")
     return p
@@ -182,6 +187,12 @@ def main(argv=None) -> int:
             emulator.say(f"SCHED_FIFO {args.sched_priority}")
         except (AttributeError, OSError) as exc:
             emulator.say(f"SCHED_FIFO {args.sched_priority} refused ({exc}); running at normal priority")
+    if args.avoid_cpu >= 0 and args.clock == "realtime":
+        from underact_ros.cpu_affinity import keep_off
+        try:
+            emulator.say(keep_off(args.avoid_cpu))
+        except ParameterError as exc:
+            emulator.say(f"--avoid-cpu {args.avoid_cpu} not applied: {exc}")
     try:
         if args.clock == "lockstep":
             emulator.run_lockstep(args.duration, args.lockstep_timeout)
