@@ -7,7 +7,7 @@ plant_simulator:
     duration: 30.0              # s; 0 runs until stopped
     initial_state: [2.0, 0.0, 2.0, 0.0]   # [q1, dq1, q2, dq2], thesis case x3(0)
     torque_limit: 1.41          # N m, stall torque at the gearbox output
-    lockstep_subscribers: 3     # readers of joint_states to wait for before sample 0
+    lockstep_subscribers: 2     # readers of joint_states to wait for before sample 0
     lockstep_timeout: 2.0       # s without a command before sample k is sent again
     start_delay: 0.5            # s of discovery settling after the graph matched
 controller1:

@@ -107,29 +107,28 @@ def test_controller_rejects_states_with_wrong_names_or_lengths():
 
 def test_supervisor_never_forwards_a_non_finite_controller_output():
     collector = Collector({"torque_command": Float64, "supervisor/active_controller": Float64})
-    state_pub = collector.node.create_publisher(JointState, "joint_states", reliable_qos())
     out_pubs = {w: collector.node.create_publisher(JointState, f"controller{w}/command", reliable_qos())
                 for w in (1, 2)}
     group = ProcessGroup(output=None)
+    x = (1.0, 0.0, 0.1, 0.0)          # E1 = 1 > E2 = 0.01: controller 1 is chosen for every sample
 
-    def output(which, stamp, u):
-        msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
-        msg.name = ["shoulder"]
-        msg.effort = [u]
-        out_pubs[which].publish(msg)
+    def output(which, stamp, u):      # a command: the state it answers, the output as its effort
+        out_pubs[which].publish(joint_state(stamp, x, u))
 
     try:
         group.start(NodeSpec("underact_control", "supervisor", "supervisor"))
         assert wait_for(lambda: collector.subs["torque_command"].get_publisher_count() >= 1)
         time.sleep(0.3)
-        # E1 = 1 > E2 = 0.01: controller 1 is chosen for every sample
         commands = collector.messages["torque_command"]
+        # a command without the state it answers is rejected, and decides nothing
+        bare = JointState()
+        bare.name, bare.effort = ["shoulder"], [0.3]
+        out_pubs[1].publish(bare)
+        assert wait_for(lambda: "controller1/command rejected" in "\n".join(group.lines.get("supervisor", [])))
         for k, (u1, expected) in enumerate([(math.nan, 0.0), (0.5, 0.5), (math.inf, 0.5), (-0.2, -0.2)]):
             stamp = (k + 1) * 10_000_000
-            output(2, stamp, 9.0)       # controller 2's output is never the one chosen
-            output(1, stamp, u1)        # outputs before the state: they wait for it
-            state_pub.publish(joint_state(stamp, (1.0, 0.0, 0.1, 0.0), 0.0))
+            output(2, stamp, 9.0)       # controller 2's output is never the one chosen: it waits
+            output(1, stamp, u1)
             assert wait_for(lambda: len(commands) == k + 1), group.lines
             assert commands[-1].data == expected
         time.sleep(0.3)

@@ -1,5 +1,6 @@
 """Replay reproduces a run: the joint_states of a recorded lockstep run, played into fresh
-controller1/controller2/supervisor processes, make them send the recorded torque commands
+controller1/controller2 processes (the supervisor hears the state through their commands), make
+them and a fresh supervisor send the recorded torque commands
 again, one for one.  The player is paced by torque_command (each state waits for its answer):
 a lockstep run steps in about a millisecond, faster than three fresh Python processes on
 a loaded CI machine answer, and the supervisor drops stamps that a newer answer overtook."""
@@ -39,7 +40,7 @@ def test_replaying_joint_states_into_fresh_nodes_reproduces_the_recorded_command
     recorder = NodeSpec("underact_bag", "recorder", "replay_recorder",
                         params={"output": str(replayed), "topics": OUTPUTS})
     player = NodeSpec("underact_bag", "player", "player", required=True,
-                      args=[str(original), "--topics", "/joint_states", "--wait-subscribers", "3",
+                      args=[str(original), "--topics", "/joint_states", "--wait-subscribers", "2",
                             "--pace-by", "/torque_command", "--delay", "2.0", "--no-clock"])
     group = ProcessGroup(output=None)
     probe = Collector({}, name="replay_probe")

@@ -111,7 +111,7 @@ NODE_PARAMETERS = (
     _positive("diagnostics_period", 1.0, "s between diagnostics messages"),
     Param("trace_file", "", "CSV of the DRIVE frames sent (seq, command time, send time, board seq); "
           "empty = none"),
-    Param("lockstep_subscribers", 3, "lockstep: readers on joint_states to wait for before the port is opened",
+    Param("lockstep_subscribers", 2, "lockstep: readers on joint_states to wait for before the port is opened",
           low=0),
     Param("start_delay", 0.5, "lockstep: s of discovery settling after the readiness barrier"),
     Param("duration", 0.0, "s of board time after which the run ends (duty 0, bridge off, exit 0); "

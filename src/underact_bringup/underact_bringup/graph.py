@@ -199,7 +199,7 @@ EMULATOR_PRIORITY = 90     # board_emulator's SCHED_FIFO priority in real time (
 
 def plant_specs(run: RunConfig) -> list:
     """The simulator, or on the hardware path the board driver (and the emulator if asked)."""
-    subscribers = 3 + run.extra_subscribers + (1 if run.record else 0)
+    subscribers = 2 + run.extra_subscribers + (1 if run.record else 0)    # the two controllers
     if run.board_port:
         # a real board runs in real time; the emulator also on board time (lockstep), where the
         # driver ends the run after `duration` board seconds, as the lockstep plant does

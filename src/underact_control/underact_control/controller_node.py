@@ -2,9 +2,9 @@
 
 `collocated_controller` (node controller1, eq. 3.23/3.26) and `noncollocated_controller`
 (node controller2, eq. 3.29/3.32).  For every state on joint_states each publishes its
-torque on controllerN/torque (Float64) and the same value on controllerN/command, a
-JointState stamped with the state's stamp, by which the supervisor pairs it with the
-state.  A state whose stamp was already answered (the lockstep plant re-sends a sample
+torque on controllerN/torque (Float64) and on controllerN/command: the state it answers
+(stamp, position, velocity) with the torque as the shoulder's effort.  The supervisor
+decides from that state and pairs the two outputs by its stamp (supervisor_node.py).  A state whose stamp was already answered (the lockstep plant re-sends a sample
 when a command got lost) is answered again with the same value, without stepping the
 PID integral twice.
 
@@ -118,7 +118,7 @@ class ControllerNode(Node):
         if stamp != self.last_stamp:
             self.last_torque = float(self.controller.torque(x, self.reference.value, self.dt))
             self.last_stamp = stamp
-        self.command_out.publish(cdr.command(stamp, self.last_torque))
+        self.command_out.publish(cdr.joint_state(stamp, x, self.last_torque))
         if self.torque_out.readers():
             self.torque_out.send(cdr.float64(self.last_torque))
 

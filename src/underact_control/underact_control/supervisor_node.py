@@ -6,11 +6,15 @@ control process use through SwitchedController.
 
 Pairing rule.  A decision is made once per state sample, from that sample's energies, and
 the command sent to the plant is the chosen controller's output computed from that same
-sample: both are keyed by the JointState stamp (controllers copy the state's stamp into
-controllerN/command).  Outputs and states may arrive in either order; the command goes
-out as soon as both halves of a pair are here, exactly once per stamp.  An output whose
-stamp matches no decision yet waits (a bounded number of stamps); a newer answered stamp
-drops everything older.
+sample: both are keyed by the JointState stamp.  The supervisor does not read joint_states:
+each controllerN/command carries the state it answers (stamp, position, velocity) with the
+output as the shoulder's effort.  The first command of a stamp brings the decision; the
+command to the plant goes out as soon as the chosen controller's output is here, exactly
+once per stamp.  A stamp older than one decided already is not decided again (the
+supervisor's rule only moves forward in time); an output whose stamp has no decision waits
+(a bounded number of stamps); a newer answered stamp drops everything older.  Reading the
+state from the commands saves the graph one of its seven deliveries per sample: in lockstep
+the graph ran 16 % faster (README, "The supervisor reads the state from the commands").
 
 A non-finite controller output is never forwarded: the last valid command is sent instead
 and the event is logged.
@@ -34,9 +38,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
-                                      STATE_TOPIC, MessageError)
+                                      MessageError, state_from_arrays)
 from underact_ros import cdr
-from underact_ros.messages import accepted_state
 from underact_ros.parameters import Param, add_set_check, declare_parameters
 from underact_ros.qos import reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
@@ -112,14 +115,15 @@ class SupervisorNode(Node):
         self.logic = Supervisor(switching_config_from_parameters(self))
         self.reference = ReferenceFollower(self)
         self.pairing = CommandPairing()
+        self.last_decided = None   # the newest stamp decided
         self.last_valid = 0.0
         self.command_out = None   # created once both controllers are matched, see below
         # the diagnostics are published only while a reader is matched (sample_publisher.py)
         self.active_out = SamplePublisher(self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos()))
         self.energy_outs = [SamplePublisher(self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()))
                             for i in (1, 2)]
-        # raw subscriptions and serialized publishing (cdr.py), as in the controller nodes
-        self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
+        # raw subscriptions and serialized publishing (cdr.py), as in the controller nodes; the
+        # state comes with the controllers' commands (see the pairing rule above)
         self.output_subs = [
             self.create_subscription(JointState, CONTROLLER_COMMAND_TOPIC.format(which),
                                      lambda data, w=which: self.on_output(w, data), reliable_qos(), raw=True)
@@ -152,39 +156,38 @@ class SupervisorNode(Node):
             self.ready_timer.cancel()
             self.get_logger().info("both controllers matched; torque_command open")
 
-    def on_state(self, data: bytes):
-        sample = accepted_state(self, data)
-        if sample is None:
-            return
-        stamp, x = sample
-        if stamp in self.pairing.answered or stamp in self.pairing.decisions:
-            return  # a re-sent sample: decided already
+    def decide(self, stamp, x) -> int:
+        """The decision for the state x sampled at `stamp`."""
+        self.last_decided = stamp
         previous = self.logic.active
         active = self.logic.select(stamp * 1e-9, x, self.reference.value)
         if previous is not None and active != previous:
             self.get_logger().debug(f"switch to controller {active} (E1 {self.logic.energies[0]:.4g}, "
                                     f"E2 {self.logic.energies[1]:.4g})")
-        energies = self.logic.energies
         self.send(self.pairing.add_decision(stamp, active))
-        # after the command (if it could go already): keep the diagnostics off the
-        # state-to-command path where possible
+        return active
+
+    def publish_diagnostics(self, active):
         f = cdr.float64
         if self.active_out.readers():
             self.active_out.send(f(float(active)))
-        for out, e in zip(self.energy_outs, energies):
+        for out, e in zip(self.energy_outs, self.logic.energies):
             if out.readers():
                 out.send(f(float(e)))
 
     def on_output(self, which, data: bytes):
         try:
-            stamp, _, _, _, effort = cdr.read_joint_state(data)
+            stamp, names, position, velocity, effort = cdr.read_joint_state(data)
+            x = state_from_arrays(names, position, velocity)
+            if not effort:
+                raise MessageError("effort is empty: it carries the controller's output")
         except MessageError as exc:
             self.get_logger().warning(f"controller{which}/command rejected: {exc}")
             return
-        if len(effort) != 1:
-            self.get_logger().warning(f"controller{which}/command rejected: effort must have 1 entry, got {len(effort)}")
-            return
+        active = self.decide(stamp, x) if self.last_decided is None or stamp > self.last_decided else None
         self.send(self.pairing.add_output(which, stamp, effort[0]))
+        if active is not None:      # after the command: the diagnostics stay off the state-to-command path
+            self.publish_diagnostics(active)
 
     def send(self, torque):
         if torque is None:

@@ -9,10 +9,11 @@ Every node uses relative topic names, so a whole graph can be pushed into a name
   torque_command          std_msgs/Float64        supervisor -> plant or board driver (N m)
   controller1/torque      std_msgs/Float64        collocated PFL output, for inspection
   controller2/torque      std_msgs/Float64        non-collocated PFL output, for inspection
-  controller1/command     sensor_msgs/JointState  the same output, stamped with the stamp of
-  controller2/command                             the state it was computed from (name
-                                                  shoulder, effort [u]); the supervisor
-                                                  pairs outputs and states by this stamp
+  controller1/command     sensor_msgs/JointState  the state the output was computed from
+  controller2/command                             (its stamp, names, position, velocity)
+                                                  with the output as the shoulder's effort
+                                                  [u, 0]: the supervisor decides from that
+                                                  state and pairs the outputs by its stamp
   supervisor/active_controller  std_msgs/Float64  1.0 or 2.0, once per decision
   supervisor/energy1, supervisor/energy2  std_msgs/Float64  E1, E2 of that state
   reference               sensor_msgs/JointState  desired state: position (qd1, qd2),

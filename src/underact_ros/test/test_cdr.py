@@ -74,27 +74,12 @@ def test_the_arms_own_layout_takes_the_one_struct_path_and_reads_the_same():
 
 
 @pytest.mark.parametrize("stamp,torque", [(0, 0.0), (1_488_281_250, -1.41), (7 * 10**9 + 1, math.inf)])
-def test_command_and_clock_bytes_are_what_rclpy_reads(stamp, torque):
-    msg = deserialize_message(cdr.command(stamp, torque), JointState)
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
-    assert list(msg.name) == ["shoulder"] and list(msg.effort) == [torque]
-    assert len(msg.position) == 0 and len(msg.velocity) == 0
+def test_clock_and_float64_bytes_are_what_rclpy_reads(stamp, torque):
     clock = Clock()
     clock.clock.sec, clock.clock.nanosec = divmod(stamp, 10**9)
     assert cdr.clock(stamp) == serialize_message(clock)
     assert cdr.read_float64(serialize_message(Float64(data=torque))) == torque
-
-
-@pytest.mark.parametrize("stamp,torque", [(0, 0.0), (1_488_281_250, -1.41), (7 * 10**9 + 1, math.inf)])
-def test_a_command_reads_back_by_its_fixed_layout_and_its_near_misses_by_the_general_one(stamp, torque):
-    expected = (stamp, ("shoulder",), (), (), (torque,))
-    assert cdr.read_joint_state(cdr.command(stamp, torque)) == expected
-    assert cdr.read_joint_state(serialize_message(_message(stamp, "", ["shoulder"], [], [], [torque]))) == expected
-    # the same name with two efforts, a position, or another name is not a command's layout
-    for names, position, effort in ((["shoulder"], [], [torque, 2.0]), (["shoulder"], [0.5], [torque]),
-                                    (["elbow"], [], [torque])):
-        data = cdr.joint_state_of(stamp, names, position, [], effort)
-        assert cdr.read_joint_state(data) == (stamp, tuple(names), tuple(position), (), tuple(effort))
+    assert deserialize_message(cdr.float64(torque), Float64).data == torque
 
 
 @pytest.mark.parametrize("data,named", [

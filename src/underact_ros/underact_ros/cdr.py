@@ -88,7 +88,7 @@ def _align(offset: int, size: int) -> int:
 
 
 def joint_state_of(stamp_ns: int, names, position, velocity, effort, frame_id: str = "") -> bytes:
-    """Any sensor_msgs/JointState (the controllers' one-entry commands among them)."""
+    """Any sensor_msgs/JointState."""
     frame, offset = _string(frame_id, 8)
     out = [_stamp(stamp_ns), frame]
     out.append(struct.pack("<I", len(names)))
@@ -106,16 +106,6 @@ def joint_state_of(stamp_ns: int, names, position, velocity, effort, frame_id: s
             offset += pad + 8 * len(values)
     return ENCAPSULATION + b"".join(out)
 
-
-def command(stamp_ns: int, torque: float) -> bytes:
-    """controllerN/command: a JointState stamped with the state it answers, name
-    ["shoulder"], effort [torque]."""
-    return ENCAPSULATION + _stamp(stamp_ns) + _COMMAND_BODY + _FLOAT64.pack(torque)
-
-
-_COMMAND_NAMES = ("shoulder",)
-_COMMAND_BODY = joint_state_of(0, _COMMAND_NAMES, (), (), (0.0,))[12:-8]
-_COMMAND_SIZE = 12 + len(_COMMAND_BODY) + 8
 
 _U32 = struct.Struct("<I")
 
@@ -135,8 +125,8 @@ def _not_cdr(data, what):
 def read_joint_state(data) -> tuple:
     """(stamp_ns, names, position, velocity, effort) of a serialized sensor_msgs/JointState;
     names a tuple of str, the arrays tuples of float.  MessageError if the bytes are not one.
-    The arm's own layout (names shoulder, elbow; 2 values each) and a controller's command
-    (cdr.command) are read with one struct call."""
+    The arm's own layout (names shoulder, elbow; 2 values each: joint_states and the
+    controllers' commands) is read with one struct call."""
     if len(data) < 4 + 8 or data[:2] != ENCAPSULATION[:2]:
         raise MessageError(_not_cdr(data, "JointState"))
     try:
@@ -146,8 +136,6 @@ def read_joint_state(data) -> tuple:
             n1, p1, p2, n2, v1, v2, n3, e1, e2 = _VALUES.unpack_from(data, 4 + _AFTER_NAMES)
             if n1 == n2 == n3 == 2:
                 return stamp, JOINT_NAMES, (p1, p2), (v1, v2), (e1, e2)
-        elif len(data) == _COMMAND_SIZE and data[12:_COMMAND_SIZE - 8] == _COMMAND_BODY:
-            return stamp, _COMMAND_NAMES, (), (), _FLOAT64.unpack_from(data, _COMMAND_SIZE - 8)
         body = memoryview(data)[4:]
         offset = 8
         strings = []

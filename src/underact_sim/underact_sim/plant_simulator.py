@@ -57,7 +57,7 @@ PARAMETERS = (
     Param("duration", 30.0, "s of arm time after which the run ends; 0 = until stopped", low=0.0),
     Param("torque_limit", STALL_TORQUE, "saturation of the applied torque, N m; 0 = no limit", low=0.0,
           finite=False),
-    Param("lockstep_subscribers", 3.0, "lockstep: readers on joint_states to wait for before sample 0", low=0.0),
+    Param("lockstep_subscribers", 2.0, "lockstep: readers on joint_states to wait for before sample 0", low=0.0),
     Param("lockstep_timeout", 2.0, "lockstep: s without a command after which the sample is sent again",
           low=0.0, low_open=True),
     Param("start_delay", 0.5, "s of discovery settling after the readiness barrier", low=0.0),
