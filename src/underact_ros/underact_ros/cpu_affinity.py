@@ -73,7 +73,8 @@ def pin_loop(cpu: int, other_processes=()) -> str:
             os.sched_setaffinity(tid, {cpu})
         except OSError:
             pass
-    return f"CPU {cpu} (the recording process and the emulator on {','.join(str(c) for c in sorted(rest))})"
+    moved = f" (the {len(other_processes)} other process(es) on {','.join(str(c) for c in sorted(rest))})"
+    return f"CPU {cpu}" + (moved if other_processes else "")
 
 
 def keep_off(cpu: int) -> str:
