@@ -29,14 +29,13 @@ from underact_core.control_laws import (COLLOCATED, DEFAULT_INTEGRAL_LIMIT, GAIN
 from underact_core.interfaces import CONTROLLER_COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, STATE_TOPIC
 from underact_ros import cdr
 from underact_ros.messages import accepted_state
-from underact_ros.parameters import (Param, add_set_check, control_rate_param, declare_arm, declare_parameter,
-                                     declare_parameters)
+from underact_ros.parameters import Param, control_rate_param, declare_arm, declare_parameter, declare_parameters
 from underact_ros.qos import reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 
 from .reference_input import ReferenceFollower
-from .runtime_parameters import desired_after, gains_after
+from .runtime_parameters import controller_after, follow_sets
 
 
 COMPENSATION_VELOCITY_SCALE = Param(
@@ -91,22 +90,15 @@ class ControllerNode(Node):
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, reliable_qos(), raw=True)
         # a set parameter is checked here and applied after it is stored (runtime_parameters.py):
         # the executor runs these between two samples' callbacks
-        add_set_check(self, self.check_parameters)
-        self.add_post_set_parameters_callback(self.apply_parameters)
+        follow_sets(self, lambda params: controller_after(self.controller.gains, params), self.apply_parameters)
         kind = "collocated" if which == COLLOCATED else "non-collocated"
         self.get_logger().info(f"{kind} PFL, kp {gains.kp:g} kv {gains.kv:g} ki {gains.ki:g}, "
                                f"desired {list(self.reference.value)}")
 
-    def check_parameters(self, params):
-        gains_after(self.controller.gains, params)
-        desired_after(params)
-
-    def apply_parameters(self, params):
-        gains = gains_after(self.controller.gains, params)
+    def apply_parameters(self, gains, desired):
         if gains != self.controller.gains:
             self.controller.gains = gains          # the integral state is kept
             self.get_logger().info(f"gains now kp {gains.kp:g} kv {gains.kv:g} ki {gains.ki:g}")
-        desired = desired_after(params)
         if desired is not None:
             self.reference.set(desired)
 

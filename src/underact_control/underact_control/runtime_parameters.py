@@ -63,3 +63,22 @@ def desired_after(params):
         if name == "desired_state":
             value = SwitchedController._state(v, "parameter desired_state")
     return value
+
+
+def controller_after(gains: OuterLoopGains, params) -> tuple:
+    """(gains, desired state or None) once `params` are set on a controller node."""
+    return gains_after(gains, params), desired_after(params)
+
+
+def supervisor_after(config: SwitchingConfig, params) -> tuple:
+    """(switching rule, desired state or None) once `params` are set on the supervisor."""
+    return switching_after(config, params), desired_after(params)
+
+
+def follow_sets(node, after, apply):
+    """Sets of the node's runtime parameters: `after(params)` is checked once the rows' own
+    checks pass (a ParameterError refuses the set with its line), and `apply(*after(params))`
+    runs once the values are stored; the executor calls both between two samples."""
+    from underact_ros.parameters import add_set_check
+    add_set_check(node, after)
+    node.add_post_set_parameters_callback(lambda params: apply(*after(params)))

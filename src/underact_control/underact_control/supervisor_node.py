@@ -40,7 +40,7 @@ from std_msgs.msg import Float64
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       MessageError, state_from_arrays)
 from underact_ros import cdr
-from underact_ros.parameters import Param, add_set_check, declare_parameters
+from underact_ros.parameters import Param, declare_parameters
 from underact_ros.qos import reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
@@ -48,7 +48,7 @@ from underact_core.switched_controller import CommandPairing  # noqa: F401  (the
 from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig
 
 from .reference_input import ReferenceFollower
-from .runtime_parameters import SWITCHING_FIELDS, desired_after, switching_after
+from .runtime_parameters import SWITCHING_FIELDS, follow_sets, supervisor_after
 
 _SWITCHING_DESCRIPTIONS = {
     "hysteresis_ratio": "switch only when the other energy exceeds (1 + this) times the active one's "
@@ -133,20 +133,13 @@ class SupervisorNode(Node):
         # control path can answer.
         self.ready_timer = self.create_timer(0.02, self.open_command_output)
         # set parameters: checked, then applied between two samples (runtime_parameters.py)
-        add_set_check(self, self.check_parameters)
-        self.add_post_set_parameters_callback(self.apply_parameters)
+        follow_sets(self, lambda params: supervisor_after(self.logic.config, params), self.apply_parameters)
         self.get_logger().info(describe_switching(self.logic.config))
 
-    def check_parameters(self, params):
-        switching_after(self.logic.config, params)
-        desired_after(params)
-
-    def apply_parameters(self, params):
-        config = switching_after(self.logic.config, params)
+    def apply_parameters(self, config, desired):
         if config != self.logic.config:
             self.logic.config = config
             self.get_logger().info(describe_switching(config))
-        desired = desired_after(params)
         if desired is not None:
             self.reference.set(desired)
 

@@ -57,18 +57,17 @@ from underact_core.closed_loop import STALL_TORQUE, Rates, steps_for
 from underact_core.control_laws import COLLOCATED, GAIN_FIELDS, NONCOLLOCATED, OuterLoopGains
 from underact_core.hardware import SimulatedHardware
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC,
-                                      JOINT_NAMES, REFERENCE_TOPIC, STATE_TOPIC, MessageError,
+                                      REFERENCE_TOPIC, STATE_TOPIC, MessageError,
                                       reference_from_arrays)
 from underact_core.errors import ParameterError
 from underact_ros.parameters import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_parameters,
-                                     declare_parameter, declare_vector, desired_state_param, add_set_check,
-                                     mark_running)
+                                     declare_parameter, declare_vector, desired_state_param, mark_running)
 from underact_ros.cpu_affinity import NO_PINNING, pin_loop, split
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
 from underact_control.controller_node import controller_model_from_parameters, gain_parameters
-from underact_control.runtime_parameters import desired_after, gains_after, switching_after
+from underact_control.runtime_parameters import controller_after, follow_sets, supervisor_after
 from underact_control.supervisor_node import describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
 
@@ -114,16 +113,9 @@ class ControllerParameters(Node):
         self.arm = controller_model_from_parameters(self)
         self.desired = declare_parameter(self, desired_state_param())     # the graph node's row
         self.torque_pub = self.create_publisher(Float64, CONTROLLER_TORQUE_TOPIC.format(which), reliable_qos())
-        add_set_check(self, self.check_parameters)     # after the rows' own checks
-        self.add_post_set_parameters_callback(self.apply_parameters)
+        follow_sets(self, lambda params: controller_after(self.gains, params), self.apply_parameters)
 
-    def check_parameters(self, params):
-        gains_after(self.gains, params)
-        desired_after(params)
-
-    def apply_parameters(self, params):
-        gains = gains_after(self.gains, params)
-        reference = desired_after(params)
+    def apply_parameters(self, gains, reference):
         loop = self.loop_ref()
         if gains != self.gains:
             self.gains = gains
@@ -146,8 +138,7 @@ class SupervisorParameters(Node):
         self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
         self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
         self.create_subscription(JointState, REFERENCE_TOPIC, self.on_reference, reliable_qos(1, latched=True))
-        add_set_check(self, self.check_parameters)     # after the rows' own checks
-        self.add_post_set_parameters_callback(self.apply_parameters)
+        follow_sets(self, lambda params: supervisor_after(self.config, params), self.apply_parameters)
 
     def on_reference(self, msg):
         try:
@@ -159,13 +150,7 @@ class SupervisorParameters(Node):
         if loop is not None:
             loop.submit(lambda c, r=value: c.set_reference(r))
 
-    def check_parameters(self, params):
-        switching_after(self.config, params)
-        desired_after(params)
-
-    def apply_parameters(self, params):
-        config = switching_after(self.config, params)
-        reference = desired_after(params)
+    def apply_parameters(self, config, reference):
         loop = self.loop_ref()
         if config != self.config:
             self.config = config
