@@ -131,6 +131,8 @@ def test_supervisor_never_forwards_a_non_finite_controller_output():
             output(1, stamp, u1)
             assert wait_for(lambda: len(commands) == k + 1), group.lines
             assert commands[-1].data == expected
+        output(1, 15_000_000, 0.7)      # a stamp older than one decided: not decided again, not sent
+        output(2, 15_000_000, 0.7)
         time.sleep(0.3)
         assert len(commands) == 4
     finally:
