@@ -155,6 +155,17 @@ def test_sigint_stops_the_realtime_loop_with_the_motor_off(tmp_path):
     assert all(math.isfinite(m.data) for m in collector.messages["torque_command"])
 
 
+def set_loop_parameter(spec, name, value):
+    """Change one of the control_loop node's parameters in the params file the bringup wrote."""
+    import yaml
+    path = spec.params_files[0]
+    with open(path) as f:
+        doc = yaml.safe_load(f)
+    doc["control_loop"]["ros__parameters"][name] = value
+    with open(path, "w") as f:
+        yaml.safe_dump(doc, f, sort_keys=False)
+
+
 def cpus_of(pid) -> list:
     """The CPU mask of every thread of process `pid`, as sorted lists."""
     return [sorted(os.sched_getaffinity(int(t))) for t in os.listdir(f"/proc/{pid}/task")]
@@ -173,7 +184,10 @@ def children_of(pid) -> list:
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
-def test_in_real_time_the_process_runs_on_its_cpu_and_its_recording_process_off_it(tmp_path):
+@pytest.mark.parametrize("priority", [80, 0])
+def test_in_real_time_the_process_runs_on_its_cpu_and_its_recording_process_off_it(tmp_path, priority):
+    """With SCHED_FIFO (CI runs as root); without it (not asked, or refused) the process must
+    stay free to move."""
     cpu = sorted(os.sched_getaffinity(0))[-1]
     report = tmp_path / "timing.json"
     run = RunConfig(scenario="x3", initial_state=THESIS_CASES["x3"], duration=0.0, clock_mode="realtime",
@@ -183,7 +197,9 @@ def test_in_real_time_the_process_runs_on_its_cpu_and_its_recording_process_off_
     collector = Collector({"joint_states": JointState})
     group = ProcessGroup(output=None)
     try:
-        proc = group.start(realtime_graph(run, str(tmp_path))[0])
+        spec = realtime_graph(run, str(tmp_path))[0]
+        set_loop_parameter(spec, "sched_priority", priority)
+        proc = group.start(spec)
         assert wait_for(lambda: len(collector.messages["joint_states"]) >= 200, 60), group.lines
         mine = cpus_of(proc.pid)
         recorders = children_of(proc.pid)
@@ -193,9 +209,13 @@ def test_in_real_time_the_process_runs_on_its_cpu_and_its_recording_process_off_
     finally:
         group.stop()
         collector.close()
+    policy = json.loads(report.read_text())["policy"]
+    if not policy.startswith("SCHED_FIFO"):         # not permitted here: then it must not pin either
+        assert policy.endswith("any CPU (no SCHED_FIFO)") and all(len(mask) > 1 for mask in mine), (policy, mine)
+        return
     assert mine and all(mask == [cpu] for mask in mine), mine
     assert len(recorders) == 1 and theirs and all(cpu not in mask for mask in theirs), theirs
-    assert f"CPU {cpu} " in json.loads(report.read_text())["policy"]
+    assert f"CPU {cpu} " in policy
 
 
 def test_sigint_on_the_board_form_disables_the_bridge_last(tmp_path):

@@ -32,9 +32,10 @@ Parameters of node control_loop:
   wait_for_subscribers  readers of joint_states to wait for before sample 0 (0)
   start_delay        s after they matched (0.5)
   sched_priority     SCHED_FIFO priority of the loop thread (80; 0 = do not ask)
-  cpu_affinity       CPU of this process in real time (its threads share the loop's GIL); its
-                     recording process runs on the other CPUs (-1 = do not pin, the default;
-                     bringup gives the realtime form the last CPU: underact_ros/cpu_affinity.py)
+  cpu_affinity       CPU of this process in real time with SCHED_FIFO (its threads share the
+                     loop's GIL); its recording process runs on the other CPUs (-1 = do not
+                     pin, the default; bringup gives the realtime form the last CPU:
+                     underact_ros/cpu_affinity.py)
   timing_report      JSON file for the loop's figures ('' = none)
   max_queue          samples the side thread may fall behind before the realtime loop
                      drops a sample's messages (counted; lockstep waits instead) (20000)
@@ -508,11 +509,16 @@ class ControlProcess:
             self.node.get_logger().warning(f"SCHED_FIFO refused ({exc}); the loop runs at normal priority")
             return "SCHED_OTHER (SCHED_FIFO refused)"
 
-    def pin_to_cpu(self) -> str:
-        """The loop's thread on cpu_affinity, the other threads and its recording process off it
-        (cpu_affinity.py); not in virtual time, where nothing waits for a deadline."""
+    def pin_to_cpu(self, realtime_policy: bool) -> str:
+        """This process on cpu_affinity, its recording process off it (cpu_affinity.py).  Not in
+        virtual time, where nothing waits for a deadline, and not without SCHED_FIFO: a process
+        of normal priority pinned to one CPU waits there behind whatever else runs on it."""
         if self.virtual_time or self.cpu == NO_PINNING:
             return "any CPU"
+        if not realtime_policy:
+            self.node.get_logger().warning(f"cpu_affinity {self.cpu} not applied: without SCHED_FIFO the loop "
+                                           f"would wait behind other processes on that CPU; it runs on any CPU")
+            return "any CPU (no SCHED_FIFO)"
         recorder = [self.bag.proc.pid] if self.bag is not None else []
         try:
             return pin_loop(self.cpu, recorder)
@@ -524,7 +530,8 @@ class ControlProcess:
         self.wait_for_readers()
         if self.stop.is_set():
             return 0
-        policy = self.ask_for_realtime([self.sink.thread, *helper_threads]) + ", " + self.pin_to_cpu()
+        policy = self.ask_for_realtime([self.sink.thread, *helper_threads])
+        policy += ", " + self.pin_to_cpu(policy.startswith("SCHED_FIFO"))
         sys.setswitchinterval(1e-4)     # the loop waits at most this long for the GIL
         freeze_startup_objects()
         t0 = time.perf_counter()
