@@ -13,8 +13,8 @@ command to the plant goes out as soon as the chosen controller's output is here,
 once per stamp.  A stamp older than one decided already is not decided again (the
 supervisor's rule only moves forward in time); an output whose stamp has no decision waits
 (a bounded number of stamps); a newer answered stamp drops everything older.  Reading the
-state from the commands saves the graph one of its seven deliveries per sample: in lockstep
-the graph ran 16 % faster (README, "The supervisor reads the state from the commands").
+state from the commands saves the graph one of its six deliveries per sample (README, "The
+control process on a CPU of its own, and the state through the commands").
 
 A non-finite controller output is never forwarded: the last valid command is sent instead
 and the event is logged.
