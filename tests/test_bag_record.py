@@ -38,6 +38,12 @@ def stop(proc, sig, timeout=15):
     return proc.wait(timeout=timeout)
 
 
+# Topics every rclpy node has: recording all topics takes what of them happens to come. A
+# node's start-up parameter events (use_sim_time, start_type_description_service) reach the
+# recorder only if discovery matched its reader first: on a fresh clone beside a CPU hog
+# the synthetic publisher's two did, once.
+ROS_OWN_TOPICS = ("/rosout", "/parameter_events")
+
 RUN_METADATA = {"run": {"scenario": "synthetic", "desired_state": [0.5, 0.0, -0.25, 0.0], "control_rate": 1000.0},
                 "plant_arm": {"m1": "0.12", "m2": "0.05"}}
 
@@ -57,7 +63,7 @@ def test_every_message_at_1khz_is_recorded_with_the_published_values(tmp_path):
     assert code == 0, (tmp_path / "recorder.err").read_text()
     info = bag_info(str(bag))
     assert info.complete
-    recorded = {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"}
+    recorded = {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t not in ROS_OWN_TOPICS}
     assert recorded == published                     # every topic, every message, nothing extra
     assert published["joint_states"] == 5000 and published[syn.EXTRA_TOPIC] == 500
     assert info.topics["/joint_states"]["type"] == "sensor_msgs/msg/JointState"
@@ -74,7 +80,7 @@ def test_every_message_at_1khz_is_recorded_with_the_published_values(tmp_path):
     index = {t: 0 for t in published}
     for topic, log_time, publish_time, msg in iter_decoded(str(bag)):
         name = topic.lstrip("/")
-        if name == "rosout":
+        if "/" + name in ROS_OWN_TOPICS:
             continue
         k = index[name]
         index[name] += 1
@@ -150,7 +156,7 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
     published = json.loads(counts_line)
     assert code == 0, (tmp_path / "recorder.err").read_text()
     info = bag_info(str(bag))
-    assert {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t != "/rosout"} == published
+    assert {t.lstrip("/"): v["count"] for t, v in info.topics.items() if t not in ROS_OWN_TOPICS} == published
 
 
 def test_a_drain_cut_short_by_drain_timeout_says_so(tmp_path):
