@@ -136,6 +136,10 @@ def test_the_realtime_form_in_real_time_pins_the_loop_and_keeps_the_emulator_off
                             capture_output=True, text=True, timeout=30, env=graph_environment())
     assert result.returncode == 2
     assert result.stderr.strip() == "bringup: cpu affinity must be a CPU number >= 0, or -1 (do not pin), got -2"
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--cpu-affinity", "4096", "--print-commands"],
+                            capture_output=True, text=True, timeout=30, env=graph_environment())
+    assert result.returncode == 2
+    assert result.stderr.strip().startswith("bringup: parameter cpu_affinity: CPU 4096 is not one this process may run on")
 
 
 def test_bad_arguments_are_one_line_errors():
