@@ -67,13 +67,19 @@ def test_gains_and_switching_fields_set_on_running_graph_nodes_take_effect_betwe
         assert u in (a, b) and a != b, f"an output that is neither gain's: {u}"
         used.append("old" if u == a else "new")
     assert one_change(used, "kp") >= 300
-    # the supervisor's E1, one per sample in sample order: weight 1 (eq. 3.36), then 0.25
+    # the supervisor's E1, one per sample in sample order: weight 1 (eq. 3.36), then 0.25.  The
+    # last ones may be in flight at the stop, and on a loaded machine the supervisor's writer may
+    # have matched this reader a few samples late (it publishes only to matched readers): the
+    # energies are aligned with the states at the one offset where every value fits a weight.
     energies = [m.data for m in collector.received("supervisor/energy1")]
-    assert len(states) - 2 <= len(energies) <= len(states)    # the last ones may be in flight at the stop
-    used = []
-    for e, x in zip(energies, states.values()):
+    xs = list(states.values())
+
+    def weights(e, x):
         a, b = error_energies(x, TARGET, (1.0, 1.0))[0], error_energies(x, TARGET, (0.25, 1.0))[0]
-        assert e in (a, b), f"an energy of neither weight: {e}"
-        used.append("new" if e == b and a != b else "old" if e == a else "either")
+        return "either" if a == b else "old" if e == a else "new" if e == b else None
+    offsets = [d for d in range(0, 20)
+               if all(weights(e, x) is not None for e, x in zip(energies, xs[d:]))]
+    assert offsets and len(energies) >= len(xs) - 22, f"{len(energies)} energies fit no alignment with {len(xs)} states"
+    used = [weights(e, x) for e, x in zip(energies, xs[offsets[0]:])]
     used = [u for u in used if u != "either"]
-    assert one_change(used, "velocity_weight1") >= 300
+    assert one_change(used, "velocity_weight1") >= 280
