@@ -3,7 +3,7 @@
 ros2_control's controller_manager takes a `cpu_affinity` parameter for its update thread;
 control_loop does the same.  On this 2-core machine, with the loop's thread free to move, the
 board cycle (sample read to DRIVE written) had a p99 of 250-260 µs against a p50 of 72 µs; with
-the control process on CPU 1 and its recording process and the emulator on CPU 0, p99 105 µs
+the control process on CPU 1 and its recording process and the emulator on CPU 0, p99 104-112 µs
 (README, "The control process on a CPU of its own").  The write that wakes another process no
 longer pulls it onto the loop's core, and no other process of ours competes there.  With only
 the loop's thread on CPU 1 and the process's other threads on CPU 0 it was worse than no
