@@ -59,10 +59,18 @@ def test_gains_and_switching_fields_set_on_running_graph_nodes_take_effect_betwe
     states = {}
     for stamp, x, _ in collector.states():       # a re-sent sample comes twice: keep one
         states.setdefault(stamp, x)
-    # controller1's outputs, paired with their states by stamp (PD: a pure function of x)
+    # controller1's outputs, paired with their states by stamp (PD: a pure function of x).  The
+    # readers are reliable and deep, so no state is lost in the middle; but the collector's two
+    # readers match their writers at different moments and are closed with samples in flight, so
+    # a command at either end may come without its state.  Those are left out, and only those.
+    first, last = min(states), max(states)
     used = []
     for m in collector.received("controller1/command"):
-        x = states[stamp_to_ns(m.header.stamp)]
+        stamp = stamp_to_ns(m.header.stamp)
+        if stamp not in states:
+            assert not first <= stamp <= last, f"the state of a command at {stamp} ns was not received"
+            continue
+        x = states[stamp]
         u, a, b = m.effort[0], old.torque(x, TARGET, 0.01), new.torque(x, TARGET, 0.01)
         assert u in (a, b) and a != b, f"an output that is neither gain's: {u}"
         used.append("old" if u == a else "new")
