@@ -12,6 +12,7 @@ import socket
 import sys
 import time
 
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
 from underact_core.errors import ParameterError
@@ -42,6 +43,9 @@ PARAMETERS = (
     Param("max_bag_size", 0, "bytes: split the bag into a new file beyond this size; 0 = never", low=0),
     Param("max_bag_duration", 0.0, "s: split the bag into a new file after this long; 0 = never", low=0.0),
     Param("queue_depth", 10000, "subscription history depth (10 s of a 1 kHz topic)", low=1),
+    Param("batch_period", 0.002, "s: after taking what is queued, wait this long before the next take, so that "
+          "each wake takes a batch (the bag's log time is the reception time all the same); 0 = take each "
+          "message as it comes", low=0.0, high=0.05),
     Param("discovery_period", 0.2, "s between looks for new topics", low=0.0, low_open=True),
     Param("duration", 0.0, "s: stop by itself after this long; 0 = until Ctrl-C / SIGTERM", low=0.0),
     Param("drain_time", 0.3, "s: after a stop request, keep taking queued messages until none came for this long",
@@ -53,6 +57,10 @@ PARAMETERS = (
     Param("ready_timeout", 30.0, "s: subscribe to joint_states after this long even if a ready topic has no "
           "publisher yet (with a warning)", low=0.0),
 )
+
+# Messages taken per topic in one sweep after a callback (Recorder._take_queued): a 1 kHz topic
+# queues a few between two callbacks; the bound keeps the executor's timers running behind a backlog.
+SWEEP_LIMIT = 200
 
 
 class Recorder(Node):
@@ -82,6 +90,7 @@ class Recorder(Node):
         self.depth = p["queue_depth"]
         discovery_period = p["discovery_period"]
         self.duration = p["duration"]
+        self.batch_period = p["batch_period"]
         self.drain_time = p["drain_time"]
         self.drain_timeout = p["drain_timeout"]
         self.ready_topics = [self._resolve(t) for t in p["ready_topics"]]
@@ -178,7 +187,7 @@ class Recorder(Node):
         if old is not None:
             self.destroy_subscription(old[0])
         sub = self.create_subscription(
-            cls, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
+            cls, topic, lambda data, info, t=topic: self._on_callback(t, data, info), qos, raw=True)
         self.subscriptions_by_topic[topic] = (sub, type_name, qos)
         self.pending.pop(topic, None)
 
@@ -232,6 +241,32 @@ class Recorder(Node):
         type_hash = str(infos[0].topic_type_hash) if infos else ""
         self.bag.add_topic(topic, type_name, profiles_to_yaml([i.qos_profile for i in infos]),
                            type_hash if type_hash.startswith("RIHS") else "")
+
+    def _on_callback(self, topic, data, info):
+        self._on_message(topic, data, info)
+        self._take_queued()
+        if self.batch_period:
+            time.sleep(self.batch_period)
+
+    def _take_queued(self):
+        """What is already queued on the recorded topics, taken straight from the subscriptions,
+        at most SWEEP_LIMIT messages of each, then back to the executor (its timers close chunks
+        and stop the recording).  The Python executor costs far more per wake than the take and
+        the write: it rebuilds its wait set each time.  With batch_period, each wake takes all
+        that came meanwhile (README, "The graph's recorder").  A subscription the executor had
+        found ready may then take nothing, which it handles."""
+        for topic, (sub, _, _) in list(self.subscriptions_by_topic.items()):
+            if sub is None or self.error:
+                continue
+            try:
+                with sub.handle:
+                    for _ in range(SWEEP_LIMIT):
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                        if taken is None or self.error:
+                            break
+                        self._on_message(topic, *taken)
+            except InvalidHandle:      # destroyed meanwhile (subscribed again)
+                continue
 
     def _on_message(self, topic, data, info):
         if self.error:
