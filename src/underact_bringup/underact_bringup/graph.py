@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 
 from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import Rates
-from underact_core.control_laws import THESIS_GAINS
+from underact_core.control_laws import GAIN_FIELDS, THESIS_GAINS
 from underact_bag.graph_topics import GRAPH_TOPICS
 from underact_core import interfaces as itf
 from underact_core.errors import ParameterError
@@ -182,8 +182,8 @@ def run_metadata(run: RunConfig) -> dict:
             p = doc.get(f"controller{which}", {}).get("ros__parameters", {})
             gains[which] = (float(p.get("kp", gains[which][0])), float(p.get("kv", gains[which][1])))
             ki[which] = float(p.get("ki", 0.0))
-            integral.update({f"{name}{which}": repr(float(p[name]))
-                             for name in ("integral_limit", "integral_stuck_speed", "integral_deadband") if name in p})
+            integral.update({f"{name}{which}": repr(float(p[name]))   # the fields beside kp, kv, ki
+                             for name in GAIN_FIELDS if name not in ("kp", "kv", "ki") and name in p})
     if run.outer_loop == "pid":
         ki = dict(PID_INTEGRAL_GAINS)
     ki1, ki2 = ki[1], ki[2]
