@@ -35,6 +35,13 @@ hysteresis ratio x entry scale x dwell x shoulder terminal radius (the other fie
 improved rule).  One line per rule, '!' after a cell that misses a target, then the earliest
 x_d1 1 kHz settling found, overall and among the rules that meet the targets on the other
 three cases; no JSON.
+
+    nice -n 10 python bench/study_switching.py --grid
+
+runs the whole grid of GRID (2880 rules; about 20 min here) on x_d1 at 1 kHz under `realistic`,
+then each rule that meets the three targets there on every run of the study that needs no
+integral (38: x1..x3 with model error are left out), x1 and x_d3 first, until its first
+miss; one line per such rule, then how many met all; no JSON.
 """
 import functools
 import random
@@ -215,6 +222,67 @@ def search(samples: int):
           f"that meet the targets on the other three cases {best_others}")
 
 
+# --grid: the whole grid (6 x 6 x 4 x 5 x 4 = 2880 rules), the other fields as in the improved rule.
+GRID = {"velocity_weight1": (1 / 4, 1 / 9, 1 / 25, 1 / 49, 1 / 100, 1 / 196),
+        "velocity_weight2": (1 / 4, 1 / 25, 1 / 100, 1 / 225, 1 / 900, 1 / 2500),
+        "hysteresis_ratio": (0.5, 1.0, 2.0, 3.0),
+        "hysteresis_scale_to_noncollocated": (0.0, 0.1, 0.25, 0.5, 1.0),
+        "min_dwell": (0.0, 0.005, 0.01, 0.02)}
+
+
+def _grid_xd1(fields):
+    return fields, run("xd1", REALISTIC, replace(IMPROVED_SWITCHING, **fields), 1000.0)
+
+
+def grid_runs() -> list:
+    """Every run of the study that needs no integral (x1..x3 with model error need one whatever
+    the rule), x1 and x_d3 first: they are where the rules that settle x_d1 early fail."""
+    jobs = [(cname, case, rate, model_error) for model_error in (False, True) for cname in CONDITION_SETS
+            for case, spec in CASES.items() for rate in spec[5] if not (model_error and not case.startswith("xd"))]
+    return sorted(jobs, key=lambda j: (j[1] != "x1", j[1] != "xd3", j[1] != "xd1"))
+
+
+@functools.lru_cache(maxsize=None)
+def _thesis_of(cname, case, rate, model_error):
+    return run(case, CONDITION_SETS[cname], "thesis", rate, model_error)
+
+
+def _grid_first_miss(fields):
+    """The rule on grid_runs() until its first miss: (fields, runs met, the missed run or None)."""
+    config = replace(IMPROVED_SWITCHING, **fields)
+    for n, job in enumerate(grid_runs()):
+        cname, case, rate, model_error = job
+        try:
+            im = run(case, CONDITION_SETS[cname], config, rate, model_error)
+        except (ValueError, OverflowError, ZeroDivisionError):     # diverged until the model's math failed
+            return fields, n, (job, "diverged")
+        v = verdict(_thesis_of(*job), im)
+        if "MISS" in v:
+            return fields, n, (job, f"{fmt(im)}  {v}")
+    return fields, len(grid_runs()), None
+
+
+def grid():
+    """Stage 1: all of GRID on x_d1 at 1 kHz under `realistic`; stage 2: the rules that meet the
+    three targets there, on every run that needs no integral, each until its first miss."""
+    import itertools
+    rules = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
+    baseline = thesis_run("xd1", 1000.0)
+    with ProcessPoolExecutor(2) as pool:
+        stage1 = list(pool.map(_grid_xd1, rules, chunksize=8))
+        met = [f for f, r in stage1 if "MISS" not in verdict(baseline, r)]
+        print(f"stage 1: {len(rules)} rules on x_d1 at 1 kHz, `realistic`; {len(met)} meet the three targets "
+              f"against eq. 3.37 ({fmt(baseline)})", flush=True)
+        n_runs = len(grid_runs())
+        passed = []
+        for fields, n, first in pool.map(_grid_first_miss, met):
+            where = "all met" if first is None else f"first miss {'/'.join(map(str, first[0]))}: {first[1]}"
+            print(f"  {n:2d} of {n_runs} met  { {k: round(v, 5) for k, v in fields.items()} }  {where}", flush=True)
+            if first is None:
+                passed.append(fields)
+    print(f"stage 2: {len(passed)} of {len(met)} rules meet the targets on all {n_runs} runs")
+
+
 def integral_gains2(case, breakaway: bool = False) -> OuterLoopGains:
     """Controller 2's gains of a case with an integral of gain kp2 and clamp 0.2 rad s: the
     plain one, or (breakaway) one that builds up only while the elbow is at rest more than
@@ -258,6 +326,8 @@ def main():
     parser.add_argument("--search", action="store_true", help="search the rule's parameters; no JSON")
     parser.add_argument("--integral", action="store_true",
                         help="every case with an integral on controller 2 as well; no JSON")
+    parser.add_argument("--grid", action="store_true",
+                        help="the whole grid of the rule's parameters, x_d1 first, then every run; no JSON")
     parser.add_argument("--samples", type=int, default=150, help="--search: random rules beyond the two grids")
     args = parser.parse_args()
     if args.samples < 0:
@@ -270,6 +340,9 @@ def main():
         return
     if args.integral:
         integral_everywhere()
+        return
+    if args.grid:
+        grid()
         return
     summary = {}
     print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'thesis: final q1 / q2, switches, settling':<42}"
