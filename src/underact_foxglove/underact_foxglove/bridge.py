@@ -23,7 +23,7 @@ import time
 
 from underact_core.errors import ParameterError
 from underact_ros.parameters import Param, declare_parameters
-from underact_ros.spin import single_threaded_executor, spin_node
+from underact_ros.spin import spin_node
 
 URDF_TOPIC = "/robot_description"
 
@@ -143,7 +143,7 @@ def make_bridge_class():
 
 
 def main(args=None) -> int:
-    return spin_node(lambda: make_bridge_class()(), args, executor=single_threaded_executor)
+    return spin_node(lambda: make_bridge_class()(), args)
 
 
 if __name__ == "__main__":
