@@ -94,13 +94,18 @@ def test_frame_set_compact_reaches_the_board_driver():
     assert "stream_rate:=2048.0" in driver[0]
 
 
+def emulated_board_commands(*args) -> list:
+    """The command lines `bringup --board /tmp/no-board --emulate --print-commands ARGS` prints."""
+    result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", "/tmp/no-board",
+                             "--emulate", "--print-commands", *args], capture_output=True, text=True, timeout=30,
+                            env=graph_environment())
+    assert result.returncode == 0, result.stderr
+    return result.stdout.splitlines()
+
+
 def test_the_emulated_board_runs_above_the_loop_in_real_time_only():
     def emulator_line(*args):
-        result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", "/tmp/no-board",
-                                 "--emulate", "--print-commands", *args], capture_output=True, text=True, timeout=30,
-                                env=graph_environment())
-        assert result.returncode == 0, result.stderr
-        (line,) = [l for l in result.stdout.splitlines() if "board_emulator" in l]
+        (line,) = [l for l in emulated_board_commands(*args) if "board_emulator" in l]
         return line
     assert "--clock realtime --sched-priority 90" in emulator_line("--clock-mode", "realtime")
     assert "--sched-priority" not in emulator_line()          # lockstep: board time, nothing to hold
@@ -113,11 +118,7 @@ def test_the_realtime_form_in_real_time_pins_the_loop_and_keeps_the_emulator_off
     import yaml
 
     def commands(*args):
-        result = subprocess.run([executable_path("underact_bringup", "bringup"), "--board", "/tmp/no-board",
-                                 "--emulate", "--print-commands", *args], capture_output=True, text=True, timeout=30,
-                                env=graph_environment())
-        assert result.returncode == 0, result.stderr
-        lines = result.stdout.splitlines()
+        lines = emulated_board_commands(*args)
         (emulator,) = [l for l in lines if "board_emulator" in l]
         (loop,) = [l for l in lines if "control_loop" in l]
         with open(loop.split("--params-file ", 1)[1].split()[0]) as f:
