@@ -130,12 +130,9 @@ class RunConfig:
             self.torque_limit = c.torque_limit
             self.motor_in_loop = c.motor_in_loop
         from underact_core.switching import SWITCHING_RULES
-        if self.cpu_affinity is not None and (isinstance(self.cpu_affinity, bool) or not isinstance(
-                self.cpu_affinity, int) or self.cpu_affinity < -1):
-            raise ParameterError(f"cpu affinity must be a CPU number >= 0, or -1 (do not pin), got {self.cpu_affinity!r}")
-        if self.cpu_affinity is not None and self.cpu_affinity >= 0:
-            from underact_ros.cpu_affinity import split
-            split(self.cpu_affinity, os.sched_getaffinity(0))     # a CPU we may not run on: one line now
+        if self.cpu_affinity is not None:     # a CPU we may not run on: one line now
+            from underact_ros.cpu_affinity import checked_cpu
+            checked_cpu(self.cpu_affinity, "cpu affinity")
         if self.switching_rule not in SWITCHING_RULES:
             raise ParameterError(f"switching rule must be one of {sorted(SWITCHING_RULES)}, got {self.switching_rule!r}")
         for option, value in (("--hysteresis-ratio", self.hysteresis_ratio), ("--hysteresis-band", self.hysteresis_band),

@@ -63,7 +63,7 @@ from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TO
 from underact_core.errors import ParameterError
 from underact_ros.parameters import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_parameters,
                                      declare_parameter, declare_vector, desired_state_param, mark_running)
-from underact_ros.cpu_affinity import NO_PINNING, pin_loop, split
+from underact_ros.cpu_affinity import NO_PINNING, checked_cpu, pin_loop
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
@@ -424,11 +424,8 @@ class ControlProcess:
         self.wait_for = declare_count(n, "wait_for_subscribers", 0)
         self.start_delay = declare_float(n, "start_delay", 0.5)
         self.priority = declare_count(n, "sched_priority", 80)
-        self.cpu = declare(n, "cpu_affinity", NO_PINNING)
-        if isinstance(self.cpu, bool) or not isinstance(self.cpu, int) or self.cpu < NO_PINNING:
-            raise ParameterError(f"parameter cpu_affinity must be a CPU number >= 0, or -1 (do not pin), got {self.cpu!r}")
-        if self.cpu != NO_PINNING:
-            split(self.cpu, os.sched_getaffinity(0))      # a CPU this process cannot pin to: one line now
+        # a CPU this process cannot pin to: one line now
+        self.cpu = checked_cpu(declare(n, "cpu_affinity", NO_PINNING), "parameter cpu_affinity")
         self.timing_report = declare_string(n, "timing_report", "")
         max_queue = declare_count(n, "max_queue", 20000, low=1)
         requested_mode = declare_string(n, "clock_mode", "")

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from underact_core.errors import ParameterError
-from underact_ros.cpu_affinity import NO_PINNING, default_loop_cpu, split
+from underact_ros.cpu_affinity import NO_PINNING, checked_cpu, default_loop_cpu, split
 
 
 def test_the_loop_cpu_is_split_from_the_rest():
@@ -53,3 +53,15 @@ def test_pinning_puts_every_thread_of_the_process_on_the_cpu_and_the_others_off_
     assert len(got["mine"]) >= 3 and all(mask == [cpu] for mask in got["mine"]), got
     assert got["other"] and all(mask == allowed[:-1] for mask in got["other"]), got
     assert got["said"].startswith(f"CPU {cpu} ")
+
+
+def test_a_cpu_affinity_setting_is_minus_one_or_a_cpu_to_pin_to_else_one_line_naming_it():
+    assert checked_cpu(-1, "parameter cpu_affinity") == -1
+    allowed = sorted(os.sched_getaffinity(0))
+    if len(allowed) >= 2:
+        assert checked_cpu(allowed[-1], "parameter cpu_affinity") == allowed[-1]
+    for bad in (-2, True, 1.0, "1"):
+        with pytest.raises(ParameterError, match=r"^cpu affinity must be a CPU number >= 0, or -1 \(do not pin\)"):
+            checked_cpu(bad, "cpu affinity")
+    with pytest.raises(ParameterError, match="CPU 4096 is not one this process may run on"):
+        checked_cpu(4096, "parameter cpu_affinity")

@@ -10,7 +10,7 @@ the loop's thread on CPU 1 and the process's other threads on CPU 0 it was worse
 pinning (p99 315-482 µs): those threads hold the GIL the loop waits for, and there the
 emulator, above them in priority, preempts them.
 
-`split(cpu, allowed)` is the pure rule; `pin_loop(cpu, pids)` applies it to this process and
+`split(cpu, allowed)` is the pure rule, `checked_cpu` the check of a setting; `pin_loop(cpu, pids)` applies it to this process and
 the given ones.  A thread started later inherits the mask of the thread that starts it.
 """
 from __future__ import annotations
@@ -34,6 +34,16 @@ def split(cpu: int, allowed) -> tuple:
         raise ParameterError(f"parameter cpu_affinity: CPU {cpu} is the only CPU this process may run on; "
                              f"pinning the loop needs another for the rest (-1: do not pin)")
     return {cpu}, rest
+
+
+def checked_cpu(value, what: str) -> int:
+    """`value` as a cpu_affinity setting: NO_PINNING, or a CPU this process may pin the loop to
+    (split's rule); ParameterError naming `what` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < NO_PINNING:
+        raise ParameterError(f"{what} must be a CPU number >= 0, or -1 (do not pin), got {value!r}")
+    if value != NO_PINNING:
+        split(value, os.sched_getaffinity(0))
+    return value
 
 
 def default_loop_cpu(allowed=None) -> int:
