@@ -53,7 +53,7 @@ def switching_after(config: SwitchingConfig, params) -> SwitchingConfig:
     """The supervisor's rule once `params` are set.  Under the improved preset a set field
     replaces the preset's value, as at start-up."""
     changed = {name: _number(value, name) for name, value in _pairs(params) if name in SWITCHING_FIELDS}
-    return SwitchingConfig(**{**{f: getattr(config, f) for f in SWITCHING_FIELDS}, **changed}) if changed else config
+    return replace(config, **changed) if changed else config
 
 
 def desired_after(params):
