@@ -182,9 +182,9 @@ def search_space(samples: int, seed: int = 1) -> list:
 
 
 @functools.lru_cache(maxsize=None)
-def thesis_run(case, rate):
-    """Eq. 3.37 on a case under `realistic`, once per worker process."""
-    return run(case, REALISTIC, "thesis", rate)
+def thesis_run(case, rate, cname="realistic", model_error=False):
+    """Eq. 3.37 on a case (under `realistic` unless told), once per worker process."""
+    return run(case, CONDITION_SETS[cname], "thesis", rate, model_error)
 
 
 def searched(fields: dict):
@@ -242,11 +242,6 @@ def grid_runs() -> list:
     return sorted(jobs, key=lambda j: (j[1] != "x1", j[1] != "xd3", j[1] != "xd1"))
 
 
-@functools.lru_cache(maxsize=None)
-def _thesis_of(cname, case, rate, model_error):
-    return run(case, CONDITION_SETS[cname], "thesis", rate, model_error)
-
-
 def _grid_first_miss(fields):
     """The rule on grid_runs() until its first miss: (fields, runs met, the missed run or None)."""
     config = replace(IMPROVED_SWITCHING, **fields)
@@ -256,7 +251,7 @@ def _grid_first_miss(fields):
             im = run(case, CONDITION_SETS[cname], config, rate, model_error)
         except (ValueError, OverflowError, ZeroDivisionError):     # diverged until the model's math failed
             return fields, n, (job, "diverged")
-        v = verdict(_thesis_of(*job), im)
+        v = verdict(thesis_run(case, rate, cname, model_error), im)
         if "MISS" in v:
             return fields, n, (job, f"{fmt(im)}  {v}")
     return fields, len(grid_runs()), None
