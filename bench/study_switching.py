@@ -38,7 +38,7 @@ three cases; no JSON.
 
     nice -n 10 python bench/study_switching.py --grid
 
-runs the whole grid of GRID (2880 rules; about 20 min here) on x_d1 at 1 kHz under `realistic`,
+runs the whole grid of GRID (2880 rules; about 11 min here) on x_d1 at 1 kHz under `realistic`,
 then each rule that meets the three targets there on every run of the study that needs no
 integral (38: x1..x3 with model error are left out), x1 and x_d3 first, until its first
 miss; one line per such rule, then how many met all; no JSON.
