@@ -22,7 +22,6 @@ emulator itself was starved of CPU ("stalls") it dates the host bytes it then fi
 import argparse
 import os
 import re
-import statistics
 import sys
 import tempfile
 

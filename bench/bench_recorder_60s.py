@@ -53,7 +53,7 @@ def main():
         print(f"recorder bench: {args.rate:g} Hz x {args.duration:g} s, {len(published)} topics")
         print(f"  published {total} messages, recorded {sum(recorded.get(t, 0) for t in published)}, "
               f"lost {sum(lost.values())} {lost if lost else ''}")
-        print(f"  per topic: " + ", ".join(f"{t} {published[t]}/{recorded.get(t, 0)}" for t in sorted(published)))
+        print("  per topic: " + ", ".join(f"{t} {published[t]}/{recorded.get(t, 0)}" for t in sorted(published)))
         print(f"  recorder CPU {cpu:.1f} s over {wall:.1f} s wall ({100 * cpu / wall:.0f} % of one core), "
               f"max RSS of the children {after.ru_maxrss / 1024:.0f} MiB")
         print(f"  bag {size / 2**20:.2f} MiB ({size / max(total, 1):.1f} B/message, zstd), complete={info.complete}, "

@@ -20,7 +20,7 @@ from dataclasses import replace
 from underact_core.closed_loop import Rates, simulate
 from underact_core.conditions import THESIS
 from underact_core.model import SIMULATION_ARM
-from underact_core.switching import IMPROVED_SWITCHING, SwitchingConfig
+from underact_core.switching import IMPROVED_SWITCHING
 
 CASES = {"x1": (2.0, 0.0, 0.0, 0.0), "x2": (0.0, 0.0, 2.0, 0.0), "x3": (2.0, 0.0, 2.0, 0.0)}
 ORIGIN = (0.0, 0.0, 0.0, 0.0)

@@ -5,7 +5,6 @@ import subprocess
 import time
 
 import pytest
-import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 

@@ -8,7 +8,6 @@ import json
 import math
 import os
 import signal
-import time
 
 import pytest
 from rclpy.parameter import Parameter

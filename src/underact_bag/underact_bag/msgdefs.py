@@ -105,8 +105,8 @@ def full_definition(type_name: str, reader=read_definition) -> str:
 
 
 def first_field_is_header(type_name: str, reader=read_definition) -> bool:
-    """True when the first field of the type is a std_msgs/Header (its CDR starts with the stamp)."""
-    package = split_type_name(type_name)[0]
+    """True when the first field of the type is a std_msgs/Header (its CDR starts with the stamp);
+    an unqualified `Header` is std_msgs/Header in any package, as rosidl reads it."""
     for line in reader(type_name).splitlines():
         line = line.split("#", 1)[0].strip()
         if not line:

@@ -9,7 +9,7 @@ import json
 import math
 import os
 import subprocess
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import Rates
