@@ -1,4 +1,5 @@
-"""The thesis switching rule (eq. 3.37) against the improved rule, in-process (not a timing benchmark).
+"""The thesis switching rule (eq. 3.37) against the improved rule, alone and with the rollout
+supervisor over it (underact_core.rollout), in-process (not a timing benchmark).
 
     nice -n 10 python bench/study_switching.py
 
@@ -9,9 +10,12 @@ with the stick-slip plant at its default 1 kHz physics (2048 Hz: one step per pe
 more with model error (the controllers use the other table than the plant), and once more with
 model error on x1..x3 with an integral on controller 2's elbow error (the outer loop's PID
 option: ki 225, clamp 0.2 rad s; MODEL_ERROR_GAINS2).
-Per run: final |e| of q1 / q2 (rad), switches, settling time (+-0.05 rad, both joints, s).
-Last line: JSON {case: {"thesis": {"final": [q1, q2], "switches": n, "settling": s},
-"improved": {...}}} for the seven cases under `realistic` (x_d cases at 1 kHz).
+Per run: final |e| of q1 / q2 (rad), switches, settling time (+-0.05 rad, both joints, s), for
+eq. 3.37, the improved rule and the improved rule with the rollout, on two worker processes;
+then how many runs miss a target.  Last line: JSON {case: {"thesis": {"final": [q1, q2],
+"switches": n, "settling": s}, "improved": {...}}} for the seven cases under `realistic` (x_d
+cases at 1 kHz), where "improved" is the improved rule with the rollout: the rule that meets
+the targets (docs/friction.md section 6).
 
     nice -n 10 python bench/study_switching.py --variants
 
@@ -55,6 +59,7 @@ from underact_core.conditions import CONDITION_SETS, REALISTIC
 from underact_core.control_laws import OuterLoopGains
 from underact_core.metrics import DEFAULT_BAND
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM
+from underact_core.rollout import RolloutConfig
 from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, SwitchingConfig
 
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
@@ -109,12 +114,15 @@ VARIANT_CASES = (("x1", 100.0), ("xd1", 1000.0), ("xd1", 2048.0), ("xd3", 1000.0
 
 
 def run(case, conditions, rule, control_rate, model_error=False, gains2=None):
+    """One run; rule: a SwitchingConfig, a preset's name, or "rollout" (the improved rule with
+    the rollout supervisor over it, underact_core.rollout)."""
     plant, other, x0, xd, duration, _, gains = CASES[case]
-    config = rule if isinstance(rule, SwitchingConfig) else SWITCHING_RULES[rule]
+    rollout = RolloutConfig() if rule == "rollout" else None
+    config = rule if isinstance(rule, SwitchingConfig) else SWITCHING_RULES["improved" if rollout else rule]
     if gains2 is not None:
         gains = {**gains, "gains2": gains2}
     tr = simulate(plant, x0, xd, duration, controller_model=other if model_error else None,
-                  switching=config, **gains, **conditions.simulate_kwargs(control_rate))
+                  switching=config, rollout=rollout, **gains, **conditions.simulate_kwargs(control_rate))
     final = [abs(tr.x[-1][0] - xd[0]), abs(tr.x[-1][2] - xd[2])]
     return {"final": [round(v, 5) for v in final], "switches": tr.switches,
             "settling": None if settling_time(tr, xd) is None else round(settling_time(tr, xd), 3)}
@@ -315,6 +323,21 @@ def integral_everywhere():
           + "; ".join(f"{c} {m['thesis arm']} and {m['prototype arm']}" for c, m in misses.items()))
 
 
+# The default study's runs: (model label, set, case, control rate).  "err+I2": x1..x3 with model
+# error and an integral on controller 2 (MODEL_ERROR_GAINS2).
+STUDY_JOBS = [(label, cname, case, rate)
+              for label in ("exact", "error", "err+I2") for cname in CONDITION_SETS
+              for case, spec in CASES.items() if not (label == "err+I2" and case.startswith("xd"))
+              for rate in spec[5]]
+
+
+def _study_job(job):
+    label, cname, case, rate = job
+    cond, model_error = CONDITION_SETS[cname], label != "exact"
+    gains2 = MODEL_ERROR_GAINS2 if label == "err+I2" else None
+    return tuple(run(case, cond, rule, rate, model_error, gains2) for rule in ("thesis", "improved", "rollout"))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variants", action="store_true", help="the rule variants measured on the way; no JSON")
@@ -340,21 +363,19 @@ def main():
         grid()
         return
     summary = {}
-    print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'thesis: final q1 / q2, switches, settling':<42}"
-          f"{'improved: final q1 / q2, switches, settling':<42}verdict")
-    for model_error, gains2 in ((False, None), (True, None), (True, MODEL_ERROR_GAINS2)):
-        label = "exact" if not model_error else ("error" if gains2 is None else "err+I2")
-        for cname, cond in CONDITION_SETS.items():
-            for case, spec in CASES.items():
-                if gains2 is not None and case.startswith("xd"):
-                    continue
-                for rate in spec[5]:
-                    th = run(case, cond, "thesis", rate, model_error, gains2)
-                    im = run(case, cond, "improved", rate, model_error, gains2)
-                    print(f"{cname:<10}{label:<8}{case:<6}{rate:>8g}  {fmt(th):<42}{fmt(im):<42}"
-                          f"{verdict(th, im)}", flush=True)
-                    if cond is REALISTIC and not model_error and rate == spec[5][0]:
-                        summary[case] = {"thesis": th, "improved": im}
+    print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'eq. 3.37: final q1 / q2, switches, settling':<36}"
+          f"{'improved rule':<36}{'improved rule + rollout':<36}verdicts (improved; + rollout)")
+    misses = [0, 0]
+    with ProcessPoolExecutor(2) as pool:
+        for (label, cname, case, rate), (th, im, ro) in zip(STUDY_JOBS, pool.map(_study_job, STUDY_JOBS)):
+            v_im, v_ro = verdict(th, im), verdict(th, ro)
+            misses[0] += "MISS" in v_im
+            misses[1] += "MISS" in v_ro
+            print(f"{cname:<10}{label:<8}{case:<6}{rate:>8g}  {fmt(th):<36}{fmt(im):<36}{fmt(ro):<36}"
+                  f"{v_im}; {v_ro}", flush=True)
+            if cname == "realistic" and label == "exact" and rate == CASES[case][5][0]:
+                summary[case] = {"thesis": th, "improved": ro}
+    print(f"runs that miss a target, of {len(STUDY_JOBS)}: improved rule {misses[0]}, with the rollout {misses[1]}")
     print(json.dumps(summary))
 
 

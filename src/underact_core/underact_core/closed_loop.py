@@ -72,7 +72,7 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
              gains2: OuterLoopGains = OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED]),
              switching: SwitchingConfig = SwitchingConfig(),
              torque_limit: float = STALL_TORQUE, only_controller: int | None = None,
-             motor: DCMotor | None = None, stiction_aware: bool = True) -> Trajectory:
+             motor: DCMotor | None = None, stiction_aware: bool = True, rollout=None) -> Trajectory:
     """Run the switched closed loop in one process and return the sampled trajectory.
 
     only_controller 1 or 2 forces that controller at every sample; None (or 0) lets the
@@ -82,10 +82,11 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
     The named condition sets give these: simulate(..., **conditions.REALISTIC.simulate_kwargs()).
     stiction_aware: the controllers' friction compensation for a joint at rest
     (control_laws); False is sgn(0) = 0.
+    rollout: a rollout.RolloutConfig puts the rollout rule over `switching` (rollout.py).
     """
     model = controller_model if controller_model is not None else plant
     control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
-                                 only_controller=only_controller, stiction_aware=stiction_aware)
+                                 only_controller=only_controller, stiction_aware=stiction_aware, rollout=rollout)
     n = steps_for(duration, rates.control_rate)
     dt_p, sub = rates.physics_dt, rates.substeps
     x = tuple(float(v) for v in x0)

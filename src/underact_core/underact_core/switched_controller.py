@@ -49,7 +49,7 @@ class SwitchedController:
                  gains2: OuterLoopGains = OuterLoopGains(225.0, 30.0),
                  switching: SwitchingConfig = SwitchingConfig(), control_rate: float = 100.0,
                  x_desired=(0.0, 0.0, 0.0, 0.0), only_controller: int | None = None,
-                 model2: ArmParameters | None = None, stiction_aware: bool = True):
+                 model2: ArmParameters | None = None, stiction_aware: bool = True, rollout=None):
         if only_controller not in (None, 0, COLLOCATED, NONCOLLOCATED) or isinstance(only_controller, (bool, str)):
             raise ParameterError(
                 f"only_controller must be 1 (collocated), 2 (non-collocated) or None, got {only_controller!r}")
@@ -61,7 +61,11 @@ class SwitchedController:
             NONCOLLOCATED: PartlyStableController(NONCOLLOCATED, model2 if model2 is not None else model, gains2,
                                                   stiction_aware),
         }
-        self.supervisor = Supervisor(switching)
+        if rollout is None:
+            self.supervisor = Supervisor(switching)
+        else:   # the rollout rule (rollout.py) looks ahead with copies of these controllers
+            from .rollout import RolloutSupervisor
+            self.supervisor = RolloutSupervisor(self.controllers, switching, rollout)
         self.dt = 1.0 / control_rate
         self.only_controller = only_controller or None
         self.reference = self._state(x_desired, "desired_state")
