@@ -1,6 +1,3 @@
-import glob
-import os
-
 from setuptools import find_packages, setup
 
 package_name = 'underact_bag'
