@@ -22,7 +22,9 @@ that finds nothing better leaves the base rule's behaviour exactly as it was.
 Costs: each look integrates 2 x horizon / step steps of the model (3000 with the defaults),
 so the rule is for the in-process loop (`closed_loop.simulate(..., rollout=RolloutConfig())`)
 and studies; the nodes do not offer it (docs/friction.md section 6 gives its cost per look).
-The rollouts use the torque limit `torque_limit` and no motor model.
+The rollouts use the torque limit `torque_limit` and no motor model, and each of their steps
+computes only the acting controller's torque: a PID integral in a look steps only while its
+controller acts (in the loop both step every sample).
 """
 from __future__ import annotations
 
