@@ -107,14 +107,16 @@ class RolloutSupervisor:
         return self.base.last_switch_time
 
     def select(self, t: float, x, x_desired) -> int:
-        before = copy.copy(self.base)          # the base rule's state before this sample
+        started = self.base.active is not None
+        overriding = started and t + 1e-12 < self._override_until
+        look_due = started and not overriding and t + 1e-12 >= self._next_look
+        before = copy.copy(self.base) if look_due else None   # the base rule's state before this sample
         choice = self.base.select(t, x, x_desired)
-        if before.active is not None:
-            if t + 1e-12 < self._override_until:
-                choice = self._override
-            elif t + 1e-12 >= self._next_look:
-                self._next_look = t + self.rollout.period
-                choice = self._look(t, x, x_desired, before, choice)
+        if overriding:
+            choice = self._override
+        elif look_due:
+            self._next_look = t + self.rollout.period
+            choice = self._look(t, x, x_desired, before, choice)
         self.base.active = choice              # the base rule goes on from what is applied
         if self.active is not None and choice != self.active:
             self.switches += 1
