@@ -10,7 +10,7 @@ from underact_core.closed_loop import simulate
 from underact_core.conditions import CONDITION_SETS, REALISTIC, THESIS, condition_set
 from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains
 from underact_core.errors import ParameterError
-from underact_core.metrics import settling_time
+from underact_core.metrics import both_joints_settling_time
 from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM
 from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, Supervisor, SwitchingConfig
 
@@ -105,8 +105,7 @@ def test_the_scale_leaves_eq_3_37_unchanged_without_hysteresis():
 
 
 def _both_joints_settled(tr, xd):
-    times = [settling_time(tr.t, [xd[i] - x[i] for x in tr.x]) for i in (0, 2)]
-    return None if None in times else max(times)
+    return both_joints_settling_time(tr.t, tr.x, xd)
 
 
 # The improved rule under `realistic`, on the thesis cases and the prototype cases at 1 kHz.

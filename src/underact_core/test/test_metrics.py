@@ -4,7 +4,7 @@ import math
 import pytest
 
 from underact_core.metrics import (
-    DEFAULT_BAND, format_figures, joint_figures, overshoot, run_figures, settling_time, switching_figures)
+    DEFAULT_BAND, both_joints_settling_time, format_figures, joint_figures, overshoot, run_figures, settling_time, switching_figures)
 
 # ----------------------------------------------------------------------------------------
 # A hand-built piecewise error, sampled every 0.25 s from 0 to 10 s (exact binary times).
@@ -198,3 +198,13 @@ def test_run_figures_accepts_numpy_arrays():
                            list(t), [1.0] * len(t))
     assert as_arrays == as_lists
     assert as_arrays["joints"]["shoulder"]["settling_time"] is not None
+
+
+def test_both_joints_settle_when_the_later_joint_does_and_never_if_one_never_does():
+    t = [0.0, 0.1, 0.2, 0.3]
+    xd = (1.0, 0.0, 0.0, 0.0)
+    # q1 enters the band at 0.1 s, q2 at 0.3 s; the velocities play no part
+    states = [(0.0, 9.0, 0.5, 9.0), (0.99, 9.0, 0.2, 9.0), (1.01, 9.0, -0.1, 9.0), (1.0, 9.0, 0.01, 9.0)]
+    assert both_joints_settling_time(t, states, xd) == 0.3
+    assert both_joints_settling_time(t, states, xd, band=0.2) == 0.1    # q2 at 0.2 rad is inside
+    assert both_joints_settling_time(t[:3], states[:3], xd) is None     # q2 still 0.1 off at the end

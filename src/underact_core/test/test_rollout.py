@@ -10,7 +10,7 @@ from underact_core.closed_loop import simulate
 from underact_core.conditions import REALISTIC
 from underact_core.control_laws import OuterLoopGains
 from underact_core.errors import ParameterError
-from underact_core.metrics import settling_time
+from underact_core.metrics import both_joints_settling_time
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM
 from underact_core.rollout import RolloutConfig
 from underact_core.switched_controller import SwitchedController
@@ -29,9 +29,8 @@ def _bound(plant, x0, xd, duration, rate, gains):
 
 
 def _settling(tr, xd):
-    """Both joints within the band from then on (None: never), as the study measures it."""
-    times = [settling_time(tr.t, [xd[i] - x[i] for x in tr.x]) for i in (0, 2)]
-    return None if None in times else max(times)
+    """Both joints within the band from then on (None: never)."""
+    return both_joints_settling_time(tr.t, tr.x, xd)
 
 
 def _final(tr, xd):

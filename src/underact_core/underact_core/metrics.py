@@ -48,6 +48,13 @@ def settling_time(t, error, band: float = DEFAULT_BAND):
     return t[last_out + 1]
 
 
+def both_joints_settling_time(t, states, x_desired, band: float = DEFAULT_BAND):
+    """Earliest time after which q1 and q2 both stay within band of x_desired's; None if either
+    never does.  states: [q1, dq1, q2, dq2] per sample time."""
+    times = [settling_time(t, [x_desired[i] - x[i] for x in states], band) for i in (0, 2)]
+    return None if None in times else max(times)
+
+
 def overshoot(error, step_size: float):
     """(excursion in rad, percent of the step or None when the step is zero)."""
     e0 = error[0]
