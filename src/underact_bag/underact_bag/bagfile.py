@@ -44,7 +44,7 @@ LIBRARY = f"underact_bag/{__version__}"
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 MCAP_SUFFIX = ".mcap"
 
-# Names of our metadata records (see docs/recording.md)
+# Names of our metadata records (see docs/reference/bag-format.md)
 RUN_RECORD_PREFIX = "underact."       # underact.<section> records from the run_metadata parameter
 RECORDER_RECORD = "underact.recorder"  # the recorder's own parameters
 

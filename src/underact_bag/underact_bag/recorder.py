@@ -34,7 +34,7 @@ PARAMETERS = (
           "output_dir/<date>_<time>_<scenario>/"),
     Param("output_dir", "", "where default-named bags go; empty = <workspace>/bags"),
     Param("scenario", "run", "part of the default bag name"),
-    Param("run_metadata", "", "JSON: the run's conditions (docs/recording.md)"),
+    Param("run_metadata", "", "JSON: the run's conditions (docs/reference/bag-format.md)"),
     Param("compression", "zstd", "chunk compression", choices=tuple(COMPRESSIONS)),
     Param("chunk_interval", 0.5, "s: a chunk is closed when its oldest message is this old", low=0.0, low_open=True,
           high=1.0),

@@ -6,7 +6,7 @@ run_metadata is a JSON object, either
   flat:      {"scenario": "x3", "control_rate": 1000, ...} -> one record "underact.run".
 Record values are strings (the MCAP metadata format): strings are kept, anything else is
 stored as its JSON text, so lists and numbers come back exactly (reader.run_metadata).
-The sections the bringup writes and the analysis reads are listed in docs/recording.md.
+The sections the bringup writes and the analysis reads are listed in docs/reference/bag-format.md.
 """
 from __future__ import annotations
 
