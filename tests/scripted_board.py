@@ -1,5 +1,5 @@
 """A scripted, adversarial board on a pty, and the board_driver node stepped against it in
-virtual time, for the driver's safety tests (issue 8).
+virtual time, for the driver's safety tests (its safety rules: src/underact_board_driver/README.md).
 
 ScriptedBoard opens a pseudo-terminal behind a symlink, answers the host like the real
 board (it runs firmware.BoardFirmware: watchdog, ENABLE refused until ZERO, ZEROED, the

@@ -15,6 +15,8 @@ from underact_core.model import SIMULATION_ARM, integrate
 from underact_ros.messages import joint_state
 from underact_ros.qos import reliable_qos
 
+pytestmark = pytest.mark.graph
+
 
 def start_alone(package, executable, params, timeout=20):
     spec = NodeSpec(package, executable, params=params)

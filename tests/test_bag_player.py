@@ -4,6 +4,7 @@ import signal
 import subprocess
 import time
 
+import pytest
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
@@ -11,6 +12,8 @@ from underact_bag.bagfile import BagWriter
 from underact_bringup.processes import executable_path
 from underact_testing.collector import Collector
 from underact_testing.waiting import wait_for
+
+pytestmark = pytest.mark.graph
 
 BASE = 1_700_000_000 * 10**9
 PERIOD_NS = 10_000_000   # 100 Hz

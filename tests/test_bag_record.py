@@ -1,7 +1,7 @@
 """The recorder as a process: nothing lost at 1 kHz, values as published, clean stops on
 SIGINT and SIGTERM, recovery after SIGKILL, and one-line errors for bad output paths.
 
-Publishers are underact_bag.synthetic (every graph topic, values known functions of the
+Publishers are underact_testing.synthetic (every graph topic, values known functions of the
 sample index), in their own process, like the graph's nodes."""
 import json
 import os
@@ -12,9 +12,11 @@ import time
 
 import pytest
 
-from underact_bag import synthetic as syn
+from underact_testing import synthetic as syn
 from underact_bag.reader import bag_info, iter_decoded
 from underact_bringup.processes import executable_path, param_value
+
+pytestmark = pytest.mark.graph
 
 
 def start_recorder(tmp_path, **params):
@@ -26,7 +28,7 @@ def start_recorder(tmp_path, **params):
 
 
 def publish(rate, duration, *extra_args, wait=1):
-    out = subprocess.run([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", str(rate),
+    out = subprocess.run([sys.executable, "-m", "underact_testing.synthetic", "publish", "--rate", str(rate),
                           "--duration", str(duration), "--wait-subscribers", str(wait), *extra_args],
                          capture_output=True, text=True, timeout=duration + 300)
     assert out.returncode == 0, out.stderr
@@ -122,7 +124,7 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
     recorder missed the last 275 messages of each topic in one run beside a load: it stops
     taking 0.3 s (drain_time) after the last message it took, and the rest of a backlog that
     long had not come by then.)"""
-    from underact_bag.synthetic import PUBLISHED_LINE
+    from underact_testing.synthetic import PUBLISHED_LINE
     bag = tmp_path / "behind.mcap"
     # drain_time 2 s and drain_timeout 30 s, not the defaults 0.3 and 4: beside a load (two
     # test workers and a CPU hog) 275, 750 and 360 of each topic's 2500 were missing in three
@@ -132,7 +134,7 @@ def test_a_recorder_that_fell_behind_catches_up_before_closing(tmp_path):
     # are lost.)
     rec = start_recorder(tmp_path, output=str(bag), drain_time=2.0, drain_timeout=30.0)
     pub_err = open(tmp_path / "publisher.err", "w")
-    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
+    pub = subprocess.Popen([sys.executable, "-m", "underact_testing.synthetic", "publish", "--rate", "1000",
                             "--duration", "2.5"], stdout=subprocess.PIPE, stderr=pub_err, text=True)
     try:
         deadline = time.monotonic() + 20
@@ -165,7 +167,7 @@ def test_a_drain_cut_short_by_drain_timeout_says_so(tmp_path):
     what had not come is not in the file, and still closes the file cleanly."""
     bag = tmp_path / "cut.mcap"
     rec = start_recorder(tmp_path, output=str(bag), drain_time=5.0, drain_timeout=0.5)
-    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
+    pub = subprocess.Popen([sys.executable, "-m", "underact_testing.synthetic", "publish", "--rate", "1000",
                             "--duration", "30", "--topics", "joint_states"],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -203,7 +205,7 @@ def test_after_sigkill_bag_recover_restores_every_message_the_recorder_put_on_di
     bag = tmp_path / "killed.mcap"
     bound = 0.5
     rec = start_recorder(tmp_path, output=str(bag), chunk_interval=bound)
-    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "1000",
+    pub = subprocess.Popen([sys.executable, "-m", "underact_testing.synthetic", "publish", "--rate", "1000",
                             "--duration", "6", "--topics", "joint_states", "torque_command"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     try:
@@ -302,7 +304,7 @@ def test_a_default_recording_is_a_bag_directory_that_rosbags_reads_as_we_do(tmp_
 def test_after_sigkill_bag_recover_makes_a_directory_rosbags_opens(tmp_path):
     bag = tmp_path / "killed"
     rec = start_recorder(tmp_path, output=str(bag), chunk_interval=0.5)
-    pub = subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", "500",
+    pub = subprocess.Popen([sys.executable, "-m", "underact_testing.synthetic", "publish", "--rate", "500",
                             "--duration", "6", "--topics", "joint_states", "torque_command"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     mcap_file = bag / "killed_0.mcap"
@@ -347,7 +349,7 @@ def tiny_disk(tmp_path):
 
 def test_a_full_disk_is_one_line_exit_1_and_an_honest_count(tmp_path, tiny_disk):
     bag = tiny_disk / "full"
-    # uncompressed: the synthetic signals compress well, and 2 MiB of zstd chunks took 90 s to fill
+    # uncompressed: the synthetic signals compress well, and 2 MiB of zstd chunks would take 90 s to fill
     rec = start_recorder(tmp_path, output=str(bag), min_free_mb=0.0, compression="none")
     # publishers, one after another, until the recorder has stopped (a loaded machine fills the
     # 2 MiB slower than one 40 s publisher does)
@@ -356,7 +358,7 @@ def test_a_full_disk_is_one_line_exit_1_and_an_honest_count(tmp_path, tiny_disk)
     try:
         while rec.poll() is None and time.monotonic() < deadline:
             if not pubs or pubs[-1].poll() is not None:
-                pubs.append(subprocess.Popen([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate",
+                pubs.append(subprocess.Popen([sys.executable, "-m", "underact_testing.synthetic", "publish", "--rate",
                                               "1000", "--duration", "40"],
                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
             time.sleep(0.2)

@@ -6,6 +6,8 @@ a lockstep run steps in about a millisecond, faster than three fresh Python proc
 a loaded CI machine answer, and the supervisor drops stamps that a newer answer overtook."""
 import time
 
+import pytest
+
 from underact_bag.reader import bag_info, iter_decoded
 from underact_bringup.bringup import run_graph
 from underact_bringup.graph import RunConfig, sim_graph
@@ -13,6 +15,8 @@ from underact_core.cases import THESIS_CASES
 from underact_bringup.processes import NodeSpec, ProcessGroup
 from underact_testing.collector import Collector
 from underact_testing.waiting import wait_for
+
+pytestmark = pytest.mark.graph
 
 OUTPUTS = ["torque_command", "supervisor/active_controller", "controller1/command", "controller2/command"]
 

@@ -4,10 +4,14 @@ import json
 import os
 import subprocess
 
+import pytest
+
 from underact_bag.analysis import analyze
 
 from underact_experiments.reproduce import THESIS_TABLE_4_2, case_figures
 from underact_bringup.processes import executable_path
+
+pytestmark = [pytest.mark.graph, pytest.mark.pty]
 
 
 def test_one_short_case_is_run_recorded_analysed_and_reported(tmp_path):

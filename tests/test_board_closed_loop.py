@@ -7,7 +7,7 @@ Requirement: each case ends within 0.05 rad of its target on both joints.
 The emulator and the driver run in lockstep (board_emulator --clock lockstep, driver
 clock_mode lockstep): the board advances one period per DRIVE frame, so the result is the
 same on a quiet and on a loaded machine (test_lockstep_runs_are_identical checks it).
-Real-time rates and latencies of this path are measured in bench/bench_board_loop.py.
+Real-time rates and latencies of this path are measured by bench/bench_hardware_rate.py.
 
 The convergence cases run the emulated board on the C firmware core (board_emulator
 --firmware c, the code that is flashed); test_lockstep_runs_are_identical runs the Python
@@ -16,15 +16,17 @@ reference, and tests/test_firmware_emulator.py checks the two give the same traj
 The controllers use the gains tuned for the prototype (config/gains_prototype.yaml, wn 14
 and 50 rad/s).  The thesis gains (wn 7 and 15) do not meet the requirement on the Table 5.1
 arm even on the ideal plant (exact state, 1 kHz: x_d1 0.035 rad, x_d2..x_d4 0.07-0.2 rad at
-20 s; python bench/study_prototype_gains.py), so asserting them here would test a known
-shortfall of the published tuning, not the hardware path; bench/bench_board_loop.py
-measures them through the board.
+20 s; ros2 run underact_experiments study prototype-gains), so asserting them here would
+test a known shortfall of the published tuning, not the hardware path (docs/diagnostics.md,
+"The board loop over a pty", has what they did through the board).
 """
 import json
 import re
 from pathlib import Path
 
 import pytest
+
+pytestmark = [pytest.mark.graph, pytest.mark.pty]
 
 pytest.importorskip("rclpy")
 
@@ -89,8 +91,8 @@ def assert_the_link_carried_the_loop(loop, trace, t0, clean=True):
 # graph on this path (driver, controllers and supervisor as processes) is checked elsewhere:
 # test_lockstep_runs_are_identical here runs it, tests/test_bringup.py takes x_d4 home through
 # it, and tests/test_realtime_process.py checks that on board time both forms send the board
-# the same duties.  (x_d1 ran through the graph here until the suite had to fit in 8 minutes:
-# 20 s of board time cost 20 s through the graph and 7 s through the control process.)
+# the same duties.  (20 s of board time take 20 s through the graph and about 7 s through the
+# control process.)
 FORMS = {"x_d1": "realtime", "x_d2": "realtime", "x_d3": "realtime", "x_d4": "realtime"}
 
 

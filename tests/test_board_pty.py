@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.graph, pytest.mark.pty]
+
 rclpy = pytest.importorskip("rclpy")
 
 from std_msgs.msg import Float64                             # noqa: E402

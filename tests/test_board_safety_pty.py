@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.pty
+
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticStatus             # noqa: E402
@@ -286,7 +288,7 @@ def test_a_toggling_watchdog_is_logged_once_a_second_with_a_count(rig):
     r.run_for(1.2)
     seconds = r.now - t0
     lines = [line for line in r.log_lines() if "board watchdog tripped" in line]
-    # log_throttle 1 s: a line a second at most (the old driver wrote one per trip, 500 a second)
+    # log_throttle 1 s: a line a second at most (not one per trip, 500 a second)
     assert 1 <= len(lines) <= seconds / 1.0 + 1, (seconds, lines)
     assert any(re.search(r"\(\d\d+ more in the", line) for line in lines), lines     # with a count
     assert any(s.startswith("degraded: board watchdog") for s in r.status), r.status
@@ -318,8 +320,8 @@ def test_duplicates_and_backward_steps_are_dropped_and_the_velocity_stays_right(
     states = r.states_since(t0)
     positions = [s[1][0] for s in states]
     assert len(states) > 1000 and all(b > a for a, b in zip(positions, positions[1:])), "a frame was published twice"
-    # the old driver took each duplicate and backward step for 255 lost frames: dt 256 ms and
-    # most velocities far too low; here every one is the arm's speed
+    # a duplicate or backward step taken for 255 lost frames would give dt 256 ms and most
+    # velocities far too low; every one is the arm's speed
     velocities = [s[2][0] for s in states]
     assert all(abs(v - speed) < 0.01 * speed for v in velocities), (speed, min(velocities), max(velocities))
     d = r.last_diag()
@@ -339,8 +341,8 @@ def test_a_board_streaming_three_times_too_fast_is_flagged_and_the_motor_is_off(
     late = [rec for rec in board.records("fast") if rec.t > t_flag]
     assert late and not [rec for rec in late if rec.drives_motor]
     assert any(rec.frame.command == p.CMD_CONFIGURE for rec in board.records("fast", drives_only=False))
-    # one count per frame, so the speed is the frame rate in counts/s: the old driver took
-    # each frame for 1 ms (1.47 rad/s); now dt is 1 / the observed rate
+    # one count per frame, so the speed is the frame rate in counts/s: dt is 1 / the observed
+    # rate, not the configured 1 ms (which would give 1.47 rad/s)
     observed = float(r.last_diag()["observed_stream_rate_hz"])
     assert abs(observed - 3000.0) < 30.0, observed
     velocities = [s[2][0] for s in r.states_since(r.now - 0.3)]

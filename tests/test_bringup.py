@@ -9,6 +9,8 @@ import pytest
 
 from underact_bringup.processes import executable_path, graph_environment
 
+pytestmark = [pytest.mark.graph, pytest.mark.pty]
+
 
 def alive(pid):
     try:

@@ -24,6 +24,8 @@ from underact_bringup.graph import RunConfig, sim_graph
 from underact_bringup.processes import ProcessGroup, executable_path, graph_environment
 from underact_ros.qos import reliable_qos
 
+pytestmark = pytest.mark.graph
+
 GRAPH_NODES = ["/controller1", "/controller2", "/plant_simulator", "/reference", "/supervisor"]
 GRAPH_TOPICS = {"/joint_states", "/torque_command", "/controller1/torque", "/controller2/torque",
                 "/controller1/command", "/controller2/command", "/supervisor/active_controller",

@@ -2,7 +2,11 @@
 import os
 import subprocess
 
+import pytest
+
 from underact_bringup.processes import executable_path, graph_environment
+
+pytestmark = pytest.mark.graph
 
 
 def test_demo_records_analyses_and_reports(tmp_path):

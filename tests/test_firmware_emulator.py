@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.graph, pytest.mark.pty]
+
 pytest.importorskip("rclpy")
 
 from underact_board_driver import firmware_c                       # noqa: E402

@@ -23,6 +23,8 @@ from underact_bringup.processes import ProcessGroup, executable_path, graph_envi
 from underact_ros.qos import reliable_qos
 from underact_description.urdf import arm_urdf
 
+pytestmark = pytest.mark.graph
+
 SUBPROTOCOL = "foxglove.sdk.v1"   # what the foxglove-sdk server accepts (the app offers it too)
 
 

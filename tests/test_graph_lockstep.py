@@ -13,6 +13,8 @@ from underact_core.control_laws import OuterLoopGains
 from underact_core.model import SIMULATION_ARM
 from underact_core.switching import SwitchingConfig
 
+pytestmark = pytest.mark.graph
+
 TOPICS = {"joint_states": JointState, "torque_command": Float64, "supervisor/active_controller": Float64}
 
 

@@ -1,6 +1,7 @@
 """Parameters set on the graph's running controller and supervisor nodes take effect from one
 sample on, as in the realtime control process (test_realtime_process.py); what a node would
 not apply while running (its model, the plant's limit, the rule's name) is refused with the reason.  Lockstep: nothing here depends on timing."""
+import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
@@ -14,6 +15,8 @@ from underact_core.control_laws import COLLOCATED, OuterLoopGains, PartlyStableC
 from underact_core.interfaces import stamp_to_ns
 from underact_core.model import SIMULATION_ARM
 from underact_core.switching import error_energies
+
+pytestmark = pytest.mark.graph
 
 TARGET = (0.0, 0.0, 0.0, 0.0)
 

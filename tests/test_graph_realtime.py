@@ -1,6 +1,7 @@
 """Realtime mode and run-time reference changes, through the multi-process graph."""
 import statistics
 
+import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
@@ -9,6 +10,8 @@ from std_msgs.msg import Float64
 from underact_testing.collector import Collector
 from underact_testing.waiting import wait_for
 from underact_bringup.graph import RunConfig
+
+pytestmark = pytest.mark.graph
 
 
 def test_realtime_mode_samples_on_the_wall_clock_and_closes_the_loop(graph_processes):

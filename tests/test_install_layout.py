@@ -8,6 +8,8 @@ from ament_index_python.packages import get_package_prefix, get_package_share_di
 
 from underact_bringup.processes import LaunchError, executable_path, graph_environment
 
+pytestmark = pytest.mark.graph
+
 EXECUTABLES = {
     "underact_sim": ["plant_simulator"],
     "underact_control": ["collocated_controller", "noncollocated_controller", "supervisor", "reference"],

@@ -7,6 +7,10 @@ import shutil
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.graph
+
 WS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LOCK = os.path.join(WS, "requirements.lock")
 

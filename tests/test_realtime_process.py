@@ -24,6 +24,8 @@ from underact_core.closed_loop import Rates, simulate
 from underact_core.control_laws import COLLOCATED, OuterLoopGains, PartlyStableController
 from underact_core.model import SIMULATION_ARM
 
+pytestmark = [pytest.mark.graph, pytest.mark.pty]
+
 ALL_TOPICS = {"joint_states": JointState, "torque_command": Float64, "controller1/torque": Float64,
               "controller2/torque": Float64, "supervisor/active_controller": Float64,
               "supervisor/energy1": Float64, "supervisor/energy2": Float64}

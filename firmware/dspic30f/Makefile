@@ -1,5 +1,5 @@
-# Build the dsPIC30F2012 firmware with Microchip XC16 (not installable on the machine this
-# was written on: this Makefile has not been run; see ../README.md).
+# Build the dsPIC30F2012 firmware with Microchip XC16 (not in this workspace's environment,
+# so this Makefile has not been run; see ../README.md).
 #   make XC16=/opt/microchip/xc16/v2.10            -> build/underact_board.hex
 #   make XC16=... BAUD=460800                      the line rate (115200 default; 460800 for 2048 Hz)
 #   make flash                                     MPLAB IPE's command line, PICkit 4

@@ -3,8 +3,8 @@
  * (../core).  Kept thin: every protocol rule is in the core, tested on the host.
  *
  * Written against the dsPIC30F2012 datasheet and the dsPIC30F family reference manual
- * for Microchip XC16; XC16 is not installable where this was written, so this file has
- * not been compiled (see ../README.md).
+ * for Microchip XC16.  It has not been compiled for the dsPIC: XC16 is not in this
+ * workspace's environment (see ../README.md).
  *
  * Interrupt priorities (nesting on, the reset default):
  *   7  CN (encoders), INT0 (bridge fault: outputs off at once)

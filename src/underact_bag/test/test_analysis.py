@@ -9,10 +9,64 @@ import json
 import math
 
 import pytest
+from mcap_ros2.writer import Writer
 
 from underact_bag.analysis import analyze
+from underact_bag.msgdefs import full_definition
 from underact_bag.signals import extract_signals
-from underact_bag.synthetic import write_step_bag
+from underact_core import interfaces as itf
+
+pytestmark = pytest.mark.unit
+
+def step_response(t: float, x0: float, overshoot: float, settle: float) -> float:
+    """A known signal that starts at x0, crosses 0 and reaches -overshoot*x0 at t=settle/2,
+    then decays linearly into 0 at t=settle and stays there."""
+    half = settle / 2.0
+    if t <= half:
+        return x0 + (-overshoot * x0 - x0) * (t / half)
+    if t <= settle:
+        return -overshoot * x0 * (1.0 - (t - half) / half)
+    return 0.0
+
+
+def write_step_bag(path: str, duration: float = 10.0, rate: float = 100.0, x0=(2.0, 1.0),
+                   overshoot=(0.5, 0.25), settle=(4.0, 6.0), desired=(0.0, 0.0), switch_at=(3.0, 7.0),
+                   torque=lambda t: 1.2 * math.exp(-t), with_reference_topic: bool = True,
+                   metadata: dict | None = None):
+    """A bag, written with the mcap-ros2 encoder (no ROS needed), of a made-up run whose
+    figures are known: joint j starts at desired+x0[j], overshoots by overshoot[j]*x0[j] and
+    settles exactly at settle[j]; controller 1 is active until switch_at[0], 2 until
+    switch_at[1], then 1 again; torque follows `torque`."""
+    with open(path, "wb") as f:
+        w = Writer(f)
+        js = w.register_msgdef("sensor_msgs/msg/JointState", full_definition("sensor_msgs/msg/JointState"))
+        fl = w.register_msgdef("std_msgs/msg/Float64", full_definition("std_msgs/msg/Float64"))
+        for name, record in (metadata or {}).items():
+            w.add_metadata(name, record)
+        base = 1_700_000_000 * 10**9
+        if with_reference_topic:
+            w.write_message("/" + itf.REFERENCE_TOPIC, js, {
+                "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+                "name": list(itf.JOINT_NAMES), "position": list(desired), "velocity": [0.0, 0.0], "effort": []},
+                log_time=base, publish_time=0)
+        n = int(round(duration * rate))
+        for k in range(n + 1):
+            t = k / rate
+            s = itf.sample_time_ns(k, rate)
+            q = [desired[j] + step_response(t, x0[j], overshoot[j], settle[j]) for j in range(2)]
+            u = torque(t)
+            applied = torque(t - 1.0 / rate) if k > 0 else 0.0  # held over the period that ended at t
+            w.write_message("/" + itf.STATE_TOPIC, js, {
+                "header": {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9}, "frame_id": ""},
+                "name": list(itf.JOINT_NAMES), "position": q, "velocity": [0.0, 0.0], "effort": [applied, 0.0]},
+                log_time=base + s + 1000, publish_time=s)
+            if k < n:
+                active = 1.0 if t < switch_at[0] or t >= switch_at[1] else 2.0
+                w.write_message("/" + itf.COMMAND_TOPIC, fl, {"data": u}, log_time=base + s + 2000, publish_time=s)
+                w.write_message("/" + itf.ACTIVE_TOPIC, fl, {"data": active}, log_time=base + s + 2000, publish_time=s)
+        w.finish()
+    return path
+
 
 RATE = 100.0
 X0 = (2.0, 1.0)
@@ -80,9 +134,7 @@ def test_the_desired_state_comes_from_the_run_metadata_when_the_bag_has_no_refer
 
 
 def test_a_bag_without_states_or_with_bad_options_is_a_clear_error(tmp_path, step_bag):
-    from mcap_ros2.writer import Writer
     from underact_bag.bagfile import BagError
-    from underact_bag.msgdefs import full_definition
     path = tmp_path / "empty.mcap"
     with open(path, "wb") as f:
         w = Writer(f)

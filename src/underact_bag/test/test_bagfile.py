@@ -14,6 +14,8 @@ from underact_bag.reader import bag_info, iter_decoded, read_summary, scan_recor
 from underact_bag.recover import recover
 from mcap.records import Message
 
+pytestmark = pytest.mark.unit
+
 
 class FakeClock:
     def __init__(self):

@@ -5,6 +5,8 @@ from mcap_ros2._dynamic import generate_dynamic
 from underact_bag.msgdefs import (DELIMITER, DefinitionError, field_type_names, first_field_is_header,
                                   full_definition, read_definition)
 
+pytestmark = pytest.mark.unit
+
 
 def test_joint_state_definition_is_its_msg_file_then_each_nested_type_once():
     text = full_definition("sensor_msgs/msg/JointState")
@@ -15,7 +17,7 @@ def test_joint_state_definition_is_its_msg_file_then_each_nested_type_once():
         assert text.count(f"\n{DELIMITER}\nMSG: {dep}\n") == 1
     assert text.count(DELIMITER) == 2
     # the Header section carries Header's own text, Time's section Time's
-    header_part = text.split(f"MSG: std_msgs/Header\n", 1)[1].split(DELIMITER, 1)[0]
+    header_part = text.split("MSG: std_msgs/Header\n", 1)[1].split(DELIMITER, 1)[0]
     assert "string frame_id" in header_part
     assert "uint32 nanosec" in text.split("MSG: builtin_interfaces/Time\n", 1)[1]
 

@@ -1,9 +1,12 @@
 """offered_qos_profiles in rosbag2's (Jazzy, v9) YAML form, and the player's choice of QoS."""
+import pytest
 import yaml
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from underact_bag.qos import playback_profile, profile_to_dict, profiles_from_yaml, profiles_to_yaml
+
+pytestmark = pytest.mark.unit
 
 
 def _profile(reliable=True, latched=False, depth=7):

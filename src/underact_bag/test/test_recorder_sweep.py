@@ -1,9 +1,12 @@
 """The recorder's sweep: after one callback it takes what is queued on every recorded topic
 straight from the subscriptions, each message with its own message info (the bag's log time
 is the reception time, not the take time), in order, at most SWEEP_LIMIT per topic."""
+import pytest
 from rclpy.exceptions import InvalidHandle
 
 from underact_bag.recorder import SWEEP_LIMIT, Recorder
+
+pytestmark = pytest.mark.unit
 
 
 class FakeHandle:

@@ -18,6 +18,8 @@ from std_msgs.msg import Float64
 from underact_bag.reader import bag_info, iter_raw
 from underact_bag.recording_process import RecordingError, RecordingProcess
 
+pytestmark = pytest.mark.graph
+
 TOPICS = [("/joint_states", "sensor_msgs/msg/JointState", ""), ("/torque_command", "std_msgs/msg/Float64", "")]
 
 

@@ -22,6 +22,8 @@ from underact_bag.reader import bag_files, bag_info, iter_decoded, iter_raw, sca
 from underact_bag.recover import recover
 from mcap.records import Message
 
+pytestmark = pytest.mark.unit
+
 QOS = ("- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n"
        "  deadline: {sec: 9223372036, nsec: 854775807}\n  lifespan: {sec: 9223372036, nsec: 854775807}\n"
        "  liveliness: automatic\n  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n"

@@ -4,6 +4,8 @@ import pytest
 from underact_bag.reader import BagInfo, run_metadata
 from underact_bag.runinfo import RunMetadataError, parse_run_metadata
 
+pytestmark = pytest.mark.unit
+
 
 def test_sections_become_records_with_string_values():
     out = parse_run_metadata('{"run": {"desired_state": [0, 0, 1.5, 0], "scenario": "x3"}, "plant": {"m1": 0.12}}')

@@ -62,16 +62,6 @@ def select_topics(bag_topics, wanted) -> list:
     return chosen
 
 
-def schedule(log_times_ns, first_ns: int, offset_s: float, rate: float):
-    """Seconds after the start at which each message is due (None: before the offset, skipped)."""
-    out = []
-    offset_ns = int(round(offset_s * 1e9))
-    for lt in log_times_ns:
-        rel = lt - first_ns - offset_ns
-        out.append(None if rel < 0 else rel * 1e-9 / rate)
-    return out
-
-
 def _message_class(type_name):
     from underact_ros.messages import message_class
     return message_class(type_name)

@@ -270,7 +270,3 @@ class Progress:
     def close(self):
         if self.enabled:
             print(f"\r{self.label}: {self.done}/{self.total} messages (100 %)", file=sys.stderr, flush=True)
-
-
-def bag_label(path: str) -> str:
-    return os.path.basename(path)

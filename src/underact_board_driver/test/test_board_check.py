@@ -16,6 +16,8 @@ from underact_board_driver import firmware_c
 from underact_board_driver import protocol as p
 from underact_board_driver.firmware import BoardFirmware
 
+pytestmark = pytest.mark.unit
+
 TOOL = Path(__file__).resolve().parents[3] / "firmware" / "tools" / "board_check.py"
 
 

@@ -7,6 +7,8 @@ import pytest
 from underact_board_driver import compact as c
 from underact_board_driver import protocol as p
 
+pytestmark = pytest.mark.unit
+
 
 def test_round_trips_and_wraps():
     f = c.decode_compact_board(c.encode_compact_board(19, 4096 + 5, -1, p.FLAG_ENABLED | p.FLAG_ZEROED))
@@ -58,7 +60,7 @@ def test_locks_after_two_frames_and_then_takes_every_frame_at_once():
 @pytest.mark.parametrize("pos", range(5))
 def test_a_lost_byte_costs_the_damaged_frame_and_delays_the_next_by_one(pos):
     """True but for about 1 in 256 contents (a misaligned window passing the CRC-8 and SEQ:
-    bench/study_compact_frame.py measures that rate); these seeded contents are not such."""
+    `study compact-frame` measures that rate); these seeded contents are not such."""
     frames = stream(12, seed=pos)
     data = bytearray(b"".join(frames))
     del data[5 * 4 + pos]

@@ -8,6 +8,8 @@ from underact_board_driver.drive import (CommandError, CommandWatchdog, duty_for
 from underact_board_driver.protocol import DUTY_FULL_SCALE
 from underact_core.model import PROTOTYPE_MOTOR, DCMotor
 
+pytestmark = pytest.mark.unit
+
 M = PROTOTYPE_MOTOR
 LSB_TORQUE = M.gear_ratio * M.kt / M.Ra * M.supply_voltage / DUTY_FULL_SCALE
 

@@ -1,6 +1,5 @@
 """The board emulator: its arm, its fault injection, its command line, and the board's side of
 the protocol on a real pty read by pyserial (no ROS here)."""
-import math
 import os
 import signal
 import subprocess
@@ -13,6 +12,8 @@ from underact_board_driver import protocol as p
 from underact_board_driver.emulator.link import LinkFaults
 from underact_board_driver.emulator.plant import ArmPlant
 from underact_core.model import PROTOTYPE_MOTOR
+
+pytestmark = [pytest.mark.graph, pytest.mark.pty]
 
 
 def test_full_duty_spins_the_shoulder_to_the_free_run_speed():
@@ -176,7 +177,7 @@ def test_emulator_streams_counts_and_enforces_the_watchdog_on_a_pty(tmp_path):
         # the board tripped 50 ms after the last DRIVE it applied (its own clock, in the trace;
         # this process's receive times would say how busy the machine is, not the board).  The
         # emulator flushes its trace now and then: wait until the trip is in it (a starved
-        # emulator once had not written it 5 frames later)
+        # emulator can take more than 5 frames to write it)
         from underact_board_driver.emulator.trace import read_trace
         end = time.monotonic() + 30.0
         while not read_trace(emu.trace).watchdog and time.monotonic() < end:

@@ -8,6 +8,8 @@ from underact_board_driver.encoders import (ELBOW_ENCODER, SHOULDER_ENCODER, Cou
                                             JointChannel, VelocityFilter, signed_delta)
 from underact_core.errors import ParameterError
 
+pytestmark = pytest.mark.unit
+
 
 def test_signed_delta_across_the_wrap():
     assert signed_delta(65530, 4) == 10

@@ -4,6 +4,8 @@ import pytest
 from underact_board_driver import protocol as p
 from underact_board_driver.firmware import BoardFirmware
 
+pytestmark = pytest.mark.unit
+
 
 def frame_of(fw, counts=(0, 0)):
     return p.decode_board(fw.board_frame(counts))

@@ -8,6 +8,8 @@ import pytest
 
 from underact_board_driver import protocol as p
 
+pytestmark = pytest.mark.unit
+
 
 def test_crc_is_ccitt_false():
     assert p.crc16(b"123456789") == 0x29B1

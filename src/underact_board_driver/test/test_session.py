@@ -16,6 +16,8 @@ from underact_board_driver.firmware import BoardFirmware
 from underact_board_driver.session import CONFIGURE, RUN, SWITCH, BoardSession, SessionConfig
 from underact_core.errors import ParameterError
 
+pytestmark = pytest.mark.unit
+
 TICK = 1e-4
 
 

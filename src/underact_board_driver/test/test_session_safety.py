@@ -13,6 +13,8 @@ from underact_board_driver.firmware import BoardFirmware
 from underact_board_driver.session import CONFIGURE, RUN, ZERO, BoardSession, SessionConfig
 from underact_core.errors import ParameterError
 
+pytestmark = pytest.mark.unit
+
 CFG = SessionConfig()
 RPC1 = CFG.shoulder.radians_per_count
 RPC2 = CFG.elbow.radians_per_count
@@ -142,7 +144,6 @@ def test_zeroed_unasked_is_a_board_reset():
 
 def test_enabled_lost_without_fault_is_a_board_reset():
     b = Bench().start()
-    since = b.t
     assert b.frame(flags=0) == []
     assert b.s.state == ZERO and b.s.stats.board_resets == 1
     level, word, detail = b.s.status()

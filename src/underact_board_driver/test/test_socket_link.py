@@ -12,6 +12,8 @@ import pytest
 from underact_board_driver.emulator.endpoints import SocketEndpoint, UsageError
 from underact_board_driver.port import PortLost, SerialPort
 
+pytestmark = pytest.mark.pty
+
 
 def read_until(read, n, ceiling=10.0):
     """Bytes from `read(wait)` until there are n of them (or the ceiling passes)."""

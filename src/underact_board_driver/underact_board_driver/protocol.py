@@ -370,9 +370,3 @@ def link_budget(stream_rate: float, baud: int) -> LinkBudget:
             f"frame allows at most {board_max:.0f} frames/s (a {HOST_FRAME_BYTES}-byte host frame "
             f"{host_max:.0f}/s); {stream_rate:g} Hz needs {need:.0f} baud{hint}")
     return budget
-
-
-def capacity_table(bauds=(57600, 115200, 230400, 460800, 921600)) -> list:
-    """(baud, bytes/s, board frames/s max, host frames/s max) rows, as in PROTOCOL.md."""
-    return [(b, bytes_per_second(b), max_frame_rate(b, BOARD_FRAME_BYTES), max_frame_rate(b, HOST_FRAME_BYTES))
-            for b in bauds]

@@ -25,8 +25,8 @@ from .processes import NodeSpec
 PID_INTEGRAL_GAINS = {1: THESIS_GAINS[1][0], 2: THESIS_GAINS[2][0]}
 
 # On the board the controllers see filtered encoder velocities, never exactly zero: they
-# compensate Coulomb friction with tanh(dq / 0.02), as before issue 9, not with the exact sign
-# (in an in-process emulation of the encoders and filter, the exact sign ended x_d1..x_d4 at
+# compensate Coulomb friction with tanh(dq / 0.02), not with the exact sign of the simulated
+# controllers (in an in-process emulation of the encoders and filter, the exact sign ends x_d1..x_d4 at
 # 0.010-0.024 rad against 0.003-0.009 rad; docs/friction.md section 7).
 BOARD_COMPENSATION_VELOCITY_SCALE = 0.02
 

@@ -10,6 +10,8 @@ from underact_cli.param import nested, parameter_value, python_value
 from underact_cli.topic import rate_figures
 from underact_cli.bag import format_duration, format_size
 
+pytestmark = pytest.mark.unit
+
 
 def test_a_joint_state_prints_as_ros2_topic_echo_prints_it():
     msg = JointState(name=["shoulder", "elbow"], position=[1.0, -1.5], velocity=[0.25, 0.0])

@@ -91,7 +91,3 @@ def node_names(node, include_hidden=False):
         if include_hidden or not hidden(full):
             names.add(full)
     return sorted(names)
-
-
-def wait_for_node(node, full_name: str, seconds: float) -> bool:
-    return spin_for(node, seconds, until=lambda: full_name in node_names(node, include_hidden=True))

@@ -1,5 +1,9 @@
 """The supervisor's pairing of decisions and controller outputs, without ROS traffic."""
+import pytest
+
 from underact_control.supervisor_node import CommandPairing
+
+pytestmark = pytest.mark.unit
 
 
 def test_output_after_decision_is_sent_once():

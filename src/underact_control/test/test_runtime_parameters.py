@@ -7,6 +7,8 @@ from underact_core.control_laws import OuterLoopGains
 from underact_core.errors import ParameterError
 from underact_core.switching import IMPROVED_SWITCHING, SwitchingConfig
 
+pytestmark = pytest.mark.unit
+
 
 def test_a_gain_set_changes_that_gain_only():
     g = OuterLoopGains(49.0, 14.0, ki=3.0, integral_limit=0.2)

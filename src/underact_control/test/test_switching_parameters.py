@@ -8,6 +8,8 @@ import pytest
 from underact_core.errors import ParameterError
 from underact_core.switching import IMPROVED_SWITCHING, SwitchingConfig
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture
 def node_with():

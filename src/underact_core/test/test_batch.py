@@ -19,6 +19,8 @@ from underact_core.model import (PROTOTYPE_ARM, SIMULATION_ARM, ArmParameters, B
                                  integrate, integrate_batch)
 from underact_core.switching import SWITCHING_RULES, SwitchingConfig
 
+pytestmark = pytest.mark.slow
+
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
 SAMPLE_ARMS = np.array([[2.0, 0.0, 0.0, 0.0], [0.0, 0.0, 2.0, 0.0], [2.0, 0.0, 2.0, 0.0],
                         [-2.7, 0.4, 1.1, -0.8]])

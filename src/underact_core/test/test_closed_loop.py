@@ -12,6 +12,8 @@ from underact_core.model import PROTOTYPE_MOTOR, SIMULATION_ARM, saturate
 from underact_core.errors import ParameterError
 from underact_core.switching import error_energies, thesis_rule
 
+pytestmark = pytest.mark.unit
+
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
 
 

@@ -11,6 +11,8 @@ from underact_core.control_laws import (
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, ArmParameters, joint_accelerations
 from underact_core.errors import ParameterError
 
+pytestmark = pytest.mark.unit
+
 # Friction on both joints, including the shoulder, so the h terms are fully exercised.
 FRICTION_ARM = ArmParameters(fv1=0.011, fv2=0.006, fs1=0.017, fs2=0.004, coulomb_velocity_scale=0.05)
 MODELS = {"simulation": SIMULATION_ARM, "prototype": PROTOTYPE_ARM, "friction_both_joints": FRICTION_ARM}

@@ -11,6 +11,8 @@ from underact_core.conditions import REALISTIC, THESIS
 from underact_core.model import (PROTOTYPE_MOTOR, SIMULATION_ARM, ArmParameters, integrate, mass_matrix,
                                  stick_slip_mode)
 
+pytestmark = pytest.mark.slow
+
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
 
 
@@ -79,7 +81,7 @@ def test_stick_slip_matches_mujoco_frictionloss(name):
 
 
 def test_regularised_tanh_differs_from_mujoco_where_stick_slip_agrees():
-    """The check above can fail: the old default (tanh, eps 0.02) is off by far more."""
+    """The check above can fail: a regularised tanh law (eps 0.02) is off by far more."""
     p, torque, duration = PROFILES["sine, Table 4.1"]
     tanh = ArmParameters(coulomb_velocity_scale=0.02)
     ref = run_mujoco(p, torque, duration)
@@ -139,7 +141,7 @@ def test_motor_back_emf_takes_torque_away_at_speed():
 @pytest.mark.parametrize("conditions", [THESIS, REALISTIC], ids=["thesis", "realistic"])
 def test_closed_loop_converges_with_the_physics_step(conditions):
     """x3, 30 s: the final errors at 1 and 2 kHz physics agree to 1 mrad (the tanh law at
-    eps 0.001 moved them by 10 mrad between 1 and 10 kHz, issue 9)."""
+    eps 0.001 in place of the exact stick-slip law moves them by 10 mrad between 1 and 10 kHz)."""
     finals = []
     for physics in (1000.0, 2000.0):
         kw = conditions.simulate_kwargs()

@@ -9,6 +9,8 @@ from underact_core.model import SIMULATION_ARM, integrate
 from underact_core.errors import ParameterError
 from underact_core.switched_controller import SwitchedController
 
+pytestmark = pytest.mark.unit
+
 
 def test_read_write_loop_reproduces_simulate_exactly():
     hw = SimulatedHardware(SIMULATION_ARM, 100.0, 1000.0, (2.0, 0.0, 2.0, 0.0))

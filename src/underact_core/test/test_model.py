@@ -18,6 +18,8 @@ from underact_core.model import (
     bias_torques, coriolis_centripetal, joint_accelerations, joint_friction, kinetic_energy,
     mass_matrix, rk4_step, smooth_sign, integrate)
 
+pytestmark = pytest.mark.slow
+
 PARAMETER_SETS = {"simulation": SIMULATION_ARM, "prototype": PROTOTYPE_ARM}
 
 

@@ -9,6 +9,8 @@ from underact_core.control_laws import COLLOCATED, NONCOLLOCATED
 from underact_core.errors import ParameterError
 from underact_core.switching import Supervisor, SwitchingConfig, error_energies, thesis_rule
 
+pytestmark = pytest.mark.unit
+
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
 
 

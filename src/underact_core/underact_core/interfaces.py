@@ -64,13 +64,6 @@ def reference_from_arrays(names, position, velocity) -> tuple:
     return state_from_arrays(names, position, velocity)
 
 
-def finite_torque(value) -> bool:
-    try:
-        return math.isfinite(float(value))
-    except (TypeError, ValueError):
-        return False
-
-
 def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 

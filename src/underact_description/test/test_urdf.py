@@ -9,6 +9,8 @@ from underact_core.interfaces import JOINT_NAMES
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM
 from underact_description.urdf import arm_urdf
 
+pytestmark = pytest.mark.unit
+
 SHIPPED = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf", "underact_arm.urdf")
 
 

@@ -4,9 +4,13 @@ import json
 import os
 import re
 
+import pytest
+
 from underact_bag.graph_topics import GRAPH_TOPICS
 from underact_bag.recorder import message_class
 from underact_foxglove.layout import layout_json, plot_series
+
+pytestmark = pytest.mark.unit
 
 SHIPPED = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "layouts", "underact.json")
 

@@ -5,10 +5,12 @@ import pytest
 
 from underact_core.closed_loop import Rates, simulate
 from underact_core.control_laws import OuterLoopGains
-from underact_core.hardware import HardwareError, SimulatedHardware
+from underact_core.hardware import SimulatedHardware
 from underact_core.model import SIMULATION_ARM
 from underact_core.switched_controller import SwitchedController
 from underact_realtime.loop import ControlLoop
+
+pytestmark = pytest.mark.unit
 
 
 class Sink:

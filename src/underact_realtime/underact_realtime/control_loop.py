@@ -257,8 +257,8 @@ class SidePublisher:
     def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None,
                  ack_every: int = 0, inline: bool = False, drain_period: float = 0.001):
         # each topic published only while a reader is matched (sample_publisher.py): with
-        # none, as in a lockstep run or beside the in-process recorder, the 7 publishes were
-        # about half the control process's CPU per sample (README)
+        # none, as in a lockstep run or beside the recording process, the 7 publishes would
+        # cost CPU at every sample for no reader
         self.outs = {topic: SamplePublisher(pub) for topic, pub in topics.items()}
         # inline (virtual time only): publish in the caller's thread, no hand-over; nothing
         # waits on the wall clock there, and two threads taking turns on the GIL cost more

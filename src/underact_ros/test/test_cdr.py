@@ -10,6 +10,8 @@ from std_msgs.msg import Float64
 from underact_ros.messages import joint_state as joint_state_message
 from underact_ros import cdr
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.mark.parametrize("value", [0.0, -1.41, 1e-300, math.pi, -0.0])
 def test_float64_bytes_equal_rclpy(value):

@@ -10,6 +10,8 @@ import pytest
 from underact_core.errors import ParameterError
 from underact_ros.cpu_affinity import NO_PINNING, checked_cpu, default_loop_cpu, split
 
+pytestmark = pytest.mark.graph
+
 
 def test_the_loop_cpu_is_split_from_the_rest():
     assert split(1, {0, 1}) == ({1}, {0})

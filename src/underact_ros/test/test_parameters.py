@@ -10,6 +10,8 @@ from underact_core.errors import ParameterError
 from underact_core.model import ArmParameters, DCMotor
 from underact_ros.parameters import Param, declare_parameters, model_parameters
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.mark.parametrize("row, good, expected", [
     (Param("rate", 100.0, "Hz", low=0.0, low_open=True), 5, 5.0),

@@ -7,6 +7,8 @@ import pytest
 
 from underact_ros.qos import HEARTBEAT_PERIOD_NS, NACK_SUPPRESSION_NS, quick_acknowledgements
 
+pytestmark = pytest.mark.graph
+
 
 def test_the_profile_sets_only_the_writer_heartbeat_and_nack_suppression_and_is_named_in_the_environment():
     env = {}

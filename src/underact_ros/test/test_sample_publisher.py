@@ -4,6 +4,8 @@ import time
 
 import pytest
 
+pytestmark = pytest.mark.unit
+
 
 def _wait(condition, spin, timeout=30.0):
     end = time.monotonic() + timeout

@@ -5,6 +5,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.graph
+
 _SCRIPT = """
 import gc, sys, time
 from rclpy.node import Node

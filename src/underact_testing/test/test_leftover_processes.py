@@ -5,7 +5,11 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from underact_testing.domain import processes_in_this_domain, stop_leftover_processes
+
+pytestmark = pytest.mark.graph
 
 
 def sleeper(tmp_path, domain, name):

@@ -1,7 +1,7 @@
-"""Synthetic data for tests and benchmarks: a publisher of the graph's topics with values that
-are known functions of the sample index, and bags of step responses with known figures.
+"""A publisher of the graph's topics for the recorder's tests and benchmarks, with values that
+are known functions of the sample index.
 
-  python -m underact_bag.synthetic publish --rate 1000 --duration 5 [--wait-subscribers 1]
+  python -m underact_testing.synthetic publish --rate 1000 --duration 5 [--wait-subscribers 1]
 publishes every graph topic once per sample (reference once, latched) and prints, as one
 JSON line on stdout, how many messages it published on each topic.
 """
@@ -121,61 +121,8 @@ def publish(rate: float, duration: float, wait_subscribers: int = 1, wait_timeou
     return counts
 
 
-def step_response(t: float, x0: float, overshoot: float, settle: float) -> float:
-    """A known signal that starts at x0, crosses 0 and reaches -overshoot*x0 at t=settle/2,
-    then decays linearly into 0 at t=settle and stays there."""
-    half = settle / 2.0
-    if t <= half:
-        return x0 + (-overshoot * x0 - x0) * (t / half)
-    if t <= settle:
-        return -overshoot * x0 * (1.0 - (t - half) / half)
-    return 0.0
-
-
-def write_step_bag(path: str, duration: float = 10.0, rate: float = 100.0, x0=(2.0, 1.0),
-                   overshoot=(0.5, 0.25), settle=(4.0, 6.0), desired=(0.0, 0.0), switch_at=(3.0, 7.0),
-                   torque=lambda t: 1.2 * math.exp(-t), with_reference_topic: bool = True,
-                   metadata: dict | None = None):
-    """A bag, written with the mcap-ros2 encoder (no ROS needed), of a made-up run whose
-    figures are known: joint j starts at desired+x0[j], overshoots by overshoot[j]*x0[j] and
-    settles exactly at settle[j]; controller 1 is active until switch_at[0], 2 until
-    switch_at[1], then 1 again; torque follows `torque`."""
-    from mcap_ros2.writer import Writer as Ros2Writer
-    from .msgdefs import full_definition
-
-    with open(path, "wb") as f:
-        w = Ros2Writer(f)
-        js = w.register_msgdef("sensor_msgs/msg/JointState", full_definition("sensor_msgs/msg/JointState"))
-        fl = w.register_msgdef("std_msgs/msg/Float64", full_definition("std_msgs/msg/Float64"))
-        for name, record in (metadata or {}).items():
-            w.add_metadata(name, record)
-        base = 1_700_000_000 * 10**9
-        if with_reference_topic:
-            w.write_message("/" + itf.REFERENCE_TOPIC, js, {
-                "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
-                "name": list(itf.JOINT_NAMES), "position": list(desired), "velocity": [0.0, 0.0], "effort": []},
-                log_time=base, publish_time=0)
-        n = int(round(duration * rate))
-        for k in range(n + 1):
-            t = k / rate
-            s = itf.sample_time_ns(k, rate)
-            q = [desired[j] + step_response(t, x0[j], overshoot[j], settle[j]) for j in range(2)]
-            u = torque(t)
-            applied = torque(t - 1.0 / rate) if k > 0 else 0.0  # held over the period that ended at t
-            w.write_message("/" + itf.STATE_TOPIC, js, {
-                "header": {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9}, "frame_id": ""},
-                "name": list(itf.JOINT_NAMES), "position": q, "velocity": [0.0, 0.0], "effort": [applied, 0.0]},
-                log_time=base + s + 1000, publish_time=s)
-            if k < n:
-                active = 1.0 if t < switch_at[0] or t >= switch_at[1] else 2.0
-                w.write_message("/" + itf.COMMAND_TOPIC, fl, {"data": u}, log_time=base + s + 2000, publish_time=s)
-                w.write_message("/" + itf.ACTIVE_TOPIC, fl, {"data": active}, log_time=base + s + 2000, publish_time=s)
-        w.finish()
-    return path
-
-
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m underact_bag.synthetic")
+    parser = argparse.ArgumentParser(prog="python -m underact_testing.synthetic")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("publish")
     p.add_argument("--rate", type=float, default=1000.0)
