@@ -4,6 +4,7 @@
 # Both are idempotent: the virtual environment is rebuilt only when requirements.lock
 # changes, the workspace only when a package's manifest or setup files change
 # (Python sources are symlinked into install/).
+#   make docs   build the documentation (docs/, Sphinx + MyST) to build/docs/html; any warning fails
 #   make lock   regenerate requirements.lock (exact versions with hashes) from requirements.txt
 # Every install is from requirements.lock, with --require-hashes, so two machines get the
 # same environment; a requirements.txt changed since the lock was made stops make with one line.
@@ -20,7 +21,7 @@ BUILD_STAMP := install/.built
 PKG_FILES := $(wildcard config/*.yaml) $(shell find src -name package.xml -o -name setup.py -o -name setup.cfg -o -path '*/resource/*' -type f 2>/dev/null)
 ENV := source tools/env.sh &&
 
-.PHONY: setup build firmware demo test bench clean lock
+.PHONY: setup build firmware demo test bench docs clean lock
 
 setup: $(DEPS_STAMP)
 
@@ -68,6 +69,15 @@ test: $(BUILD_STAMP) firmware
 
 bench: $(BUILD_STAMP)
 	$(ENV) cd bench && for b in bench_*.py; do echo "== $$b"; python $$b || exit 1; done
+
+# The documentation: every warning is an error (-W, all of them reported: --keep-going), -n
+# reports every unresolved reference, and -E rereads every page so a warning of an unchanged
+# page is not hidden by the last build's cache.  A link to a missing page or heading warns
+# (docs/conf.py gives every heading an anchor).
+DOCS_OUT := build/docs/html
+docs: $(DEPS_STAMP)
+	$(VPY) -m sphinx -E -W --keep-going -n -q -b html docs $(DOCS_OUT)
+	@echo "docs: $(DOCS_OUT)/index.html"
 
 clean:
 	rm -rf build install log
