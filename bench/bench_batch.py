@@ -12,31 +12,31 @@ with simulate() over the same time span: all arms for N <= 100, 16 of them beyon
 Table, then as its last line JSON: batch_arm_steps_per_s (at the best N),
 scalar_arm_steps_per_s, speedup, max_abs_diff_rad.
 """
-import argparse
-import json
 import sys
 import time
 
 import numpy as np
 
 from underact_core.batch import simulate_batch
+from underact_core.cases import THESIS_CASES
 from underact_core.closed_loop import simulate
 from underact_core.conditions import THESIS
 from underact_core.model import SIMULATION_ARM
 
-X3 = (2.0, 0.0, 2.0, 0.0)
+import benchlib
+
+X3 = THESIS_CASES["x3"]
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = benchlib.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds for N <= 100 and the scalar run")
     ap.add_argument("--large-duration", type=float, default=0.5, help="simulated seconds for N > 100")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 100, 10_000, 100_000])
     a = ap.parse_args(argv)
     if a.duration <= 0 or a.large_duration <= 0 or any(n < 1 for n in a.sizes):
-        print("bench_batch: durations and sizes must be positive", file=sys.stderr)
-        return 2
+        ap.error("durations and sizes must be positive")
     kw = THESIS.simulate_kwargs()
     steps_per_s = kw["rates"].physics_rate
 
@@ -70,8 +70,8 @@ def main(argv=None):
         worst_diff = max(worst_diff, diff)
         best = max(best, rate)
         print(f"{n:>8} {d:6.1f} {wall:8.2f} {rate:12.3g} {rate / scalar_rate:10.1f} {diff:15.3g}", flush=True)
-    print(json.dumps({"batch_arm_steps_per_s": round(best), "scalar_arm_steps_per_s": round(scalar_rate),
-                      "speedup": round(best / scalar_rate, 2), "max_abs_diff_rad": worst_diff}))
+    benchlib.print_result({"batch_arm_steps_per_s": round(best), "scalar_arm_steps_per_s": round(scalar_rate),
+                           "speedup": round(best / scalar_rate, 2), "max_abs_diff_rad": worst_diff})
     return 0
 
 

@@ -40,12 +40,10 @@ Definitions
 The last line is one JSON object with board_late_share, board_actuation_p99_ms,
 board_dropped_frames, sim_late_share, lockstep_rtf_composed, lockstep_rtf_graph.
 """
-import argparse
 import json
 import math
 import os
 import re
-import sys
 import tempfile
 import time
 
@@ -59,10 +57,9 @@ from underact_board_driver.protocol import BOARD_FRAME_BYTES, CMD_DRIVE, HOST_FR
 from underact_bringup.graph import RunConfig, realtime_graph, sim_graph
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_bringup.processes import ProcessGroup
-from underact_testing.domain import isolate_this_run
 from underact_ros.cpu_affinity import move_off
 
-from graph_bench import cpu_seconds
+import benchlib
 
 BOARD_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller")
 
@@ -141,11 +138,11 @@ def measure(group, extra_pids, rate, seconds, counter, settle=2.0, started=None)
         for child in child_pids(pid):
             if "underact_bag.recording_process" in command_line(child):
                 pids[f"{label}: its recording process"] = child
-    c0 = {label: cpu_seconds(pid) for label, pid in pids.items()}
+    c0 = {label: benchlib.cpu_seconds(pid) for label, pid in pids.items()}
     t0 = time.monotonic()
     time.sleep(seconds)
     t1 = time.monotonic()
-    c1 = {label: cpu_seconds(pid) for label, pid in pids.items()}
+    c1 = {label: benchlib.cpu_seconds(pid) for label, pid in pids.items()}
     samples = rate * (t1 - t0)
     cost = {label: (c1[label] - c0[label]) / samples * 1e6 for label in pids}
     readers = counter.readers(LOOP_TOPICS)
@@ -307,13 +304,13 @@ def lockstep_rtf(form, tmp):
 
 def inprocess_parts(rate, n=4000):
     """CPU per sample of each part inside the control process (same Python, same code)."""
-    from underact_core.control_laws import OuterLoopGains
+    from underact_core.control_laws import THESIS_GAINS, pd_gains
     from underact_core.hardware import SimulatedHardware
     from underact_core.model import SIMULATION_ARM
     from underact_core.switched_controller import SwitchedController
     from underact_ros import cdr
     hw = SimulatedHardware(SIMULATION_ARM, rate, rate, THESIS_CASES["x3"])
-    c = SwitchedController(SIMULATION_ARM, OuterLoopGains(49.0, 14.0), OuterLoopGains(225.0, 30.0), control_rate=rate)
+    c = SwitchedController(SIMULATION_ARM, **pd_gains(THESIS_GAINS), control_rate=rate)
     t = {"plant (RK4 period)": 0, "controller1": 0, "controller2": 0, "supervisor": 0, "serialize 7 messages": 0}
     clock = time.thread_time_ns
     for k in range(n):
@@ -340,7 +337,7 @@ def inprocess_parts(rate, n=4000):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchlib.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="measured window of each run (s)")
     parser.add_argument("--emulator-physics-rate", type=float, default=None,
                         help="the emulated arm's integration rate, Hz (default: board_emulator's, "
@@ -354,12 +351,12 @@ def main():
                              "(as a serial device); the wire's timing at the baud is modelled either way")
     args = parser.parse_args()
     if args.emulator_physics_rate is not None and not args.emulator_physics_rate > 0:
-        sys.exit("bench_hardware_rate: --emulator-physics-rate must be positive")
+        parser.error("--emulator-physics-rate must be positive")
     if args.fast_baud is not None and args.fast_baud <= 0:
-        sys.exit("bench_hardware_rate: --fast-baud must be positive")
+        parser.error("--fast-baud must be positive")
     if not args.seconds > 0:
-        sys.exit("bench_hardware_rate: --seconds must be positive")
-    domain = isolate_this_run()
+        parser.error("--seconds must be positive")
+    domain = benchlib.isolate_this_run()
     steal_at_start = steal_ticks()
     print(f"ROS_DOMAIN_ID={domain}; {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start; "
           f"emulator physics {args.emulator_physics_rate or DEFAULT_PHYSICS_RATE:g} Hz", flush=True)
@@ -422,12 +419,12 @@ def main():
     steal, ticks = (b - a for a, b in zip(steal_at_start, steal_ticks()))
     print(f"load average {os.getloadavg()[0]:.2f} at the end; the hypervisor took {steal / max(ticks, 1):.2%} "
           "of the CPU time during the bench (steal, /proc/stat)")
-    print(json.dumps({"board_late_share": round(new_board["late_share"], 6),
-                      "board_actuation_p99_ms": round(new_board["actuation_p99_ms"], 3),
-                      "board_dropped_frames": new_board["dropped"],
-                      "sim_late_share": round(results[("sim", "realtime", 2048.0)]["late_share"], 6),
-                      "lockstep_rtf_composed": round(rtf["realtime"], 2),
-                      "lockstep_rtf_graph": round(rtf["graph"], 2)}))
+    benchlib.print_result({"board_late_share": round(new_board["late_share"], 6),
+                           "board_actuation_p99_ms": round(new_board["actuation_p99_ms"], 3),
+                           "board_dropped_frames": new_board["dropped"],
+                           "sim_late_share": round(results[("sim", "realtime", 2048.0)]["late_share"], 6),
+                           "lockstep_rtf_composed": round(rtf["realtime"], 2),
+                           "lockstep_rtf_graph": round(rtf["graph"], 2)})
 
 
 if __name__ == "__main__":

@@ -1,12 +1,18 @@
 #!/usr/bin/env python3
-"""Recorder throughput: every graph topic at 1 kHz (9 topics, ~9000 messages/s) for 60 s
+"""Recorder throughput: every graph topic at 1 kHz (9 topics, ~9000 messages/s, and the reference once) for 60 s
 from a separate publisher process; prints published vs recorded per topic, messages lost,
 the recorder's CPU use, the bag's size and how long closing took.
 
-usage: python bench/bench_recorder_60s.py [--duration 60] [--rate 1000]
-Needs the workspace built and sourced (source tools/env.sh); uses ROS_DOMAIN_ID as set.
+    python bench/bench_recorder_60s.py [--duration 60] [--rate 1000]
+
+Needs the workspace built and sourced (source tools/env.sh); runs in a ROS domain of its own.
+Target: no message lost and a complete bag (the exit status is 1 otherwise).
+
+Last line, JSON: published, recorded (messages, all topics), lost, lost_by_topic ({topic: n},
+only topics that lost any), recorder_cpu_share (the recorder's CPU time over the run's wall
+time: 1.0 is one core), max_rss_mib (largest resident set of the child processes), bag_mib,
+bytes_per_message, complete (the bag has its summary), close_s (stop signal -> recorder exited).
 """
-import argparse
 import json
 import os
 import resource
@@ -19,19 +25,24 @@ import time
 from underact_bag.reader import bag_info
 from underact_bringup.processes import executable_path, graph_environment
 
+import benchlib
+
 
 def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--duration", type=float, default=60.0)
-    parser.add_argument("--rate", type=float, default=1000.0)
+    parser = benchlib.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=60.0, help="seconds of publishing (default 60)")
+    parser.add_argument("--rate", type=float, default=1000.0, help="messages per second per topic (default 1000)")
     args = parser.parse_args()
+    if not (args.duration > 0 and args.rate > 0):
+        parser.error("--duration and --rate must be positive")
+    benchlib.isolate_this_run()
     env = graph_environment()
     with tempfile.TemporaryDirectory() as tmp:
         bag = os.path.join(tmp, "bench.mcap")
         rec = subprocess.Popen([executable_path("underact_bag", "recorder"), "--ros-args", "-p", f"output:={bag}"],
                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         t0 = time.monotonic()
-        pub = subprocess.run([sys.executable, "-m", "underact_bag.synthetic", "publish", "--rate", str(args.rate),
+        pub = subprocess.run([sys.executable, "-m", "underact_testing.synthetic", "publish", "--rate", str(args.rate),
                               "--duration", str(args.duration)], env=env, capture_output=True, text=True)
         if pub.returncode != 0:
             rec.kill()
@@ -58,6 +69,12 @@ def main():
               f"max RSS of the children {after.ru_maxrss / 1024:.0f} MiB")
         print(f"  bag {size / 2**20:.2f} MiB ({size / max(total, 1):.1f} B/message, zstd), complete={info.complete}, "
               f"closed {closed:.2f} s after the stop signal")
+        recorded_total = sum(recorded.get(t, 0) for t in published)
+        benchlib.print_result({"published": total, "recorded": recorded_total, "lost": sum(lost.values()),
+                               "lost_by_topic": lost, "recorder_cpu_share": round(cpu / wall, 3),
+                               "max_rss_mib": round(after.ru_maxrss / 1024), "bag_mib": round(size / 2**20, 2),
+                               "bytes_per_message": round(size / max(total, 1), 1), "complete": info.complete,
+                               "close_s": round(closed, 2)})
         return 0 if not lost and info.complete else 1
 
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>underact_experiments</name>
   <version>0.1.0</version>
-  <description>Studies over many runs of the switched controller: region of attraction, robustness, gains (batch simulator, optionally on a Dask cluster)</description>
+  <description>Studies of the switched controller: region of attraction, robustness, gains (batch simulator, optionally on a Dask cluster), and the in-process and board studies (switching rules, convergence, outer loops, prototype gains, compact frames, disk full)</description>
   <maintainer email="maintainers@underact.invalid">underact maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer='underact maintainers',
     maintainer_email='maintainers@underact.invalid',
-    description='Studies over many runs of the switched controller: region of attraction, robustness, gains',
+    description='Studies of the switched controller: batch studies (region of attraction, robustness, gains) and in-process and board studies',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

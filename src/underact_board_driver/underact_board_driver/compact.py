@@ -7,7 +7,7 @@ the handshake and every ZERO and CONFIGURE still use.
 
 115200 baud carries 11520 bytes/s: 5.6 bytes per sample each way at 2048 Hz.  5 bytes each
 way, no sync byte: frames are found by their CRC-8 and their 4-bit sequence numbers
-(CompactParser); bench/study_compact_frame.py measures detection and resynchronisation.
+(CompactParser); `study compact-frame` measures detection and resynchronisation.
 """
 from __future__ import annotations
 
@@ -122,7 +122,7 @@ class CompactParser:
     So garbage is taken for a frame with probability about 2^-12 per window while locked
     (CRC-8 and SEQ) and 2^-20 per position while hunting, and after a lost or added byte the
     parser loses the damaged frame and returns the next one a frame late
-    (bench/study_compact_frame.py measures both).
+    (`study compact-frame` measures both).
     Anchored (anchor(seq): the next byte fed begins a frame, as after a 9-byte frame): the
     window there is taken alone, and locks, if it checks and carries that SEQ; if not, hunt.
     With `alone` (a rule on the last frame returned and a candidate: the host in lockstep,

@@ -6,13 +6,16 @@ import re
 import pytest
 import yaml
 
+from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_core.closed_loop import simulate
 from underact_core.conditions import CONDITION_SETS, REALISTIC, THESIS, condition_set
-from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains
+from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, PROTOTYPE_GAINS, OuterLoopGains, pd_gains
 from underact_core.errors import ParameterError
 from underact_core.metrics import both_joints_settling_time
 from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, SIMULATION_ARM
 from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, Supervisor, SwitchingConfig
+
+pytestmark = pytest.mark.slow
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "..", "..", "config")
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
@@ -109,13 +112,10 @@ def _both_joints_settled(tr, xd):
 
 
 # The improved rule under `realistic`, on the thesis cases and the prototype cases at 1 kHz.
-PROTOTYPE_GAINS = {"gains1": OuterLoopGains(196.0, 28.0), "gains2": OuterLoopGains(2500.0, 100.0)}
 CASES = {
-    "x1": (SIMULATION_ARM, (2.0, 0.0, 0.0, 0.0), ORIGIN, 30.0, 100.0, {}),
-    "x2": (SIMULATION_ARM, (0.0, 0.0, 2.0, 0.0), ORIGIN, 30.0, 100.0, {}),
-    "x3": (SIMULATION_ARM, (2.0, 0.0, 2.0, 0.0), ORIGIN, 30.0, 100.0, {}),
-    "xd2": (PROTOTYPE_ARM, ORIGIN, (0.0, 0.0, 1.5, 0.0), 20.0, 1000.0, PROTOTYPE_GAINS),
-    "xd3": (PROTOTYPE_ARM, ORIGIN, (1.0, 0.0, -1.0, 0.0), 20.0, 1000.0, PROTOTYPE_GAINS),
+    **{case: (SIMULATION_ARM, THESIS_CASES[case], ORIGIN, 30.0, 100.0, {}) for case in ("x1", "x2", "x3")},
+    **{case: (PROTOTYPE_ARM, ORIGIN, PROTOTYPE_CASES[case], 20.0, 1000.0, pd_gains(PROTOTYPE_GAINS))
+       for case in ("xd2", "xd3")},
 }
 
 
@@ -140,7 +140,7 @@ def test_model_error_x1_sticks_without_and_converges_with_an_integral_on_control
     """Table 4.1 arm, controllers on Table 5.1, x1 under `realistic`, improved rule: with PD the elbow
     stays stuck outside 0.05 rad; with an integral on controller 2's elbow error (ki 225, clamp
     0.2 rad s) both joints end within 5 mrad (docs/friction.md section 6)."""
-    x0 = (2.0, 0.0, 0.0, 0.0)
+    x0 = THESIS_CASES["x1"]
     runs = {}
     for name, gains2 in (("pd", OuterLoopGains(225.0, 30.0)),
                          ("pid", OuterLoopGains(225.0, 30.0, ki=225.0, integral_limit=0.2))):
@@ -162,7 +162,7 @@ def test_the_breakaway_integral_on_controller_2_brings_x1_home_with_and_without_
     only while the elbow is at rest outside 4 mrad): within 5 mrad, 5x fewer switches than
     eq. 3.37 on PD, and settled no later, with the controllers on Table 5.1 and without
     (docs/friction.md section 6).  The plain integral settles the exact case at 6.9 s."""
-    x0 = (2.0, 0.0, 0.0, 0.0)
+    x0 = THESIS_CASES["x1"]
     model = PROTOTYPE_ARM if model_error else None
     thesis = simulate(SIMULATION_ARM, x0, ORIGIN, 30.0, controller_model=model, switching=SWITCHING_RULES["thesis"],
                       **REALISTIC.simulate_kwargs(100.0))

@@ -6,6 +6,8 @@ import pytest
 from underact_core.metrics import (
     DEFAULT_BAND, both_joints_settling_time, format_figures, joint_figures, overshoot, run_figures, settling_time, switching_figures)
 
+pytestmark = pytest.mark.unit
+
 # ----------------------------------------------------------------------------------------
 # A hand-built piecewise error, sampled every 0.25 s from 0 to 10 s (exact binary times).
 # ----------------------------------------------------------------------------------------

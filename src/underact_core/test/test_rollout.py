@@ -6,9 +6,10 @@ import math
 
 import pytest
 
+from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_core.closed_loop import simulate
 from underact_core.conditions import REALISTIC
-from underact_core.control_laws import OuterLoopGains
+from underact_core.control_laws import PROTOTYPE_GAINS, pd_gains
 from underact_core.errors import ParameterError
 from underact_core.metrics import both_joints_settling_time
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM
@@ -16,9 +17,11 @@ from underact_core.rollout import RolloutConfig
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import IMPROVED_SWITCHING, SwitchingConfig
 
+pytestmark = pytest.mark.slow
+
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
-PROTOTYPE_GAINS = {"gains1": OuterLoopGains(196.0, 28.0), "gains2": OuterLoopGains(2500.0, 100.0)}
-XD1 = (2.0, 0.0, 0.0, 0.0)
+PROTOTYPE_PD = pd_gains(PROTOTYPE_GAINS)     # simulate()'s gains1 / gains2
+XD1 = PROTOTYPE_CASES["xd1"]
 
 
 def _bound(plant, x0, xd, duration, rate, gains):
@@ -38,26 +41,26 @@ def _final(tr, xd):
 
 
 def test_rollout_settles_xd1_at_1khz_no_later_than_eq_3_37_with_5x_fewer_switches():
-    thesis, rolled = _bound(PROTOTYPE_ARM, ORIGIN, XD1, 20.0, 1000.0, PROTOTYPE_GAINS)
+    thesis, rolled = _bound(PROTOTYPE_ARM, ORIGIN, XD1, 20.0, 1000.0, PROTOTYPE_PD)
     assert _final(rolled, XD1) <= 0.005
     assert rolled.switches * 5 <= thesis.switches
     assert _settling(rolled, XD1) <= _settling(thesis, XD1)
     # the improved rule alone settles this case later than eq. 3.37 (docs/friction.md section 6)
-    alone = simulate(PROTOTYPE_ARM, ORIGIN, XD1, 20.0, switching=IMPROVED_SWITCHING, **PROTOTYPE_GAINS,
+    alone = simulate(PROTOTYPE_ARM, ORIGIN, XD1, 20.0, switching=IMPROVED_SWITCHING, **PROTOTYPE_PD,
                      **REALISTIC.simulate_kwargs(1000.0))
     assert _settling(alone, XD1) > _settling(thesis, XD1)
 
 
 def test_rollout_keeps_the_bound_on_x1():
-    thesis, rolled = _bound(SIMULATION_ARM, (2.0, 0.0, 0.0, 0.0), ORIGIN, 30.0, 100.0, {})
+    thesis, rolled = _bound(SIMULATION_ARM, THESIS_CASES["x1"], ORIGIN, 30.0, 100.0, {})
     assert _final(rolled, ORIGIN) <= 0.005
     assert rolled.switches * 5 <= thesis.switches
     assert _settling(rolled, ORIGIN) <= _settling(thesis, ORIGIN)
 
 
 def test_rollout_keeps_the_bound_on_xd2_at_1khz():
-    xd2 = (0.0, 0.0, 1.5, 0.0)
-    thesis, rolled = _bound(PROTOTYPE_ARM, ORIGIN, xd2, 20.0, 1000.0, PROTOTYPE_GAINS)
+    xd2 = PROTOTYPE_CASES["xd2"]
+    thesis, rolled = _bound(PROTOTYPE_ARM, ORIGIN, xd2, 20.0, 1000.0, PROTOTYPE_PD)
     assert _final(rolled, xd2) <= 0.005
     assert rolled.switches * 5 <= thesis.switches
     assert _settling(rolled, xd2) <= _settling(thesis, xd2)
@@ -65,12 +68,12 @@ def test_rollout_keeps_the_bound_on_xd2_at_1khz():
 
 def test_a_look_that_finds_nothing_better_leaves_the_base_rule_as_it_is():
     never = RolloutConfig(margin=1e9, horizon=0.2, hold=0.1)   # cheaper by 1e9 s: never
-    kw = dict(**PROTOTYPE_GAINS, **REALISTIC.simulate_kwargs(1000.0))
+    kw = dict(**PROTOTYPE_PD, **REALISTIC.simulate_kwargs(1000.0))
     base = simulate(PROTOTYPE_ARM, ORIGIN, XD1, 1.0, switching=IMPROVED_SWITCHING, **kw)
     looked = simulate(PROTOTYPE_ARM, ORIGIN, XD1, 1.0, switching=IMPROVED_SWITCHING, rollout=never, **kw)
     assert looked.active == base.active and looked.x == base.x and looked.switches == base.switches
     control = SwitchedController(PROTOTYPE_ARM, switching=IMPROVED_SWITCHING, control_rate=1000.0,
-                                 x_desired=XD1, rollout=never, **PROTOTYPE_GAINS)
+                                 x_desired=XD1, rollout=never, **PROTOTYPE_PD)
     for k in range(100):
         control.step(k * 1_000_000, (0.0, 0.0, 0.0, 0.0))
     assert control.supervisor.looks > 0 and control.supervisor.overrides == 0

@@ -1,15 +1,20 @@
 """SwitchedController: the one control law of a sample, checked against the loop it replaced."""
 import math
+import os
 
 import pytest
+import yaml
 
 from underact_core.closed_loop import STALL_TORQUE, Rates, simulate, steps_for
-from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, OuterLoopGains, PartlyStableController
+from underact_core.control_laws import (COLLOCATED, NONCOLLOCATED, PROTOTYPE_GAINS, OuterLoopGains,
+                                        PartlyStableController, pd_gains)
 from underact_core.interfaces import sample_time_ns
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM, integrate, saturate
 from underact_core.errors import ParameterError
 from underact_core.switched_controller import SwitchedController
 from underact_core.switching import Supervisor, SwitchingConfig
+
+pytestmark = pytest.mark.unit
 
 # simulate() as it was before it called SwitchedController (commit b576447): both controllers,
 # then the supervisor, then the chosen output, written out here with the model of today.  The
@@ -53,7 +58,7 @@ CASES = {
         switching=SwitchingConfig(0.2, 0.001, 0.02)),
     "xd3_prototype_2048hz": dict(
         plant=PROTOTYPE_ARM, x0=(0, 0, 0, 0), x_desired=(1, 0, -1, 0), duration=0.5, rates=Rates(2048.0, 2048.0),
-        gains1=OuterLoopGains(196.0, 28.0), gains2=OuterLoopGains(2500.0, 100.0)),
+        **pd_gains(PROTOTYPE_GAINS)),
     "x1_only_controller_2": dict(plant=SIMULATION_ARM, x0=(2, 0, 0, 0), x_desired=(0, 0, 0, 0), duration=1.0,
                                  only_controller=2),
 }
@@ -121,3 +126,16 @@ def test_a_non_finite_output_is_replaced_by_the_last_finite_command():
 def test_bad_construction_is_a_parameter_error_naming_it(kwargs, text):
     with pytest.raises(ParameterError, match=text):
         SwitchedController(SIMULATION_ARM, **kwargs)
+
+
+CONFIG = os.path.join(os.path.dirname(__file__), "..", "..", "..", "config")
+
+
+def test_the_prototype_gains_file_holds_the_prototype_gains():
+    """config/gains_prototype.yaml (the nodes' params file) says what control_laws.PROTOTYPE_GAINS
+    says: critically damped, wn 14 and 50 rad/s."""
+    with open(os.path.join(CONFIG, "gains_prototype.yaml")) as f:
+        doc = yaml.safe_load(f)
+    assert {which: tuple(doc[f"controller{which}"]["ros__parameters"][k] for k in ("kp", "kv"))
+            for which in (COLLOCATED, NONCOLLOCATED)} == PROTOTYPE_GAINS
+    assert PROTOTYPE_GAINS == {COLLOCATED: (14.0 ** 2, 2 * 14.0), NONCOLLOCATED: (50.0 ** 2, 2 * 50.0)}

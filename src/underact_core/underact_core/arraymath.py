@@ -6,7 +6,7 @@ shape (N,)), with the same floating-point operations in the same order.
   used.  The hot scalar functions do not even call these: they test `isinstance(v,
   numpy.ndarray)` inline or use operators that mean the same on bools and bool arrays
   (switching.py), so the scalar path (the nodes, the realtime process, `simulate()`) keeps
-  its speed (bench/bench_scalar_path.py).
+  its speed (docs/diagnostics.md, "The scalar path's cost").
 - On arrays they are the elementwise numpy equivalents.  numpy's float64 `+ - * /`, `cos`
   and `sin` give the same bits as Python's `math` here (IEEE arithmetic; checked by
   test_batch.py against math.cos / math.sin); numpy's `tanh` does not, so `tanh` of an

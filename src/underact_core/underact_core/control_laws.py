@@ -22,11 +22,16 @@ NONCOLLOCATED = 2   # controller 2: linearizes the passive elbow q2
 
 # Critically damped gains of the thesis: wn = 7 rad/s (joint 1) and 15 rad/s (joint 2).
 THESIS_GAINS = {COLLOCATED: (49.0, 14.0), NONCOLLOCATED: (225.0, 30.0)}
+# Critically damped gains tuned for the Table 5.1 prototype (beyond the thesis): wn = 14 rad/s
+# (joint 1) and 50 rad/s (joint 2); config/gains_prototype.yaml holds the same numbers for the
+# nodes (a test checks it).  The thesis gains do not settle the Table 5.1 arm
+# (`study prototype-gains`).
+PROTOTYPE_GAINS = {COLLOCATED: (196.0, 28.0), NONCOLLOCATED: (2500.0, 100.0)}
 
 # Anti-windup clamp of the PID integral (rad s).  A tight clamp turns the integral into a
 # small bounded bias that breaks the switched loop's slow limit cycle: with ki = kp it takes
 # the thesis cases to 0.003-0.005 rad after 30 s against 0.025-0.028 rad with PD, while a
-# loose clamp (0.5) lets x2 and x3 wind up and never settle (bench/study_outer_loop.py).
+# loose clamp (0.5) lets x2 and x3 wind up and never settle (`study outer-loop`).
 DEFAULT_INTEGRAL_LIMIT = 0.05
 
 
@@ -100,6 +105,12 @@ class OuterLoopGains:
                 raise ParameterError(f"gain {name} must be a finite number, got {value!r}")
             if value < 0.0:
                 raise ParameterError(f"gain {name} must not be negative, got {value!r}")
+
+
+def pd_gains(table: dict) -> dict:
+    """simulate()'s and SwitchedController's gains1 / gains2 of a PD gain table
+    (THESIS_GAINS, PROTOTYPE_GAINS: {controller: (kp, kv)})."""
+    return {"gains1": OuterLoopGains(*table[COLLOCATED]), "gains2": OuterLoopGains(*table[NONCOLLOCATED])}
 
 
 class PartlyStableController:

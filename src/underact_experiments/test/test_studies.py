@@ -14,6 +14,8 @@ from underact_core.switching import SWITCHING_RULES
 from underact_experiments import cli
 from underact_experiments.studies.gains import pareto_front
 
+pytestmark = pytest.mark.slow
+
 TINY_ROA = ["roa", "--grid", "3", "--duration", "1", "--rules", "improved", "--no-progress"]
 
 

@@ -8,7 +8,7 @@ reader is matched.  Both save CPU on every sample of every node:
   4.2-4.9 us against 2.2-2.6 us;
 - a publish to a volatile topic no reader is matched to reaches nobody, yet costs those
   4-5 us.  Asking the handle for the count costs 0.6-0.8 us, so a skipped publish costs
-  0.8-0.9 us (`python bench/bench_publish.py`, README).
+  0.8-0.9 us (docs/diagnostics.md, "The cost of a publish").
 
 Skipping when no reader is matched changes nothing a reader could see.  The graph's topics
 are volatile (underact_ros.qos.reliable_qos), so a reader that matches later would never be

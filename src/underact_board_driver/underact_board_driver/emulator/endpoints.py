@@ -94,7 +94,7 @@ class SocketEndpoint:
     hung up on at once.  When the host hangs up the board listens again, as the driver can
     open a pty again.  Nothing else changes: UartLine still dates every byte as the wire at
     --baud would.  What it changes is the operating system's part: a socket wakes its reader
-    sooner and more steadily than a pty does (bench/bench_wakeup_floor.py)."""
+    sooner and more steadily than a pty does (docs/diagnostics.md, "The machine's wake-up floor")."""
 
     def __init__(self, path: str):
         self.path = path

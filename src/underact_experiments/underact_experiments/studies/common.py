@@ -1,9 +1,8 @@
-"""What the studies share: the arm tables, the thesis cases, the condition sets, the rules."""
+"""What the batch studies share: the arm tables, the condition sets, the rules."""
 from __future__ import annotations
 
 import numpy as np
 
-from underact_core.closed_loop import Rates
 from underact_core.conditions import condition_set
 from underact_core.model import PROTOTYPE_ARM, SIMULATION_ARM
 from underact_core.switching import SWITCHING_RULES
@@ -11,7 +10,6 @@ from underact_core.switching import SWITCHING_RULES
 from ..runner import Job, StudyError, chunk_bounds
 
 ARMS = {"simulation": SIMULATION_ARM, "prototype": PROTOTYPE_ARM}
-THESIS_CASES = {"x1": (2.0, 0.0, 0.0, 0.0), "x2": (0.0, 0.0, 2.0, 0.0), "x3": (2.0, 0.0, 2.0, 0.0)}
 ORIGIN = (0.0, 0.0, 0.0, 0.0)
 
 
@@ -69,6 +67,3 @@ def jobs_for(x0, chunk_size, kwargs, per_arm=None):
         jobs.append(Job(s, e, np.ascontiguousarray(x0[s:e]), kw))
     return jobs
 
-
-def rates_of(kw) -> Rates:
-    return kw["rates"]

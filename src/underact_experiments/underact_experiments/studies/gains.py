@@ -20,10 +20,11 @@ import os
 import numpy as np
 
 from underact_core.batch import BatchGains
+from underact_core.cases import THESIS_CASES
 
 from ..output import pyplot, results_dir, write_json
 from ..runner import StudyError, runner_for, software_version
-from .common import ARMS, ORIGIN, THESIS_CASES, add_common_arguments, check_common, jobs_for, rule
+from .common import ARMS, ORIGIN, add_common_arguments, check_common, jobs_for, rule
 
 
 def add_arguments(p):

@@ -27,12 +27,13 @@ from dataclasses import replace
 import numpy as np
 
 from underact_core.batch import Sensor
+from underact_core.cases import THESIS_CASES
 from underact_core.model import ArmParameters, BatchArm, ParameterError
 from underact_core.sensing import check_cutoff_hz
 
 from ..output import pyplot, results_dir, write_json
 from ..runner import StudyError, runner_for, software_version
-from .common import ARMS, ORIGIN, THESIS_CASES, add_common_arguments, check_common, jobs_for, rule
+from .common import ARMS, ORIGIN, add_common_arguments, check_common, jobs_for, rule
 
 DEFAULT_PARAMETERS = ("m1", "m2", "l1", "r1", "r2", "I1", "I2", "fv2", "fs2")
 

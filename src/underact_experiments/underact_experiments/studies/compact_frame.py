@@ -1,26 +1,39 @@
-"""Error detection and resynchronisation of the compact frame set (PROTOCOL.md), measured.
+"""Compact frame: error detection and resynchronisation of the compact frame set
+(underact_board_driver PROTOCOL.md, "The compact frame set"), measured.
 
-    python bench/study_compact_frame.py [--frames 200000] [--seed 1]
+    study compact-frame [--frames 200000] [--seed 1] [--max-step 256] [--exhaustive-frames 200]
+                        [--byte-trials 2000]
 
-1. Exhaustive: every 1-, 2- and 3-bit error in a 5-byte frame (board and host kinds, 200
-   random frames each) must fail the check; the share of 4-bit errors that pass is printed.
+1. Exhaustive: every 1-, 2- and 3-bit error in a 5-byte frame (board and host kinds,
+   --exhaustive-frames random frames each, default 200) must fail the check; the share of
+   4-bit errors that pass is printed.
 2. Random corruption on the stream: each byte gets one random bit flipped with probability
    1 % (as board_emulator --flip-rate 0.01): damaged frames, and damaged frames the parser
    returned anyway (undetected), for the compact set and the 10-byte frame.
 3. A frame replaced by random bytes, in a stream: how often the parser returns a frame that
    was never sent.
 4. One lost (or one inserted) byte at each position of a frame: the frames lost and the
-   frames returned late, worst case over positions and random contents.
-The last line is JSON.
+   frames returned late, worst case over positions and --byte-trials random contents (2000), with CRC and SEQ
+   only and with the step check of --max-step counts per frame period.
+
+Last line, JSON: board_undetected_1to3_bit, board_undetected_4_bit_share, host_undetected_1to3_bit,
+host_undetected_4_bit_share, compact_flip1pct and full_flip1pct ({frames, damaged, returned,
+undetected, lost}), compact_random_replacement ({replaced, returned_never_sent}),
+compact_lost_byte, compact_inserted_byte, compact_lost_byte_step_check,
+compact_inserted_byte_step_check ({cases, worst_frames_lost, worst_frames_late,
+mean_frames_lost, returned_never_sent}), seconds (wall time of the study).
 """
-import argparse
-import json
+from __future__ import annotations
+
 import random
-import sys
 import time
 from itertools import combinations
 
 from underact_board_driver import compact as c, protocol as p
+
+from ..runner import StudyError
+
+SORT_SUMMARY_KEYS = False     # the last line's keys in the order the study builds them
 
 
 STEP = 256          # --max-step of the plausibility check: counts per frame period
@@ -143,20 +156,26 @@ def lost_byte(rng, trials, insert=False, max_step=None):
                 mean_frames_lost=total_lost / cases, returned_never_sent=wrong)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--frames", type=int, default=200000)
-    ap.add_argument("--seed", type=int, default=1)
+def add_arguments(ap):
+    ap.add_argument("--frames", type=int, default=200000, help="frames per stream (default 200000)")
+    ap.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    ap.add_argument("--exhaustive-frames", type=int, default=200, help="random frames of each kind in part 1")
+    ap.add_argument("--byte-trials", type=int, default=2000, help="random streams per case in part 4")
     ap.add_argument("--max-step", type=int, default=STEP,
                     help="counts per frame period of the step check (the driver's at 2048 Hz: 21 shoulder, 64 elbow)")
-    args = ap.parse_args(argv)
+
+
+def run(args) -> dict:
     if not 1 <= args.max_step <= 2047:
-        sys.exit("study_compact_frame: --max-step must be 1..2047 counts")
+        raise StudyError(f"--max-step must be 1..2047 counts, got {args.max_step}")
+    for name in ("frames", "exhaustive_frames", "byte_trials"):
+        if getattr(args, name) < 1:
+            raise StudyError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
     rng = random.Random(args.seed)
     start = time.monotonic()
     result = {}
     for kind in ("board", "host"):
-        und, tot = exhaustive(rng, kind)
+        und, tot = exhaustive(rng, kind, args.exhaustive_frames)
         print(f"{kind} frames: undetected 1-bit {und[1]}/{tot[1]}, 2-bit {und[2]}/{tot[2]}, 3-bit {und[3]}/{tot[3]}, "
               f"4-bit {und[4]}/{tot[4]} ({und[4] / tot[4]:.2%})")
         result[f"{kind}_undetected_1to3_bit"] = und[1] + und[2] + und[3]
@@ -172,16 +191,12 @@ def main(argv=None):
           f"{r['returned_never_sent']} frames returned that were never sent")
     result["compact_random_replacement"] = r
     for insert, max_step in ((False, None), (True, None), (False, args.max_step), (True, args.max_step)):
-        r = lost_byte(rng, 2000, insert, max_step)
+        r = lost_byte(rng, args.byte_trials, insert, max_step)
         what = ("one inserted byte" if insert else "one lost byte") + (
             f", step check {max_step} counts" if max_step else ", CRC and SEQ only")
         print(f"compact, {what} at each position of a frame ({r['cases']} cases): worst {r['worst_frames_lost']} "
               f"frames lost, worst {r['worst_frames_late']} frame(s) late, mean {r['mean_frames_lost']:.3f} lost, "
-              f"{r['returned_never_sent']} wrong frames returned")
+              f"{r['returned_never_sent']} wrong frames returned", flush=True)
         result[("compact_inserted_byte" if insert else "compact_lost_byte") + ("_step_check" if max_step else "")] = r
     result["seconds"] = round(time.monotonic() - start, 1)
-    print(json.dumps(result))
-
-
-if __name__ == "__main__":
-    main()
+    return result

@@ -1,4 +1,8 @@
-"""Shared runner of the graph benchmarks: isolated domain, one run, its timing report."""
+"""What the benchmarks share: a ROS domain of the run's own, one timed graph run and its
+timing report, the CPU time of a process, and the JSON object every benchmark prints as its
+last line.  Each benchmark imports it by name (`import benchlib`): Python puts the script's
+own folder, bench/, first on the module path."""
+import argparse
 import json
 import math
 import os
@@ -7,12 +11,24 @@ import sys
 import tempfile
 import time
 
-from underact_bringup.bringup import run_graph
-from underact_bringup.graph import RunConfig, sim_graph
-from underact_bringup.processes import ProcessGroup
 from underact_testing.domain import isolate_this_run
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+__all__ = ["ArgumentParser", "isolate_this_run", "cpu_seconds", "timed_run", "timed_run_with_cpu", "median", "print_result"]
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser whose errors (parser.error(...) included) are one line on stderr,
+    'bench_x.py: error: ...', exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def print_result(result: dict):
+    """The benchmark's last line: one JSON object."""
+    print(json.dumps(result), flush=True)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -23,6 +39,10 @@ def cpu_seconds(pid: int) -> float:
         return (int(fields[11]) + int(fields[12])) / CLK_TCK
     except (OSError, IndexError, ValueError):
         return math.nan
+
+
+def median(values):
+    return statistics.median(values)
 
 
 def _plant_lines(group) -> str:
@@ -38,6 +58,9 @@ def _read_report(path, code, group) -> dict:
 
 
 def timed_run(**run_options) -> dict:
+    """One simulated graph run (underact_bringup RunConfig options) and the plant's timing report."""
+    from underact_bringup.bringup import run_graph
+    from underact_bringup.graph import RunConfig, sim_graph
     with tempfile.TemporaryDirectory() as tmp:
         report = os.path.join(tmp, "timing.json")
         run = RunConfig(timing_report=report, **run_options)
@@ -50,6 +73,8 @@ def timed_run_with_cpu(window: float, **run_options) -> tuple:
     `window` of wall time that starts 1 s after the plant's first sample.  The sample rate
     in the window is taken as the run's mean (the plant's timing report); a process whose
     figure is nan ended before the window did.  (report, {label: us per sample})."""
+    from underact_bringup.graph import RunConfig, sim_graph
+    from underact_bringup.processes import ProcessGroup
     with tempfile.TemporaryDirectory() as tmp:
         report_path = os.path.join(tmp, "timing.json")
         run = RunConfig(timing_report=report_path, **run_options)
@@ -76,10 +101,3 @@ def timed_run_with_cpu(window: float, **run_options) -> tuple:
         report = _read_report(report_path, code, group)
     samples = report["steps_per_s"] * (t1 - t0)
     return report, {label: (c1[label] - c0[label]) / samples * 1e6 for label in pids}
-
-
-def median(values):
-    return statistics.median(values)
-
-
-__all__ = ["timed_run", "timed_run_with_cpu", "cpu_seconds", "median", "isolate_this_run"]
