@@ -5,7 +5,7 @@
 Runs plant, both controllers, supervisor and reference as separate processes in lockstep
 (1 kHz control, 1 kHz physics) and prints control steps per second (wall time from the
 first to the last sample, start-up excluded).  Target: at least 1000 steps/s (as fast as
-real time at 1 kHz); issue 7 asks 2000 (`lockstep_rtf_graph` of bench_hardware_rate.py).
+real time at 1 kHz); the graph's target is 2000 (`lockstep_rtf_graph` of bench_hardware_rate.py).
 
 Each run also prints the CPU time per sample of every process (utime + stime from /proc,
 over a window of a fifth of the simulated time, from 1 s after the first sample), which

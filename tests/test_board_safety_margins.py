@@ -1,4 +1,4 @@
-"""The normal closed loop stays clear of the board driver's safety limits (issue 8).
+"""The normal closed loop stays clear of the board driver's safety limits.
 
 Three prototype cases (the prototype gains of config/gains_prototype.yaml, 1 kHz over
 115200 baud) run through board_emulator + board_driver + controllers + supervisor, in

@@ -16,10 +16,9 @@ from underact_core.switching import Supervisor, SwitchingConfig
 
 pytestmark = pytest.mark.unit
 
-# simulate() as it was before it called SwitchedController (commit b576447): both controllers,
-# then the supervisor, then the chosen output, written out here with the model of today.  The
-# refactor must not change a single bit.  (A recording of the old loop cannot serve: the
-# friction model has changed since, issue 9.)
+# The closed loop written out step by step, without SwitchedController: both controllers, then
+# the supervisor, then the chosen output.  SwitchedController must give the same trajectory to
+# the bit.
 
 
 def old_loop(plant, x0, x_desired, duration, rates=Rates(), controller_model=None,

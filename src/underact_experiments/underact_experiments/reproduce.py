@@ -72,7 +72,7 @@ def sim_case_specs(case: str, outer_loop: str, duration: float, bag_path: str, c
     return graph_for(run)
 
 
-PROTOTYPE_GAINS = {"thesis": "", "prototype": "gains_prototype.yaml"}
+GAINS_FILES = {"thesis": "", "prototype": "gains_prototype.yaml"}   # --gains NAME: the params file the bringup gets
 PROTOTYPE_TOPICS = ("joint_states", "reference", "supervisor/active_controller", "torque_command")
 
 
@@ -88,7 +88,7 @@ def prototype_case_specs(case: str, gains: str, duration: float, bag_path: str, 
     run = RunConfig(scenario=f"prototype_{case}_{gains}", initial_state=(0.0, 0.0, 0.0, 0.0),
                     desired_state=PROTOTYPE_CASES[case], duration=duration, control_rate=control_rate,
                     physics_rate=control_rate, controller_arm="arm_prototype.yaml",
-                    controller_gains=PROTOTYPE_GAINS[gains], board_port=_without_mcap(bag_path) + ".board",
+                    controller_gains=GAINS_FILES[gains], board_port=_without_mcap(bag_path) + ".board",
                     emulate_board=True, record=bag_path, record_topics=PROTOTYPE_TOPICS, form=form)
     if resolved_form(run) == "realtime":
         # the control process records its own topics; the analysis takes the desired state
@@ -181,12 +181,12 @@ def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: 
     from underact_bringup.graph import PID_INTEGRAL_GAINS
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
-    from underact_core.control_laws import OuterLoopGains
+    from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains
     from underact_core.model import SIMULATION_ARM
     x0 = THESIS_CASES[case]
     ki = PID_INTEGRAL_GAINS if outer_loop == "pid" else {1: 0.0, 2: 0.0}
-    tr = simulate(SIMULATION_ARM, x0, (0.0, 0.0, 0.0, 0.0), duration, gains1=OuterLoopGains(49.0, 14.0, ki[1]),
-                  gains2=OuterLoopGains(225.0, 30.0, ki[2]), **condition_set(conditions).simulate_kwargs())
+    tr = simulate(SIMULATION_ARM, x0, (0.0, 0.0, 0.0, 0.0), duration, gains1=OuterLoopGains(*THESIS_GAINS[COLLOCATED], ki[1]),
+                  gains2=OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED], ki[2]), **condition_set(conditions).simulate_kwargs())
     step = max(abs(x0[0]), abs(x0[2]))
     peak1 = max(abs(x[0]) for x in tr.x)
     peak2 = max(abs(x[2]) for x in tr.x)
@@ -279,12 +279,12 @@ def in_process_figures(case: str, outer_loop: str, duration: float, conditions: 
     from underact_bringup.graph import PID_INTEGRAL_GAINS
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
-    from underact_core.control_laws import OuterLoopGains
+    from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains
     from underact_core.metrics import run_figures
     from underact_core.model import SIMULATION_ARM
     ki = PID_INTEGRAL_GAINS if outer_loop == "pid" else {1: 0.0, 2: 0.0}
     tr = simulate(SIMULATION_ARM, THESIS_CASES[case], (0.0, 0.0, 0.0, 0.0), duration,
-                  gains1=OuterLoopGains(49.0, 14.0, ki[1]), gains2=OuterLoopGains(225.0, 30.0, ki[2]),
+                  gains1=OuterLoopGains(*THESIS_GAINS[COLLOCATED], ki[1]), gains2=OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED], ki[2]),
                   **condition_set(conditions).simulate_kwargs())
     fig = run_figures(tr.t, [(x[0], x[2]) for x in tr.x], (0.0, 0.0), tr.t[:-1], tr.applied, tr.t[:-1],
                       tr.active, band=band, steady_window=steady_window)
@@ -346,7 +346,7 @@ def prototype_report_markdown(results: list, band: float, steady_window: float, 
     return "\n".join(lines)
 
 
-def reproduce_prototype(cases=tuple(PROTOTYPE_CASES), gains=tuple(PROTOTYPE_GAINS), duration: float = 20.0,
+def reproduce_prototype(cases=tuple(PROTOTYPE_CASES), gains=tuple(GAINS_FILES), duration: float = 20.0,
                         out_dir: str | None = None, band: float = DEFAULT_BAND,
                         steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True, log=print,
                         form: str = "") -> dict:
@@ -373,7 +373,7 @@ def main(argv=None) -> int:
                         help="default: x1 x2 x3, or xd1..xd4 with --prototype")
     parser.add_argument("--outer-loops", nargs="+", choices=OUTER_LOOPS, default=list(OUTER_LOOPS))
     parser.add_argument("--duration", type=float, default=None, help="s per run (thesis: 30, prototype: 20)")
-    parser.add_argument("--gains", nargs="+", choices=tuple(PROTOTYPE_GAINS), default=list(PROTOTYPE_GAINS),
+    parser.add_argument("--gains", nargs="+", choices=tuple(GAINS_FILES), default=list(GAINS_FILES),
                         help="with --prototype: which gains to run (default both)")
     parser.add_argument("--band", type=float, default=DEFAULT_BAND, help=f"settling band, rad (default {DEFAULT_BAND:g})")
     parser.add_argument("--steady-window", type=float, default=DEFAULT_STEADY_WINDOW,
