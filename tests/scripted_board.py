@@ -30,7 +30,9 @@ from dataclasses import dataclass
 
 from underact_board_driver import protocol as p
 from underact_board_driver.firmware import BoardFirmware
-from underact_ros.cdr import float64 as float64_bytes, read_joint_state
+from underact_ros.cdr import float64 as float64_bytes, joint_state, read_float64, read_joint_state
+
+FORMS = ("graph", "realtime")     # the board_driver node of the graph; the realtime process's BoardNode
 
 PTY_DELIVERY_TIMEOUT = 30.0      # wall seconds for bytes written to a pty to reach the other side
 
@@ -218,8 +220,68 @@ def _read_exactly(read, n: int, what: str) -> bytes:
     return data
 
 
+class _Sink:
+    def publish(self, data):
+        pass
+
+
+class RealtimeHost:
+    """The realtime control process's board side (control_loop.BoardNode and its
+    BoardHardware) with the calls the graph's BoardDriverNode offers the stepper: the bytes
+    read go through BoardHardware.handle_bytes as in the loop's read(), a torque command
+    through BoardHardware.command as in its write(), status and diagnostics through the
+    node's own publish_status / publish_health (BoardHardware.health)."""
+
+    def __init__(self, clock, cli_args):
+        import threading
+        from underact_realtime.control_loop import BoardNode
+        self.clock = clock
+        self.node = BoardNode(threading.Event(), clock=clock, cli_args=cli_args)
+        hw = self.hardware = self.node.hardware
+        self.port, self.session, self.lock, self.config = hw.port, hw.session, hw.lock, hw.config
+        self.status_pub, self.diag_pub = self.node.status_pub, self.node.diag_pub
+        self.state_out = _Sink()          # the loop's side publisher, for the test to capture
+        log = self.node.get_logger()
+        hw.on_events = lambda events: self.log_events(events)
+        self._log = log
+
+    def log_events(self, events):
+        for e in events:     # one call site per severity: rclpy refuses mixing them on one line
+            if e.level == "error":
+                self._log.error(e.text)
+            elif e.level == "warn":
+                self._log.warning(e.text)
+            else:
+                self._log.info(e.text)
+
+    def try_open(self):
+        self.hardware.open_port()
+        self.node.publish_status()
+
+    def handle_bytes(self, data, now):
+        for s in self.hardware.handle_bytes(data, now):
+            self.state_out.publish(joint_state(self.hardware.stamp(s), s.x, s.effort))
+        self.node.publish_status()
+
+    def on_command(self, data):
+        self.hardware.command(read_float64(data), self.clock())
+
+    def on_reset(self):
+        self.node.on_reset()
+
+    def publish_diagnostics(self):
+        self.node.publish_health()
+
+    def close(self):
+        self.hardware.deactivate()
+
+    def destroy_node(self):
+        self.node.destroy_node()
+
+
 class SteppedDriver:
-    """BoardDriverNode and a ScriptedBoard on one virtual clock (see the module's text).
+    """BoardDriverNode (form "graph") or the realtime process's BoardNode (form "realtime")
+    and a ScriptedBoard on one virtual clock (see the module's text).
 
     `torque` (None: silent) is published to the driver every `command_period` virtual
     seconds, as the probe node of a real graph would; `states`, `status`, `diagnostics` and
@@ -228,15 +290,19 @@ class SteppedDriver:
     START = 1000.0        # virtual time starts here (any value; not 0, so no time is falsy)
 
     def __init__(self, link: str, driver_config: str, counts_at=lambda k: (0, 0), params=None,
-                 command_period: float = 0.005, diagnostics_period: float = 0.25):
+                 command_period: float = 0.005, diagnostics_period: float = 0.25, form: str = "graph"):
         from underact_board_driver.driver_node import BoardDriverNode
 
         self.now = self.START
+        self.form = form
         self.board = ScriptedBoard(link, counts_at)
         args = ["--ros-args", "--params-file", str(driver_config), "-p", f"port:={link}"]
         for key, value in (params or {}).items():
             args += ["-p", f"{key}:={value}"]
-        self.node = BoardDriverNode(clock=lambda: self.now, io_thread=False, cli_args=args)
+        if form == "graph":
+            self.node = BoardDriverNode(clock=lambda: self.now, io_thread=False, cli_args=args)
+        else:
+            self.node = RealtimeHost(lambda: self.now, args)
         self.torque = None
         self.command_period = command_period
         self.next_command = self.now

@@ -24,7 +24,7 @@ from underact_board_driver import protocol as p              # noqa: E402
 from underact_board_driver.drive import duty_for_torque      # noqa: E402
 from underact_board_driver.encoders import SHOULDER_ENCODER  # noqa: E402
 
-from scripted_board import SteppedDriver                     # noqa: E402
+from scripted_board import FORMS, SteppedDriver              # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DRIVER_CONFIG = ROOT / "config" / "board_driver.yaml"
@@ -32,6 +32,7 @@ MOTOR = DCMotor()
 RAD_PER_COUNT = SHOULDER_ENCODER.radians_per_count
 PERIOD = 1e-3
 COMMAND_TIMEOUT = 0.05
+REHOME = "fault: encoder reference lost"
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +46,11 @@ def ros():
 
 
 class Rig(SteppedDriver):
-    def __init__(self, tmp_path, **kwargs):
-        super().__init__(str(tmp_path / "board"), DRIVER_CONFIG, **kwargs)
+    def __init__(self, tmp_path, wiring=False, params=None, **kwargs):
+        # the scripted counts follow no arm, so the S6 checks (counts against the arm model)
+        # are off except in the tests of the wiring faults, whose scripts follow the model
+        params = {"wiring.enabled": "true" if wiring else "false", **(params or {})}
+        super().__init__(str(tmp_path / "board"), DRIVER_CONFIG, params=params, **kwargs)
 
     def wait_running(self, torque=0.0, drives=20):
         """Until the driver runs and the board has applied `drives` DRIVE frames with ENABLE."""
@@ -60,12 +64,14 @@ class Rig(SteppedDriver):
         assert ok, f"diagnostics never showed it: {self.last_diag()}\n{self.log()}"
 
 
-@pytest.fixture
-def rig(ros, tmp_path):
+@pytest.fixture(params=FORMS)
+def rig(ros, tmp_path, request):
+    """A rig per form: every safety test runs against the graph's board_driver node and the
+    realtime process's board node alike."""
     made = []
 
     def make(**kwargs):
-        r = Rig(tmp_path, **kwargs)
+        r = Rig(tmp_path, form=request.param, **kwargs)
         made.append(r)
         return r
     yield make
@@ -104,8 +110,12 @@ def test_encoder_glitch_is_dropped_and_a_run_of_them_rezeroes_with_the_motor_off
         return [p.encode_board(**f)]
     play_for(r, "runaway", runaway, 300)
     r.wait_diag(lambda d: int(d.get("reference_losses", 0)) >= 1)
-    assert r.run_until(lambda: r.status[-1] == "running", 10.0), r.status
-    r.run_for(0.3)
+    # zeroed again, but the angles now count from wherever the arm stood: no driving toward
+    # a target until the user re-homes the arm, and the status says so
+    assert r.run_until(lambda: r.status[-1].startswith(REHOME), 10.0), r.status
+    r.run_for(0.5)
+    assert r.status[-1].startswith(REHOME) and "board/reset" in r.status[-1]
+    assert r.diagnostics[-1][0] == DiagnosticStatus.ERROR
 
     after = [rec for rec in board.records() if rec.t >= t_start]
     assert after and not any(rec.drives_motor for rec in after), \
@@ -119,6 +129,14 @@ def test_encoder_glitch_is_dropped_and_a_run_of_them_rezeroes_with_the_motor_off
     assert any(s.startswith("rezeroing: ") and "implausible" in s for s in r.status), r.status
     lines = [line for line in r.log_lines() if "implausible board frame dropped" in line]
     assert 1 <= len(lines) <= 6, lines                            # throttled, not one per frame
+    # re-homed: zeroed at the pose once more, then commands drive again
+    board.play("rehomed")
+    r.torque = 0.1
+    r.node.on_reset()
+    assert r.run_until(lambda: r.status[-1] == "running", 10.0), r.status
+    assert r.run_until(lambda: any(rec.drives_motor for rec in board.records("rehomed")), 5.0)
+    zero = next(rec.t for rec in board.records("rehomed", False) if rec.frame.command == p.CMD_ZERO)
+    assert not [rec for rec in board.records("rehomed") if rec.drives_motor and rec.t < zero]
 
 
 # ---------------------------------------------------------------------------------- 2
@@ -137,12 +155,10 @@ def test_board_that_zeroes_itself_midrun_is_rezeroed_not_followed(rig):
     board.play("reset")
     board.reset_counters_and_set_zeroed()
     r.wait_diag(lambda d: int(d.get("board_resets", 0)) > resets_before)
-    assert r.run_until(lambda: r.status[-1] == "running" and r.now - t_reset > 0.5, 10.0), r.status
+    assert r.run_until(lambda: r.status[-1].startswith(REHOME) and r.now - t_reset > 0.5, 10.0), r.status
     r.run_for(0.3)
-    expected = duty(0.1)
     drives = [rec for rec in board.records("reset")]
-    wrong = [(rec.frame.enable, rec.duty) for rec in drives if rec.drives_motor and rec.duty != expected]
-    assert drives and not wrong, wrong[:5]
+    assert drives and not [rec for rec in drives if rec.drives_motor]      # not re-homed: no driving
     assert any(not rec.frame.enable for rec in drives)          # the motor was switched off
     states = r.states_since(t_reset)
     assert states and max(abs(s[2][0]) for s in states) < 0.5   # no velocity from the jump
@@ -160,6 +176,10 @@ def test_board_that_restarts_and_keeps_streaming_is_noticed_and_rezeroed(rig):
     board.restart_keep_streaming()
     r.wait_diag(lambda d: int(d.get("board_resets", 0)) >= 1)
     assert r.run_until(lambda: any(rec.frame.command == p.CMD_ZERO for rec in board.records("restart", False)), 10.0)
+    assert r.run_until(lambda: r.status[-1].startswith(REHOME), 10.0), r.status
+    r.run_for(0.3)
+    assert not [rec for rec in board.records("restart") if rec.frame.enable]   # not re-homed: bridge off
+    r.node.on_reset()
     assert r.run_until(lambda: r.status[-1] == "running", 10.0), r.status
     assert r.run_until(lambda: any(rec.applied and rec.frame.enable for rec in board.records("restart")), 10.0)
     recs = board.records("restart", drives_only=False)
@@ -377,3 +397,137 @@ def test_command_watchdog_sends_duty_zero_to_reach_the_board_by_the_timeout(rig)
     d = r.last_diag()
     assert int(d["commands_rejected"]) >= 50 and int(d["command_timeouts"]) == 1, d
     assert abs(float(d["frame_rate_hz"]) - 1000.0) < 5.0 and d["bad_frames"] == "0"
+
+
+# ---------------------------------------------------------------------------------- S6 wiring faults
+# The faults that run a motor away on a first bring-up (session.py S6, wiring.py).  Each:
+# the shoulder commanded 0.3 N m, motor off (DRIVE without ENABLE) within 0.5 s of board
+# time, one ERROR line naming the likely cause, board/status "fault: ...", diagnostics
+# ERROR, no ENABLE again until board/reset; and the same status text in both forms.
+SEEN_STATUS = {}
+M11 = 0.0                                       # set below: the shoulder's inertia, elbow straight
+
+
+def _m11():
+    from underact_core.model import PROTOTYPE_ARM, mass_matrix
+    return mass_matrix(PROTOTYPE_ARM, 0.0)[0]
+
+
+def _counts(q):
+    return math.floor(q / RAD_PER_COUNT)
+
+
+def wiring_fault(r, label, script=None, torque=0.3):
+    """Start the fault at the next frame; returns the virtual time it started."""
+    board = r.board
+    r.wait_running(torque=0.0)
+    r.run_for(0.2)
+    n_diag = len(r.diagnostics)
+    t0 = r.now
+    board.play(label, script) if script else board.play(label)
+    r.torque = torque
+    return t0, n_diag
+
+
+def assert_off_and_latched(r, label, t0, n_diag, words, cause, kind):
+    board = r.board
+    assert r.run_until(lambda: any(rec.is_drive and not rec.frame.enable for rec in board.records(label)), 0.5), \
+        f"motor still on 0.5 s after the fault\n{r.log()}"
+    off = next(rec.t for rec in board.records(label) if rec.is_drive and not rec.frame.enable)
+    assert off - t0 <= 0.5
+    r.run_for(0.6)                                           # a diagnostics message or two, and no re-enable
+    assert not [rec for rec in board.records(label) if rec.t > off and rec.frame.enable]
+    errors = [text for _, level, text in r.events if level == "error" and words in text]
+    assert len(errors) == 1 and cause in errors[0], r.log()
+    status = r.status[-1]
+    assert status.startswith("fault: ") and words in status, r.status
+    assert DiagnosticStatus.ERROR in r.levels_since(n_diag) and r.diagnostics[-1][0] == DiagnosticStatus.ERROR
+    assert int(r.last_diag()[kind]) == 1 and int(r.last_diag()["wiring_faults"]) == 1
+    other = SEEN_STATUS.setdefault(label, (r.form, status))
+    assert other[1] == status, f"{other[0]}: {other[1]!r}\n{r.form}: {status!r}"     # one text, both forms
+    return off
+
+
+def assert_reset_drives_again(r, label):
+    board = r.board
+    board.play(label + "/reset")
+    r.torque = 0.05
+    r.node.on_reset()
+    assert r.run_until(lambda: any(rec.drives_motor for rec in board.records(label + "/reset")), 2.0), r.log()
+    assert not r.status[-1].startswith("fault: ")
+
+
+def test_a_frozen_shoulder_encoder_turns_the_motor_off(rig):
+    r = rig(wiring=True)                              # the counter stands: the arm at rest, then frozen
+    t0, n_diag = wiring_fault(r, "frozen")
+    assert_off_and_latched(r, "frozen", t0, n_diag, "shoulder encoder frozen", "loose encoder cable",
+                           "frozen_encoder")
+    # the board reset the fault only by the user's word; the arm stands, so 0.05 N m (under
+    # the friction allowance) does not trip it again
+    assert_reset_drives_again(r, "frozen")
+    r.run_for(0.5)
+    assert int(r.last_diag()["wiring_faults"]) == 1
+
+
+def test_a_shoulder_running_against_its_torque_turns_the_motor_off(rig):
+    # motor leads swapped: the arm accelerates backwards at 0.3 N m / m11 until the back-EMF
+    # (twice the damping, with the host compensating the wrong way) holds it at 5 rad/s
+    start = {"k": None}
+    a = 0.3 / _m11()
+
+    def q_at(k):
+        if start["k"] is None or k <= start["k"]:
+            return 0.0
+        t = (k - start["k"]) * PERIOD
+        v, t1 = 5.0, 5.0 / a
+        return -(0.5 * a * t * t if t < t1 else 0.5 * a * t1 * t1 + v * (t - t1))
+    r = rig(wiring=True, counts_at=lambda k: (_counts(q_at(k)), 0))
+    board = r.board
+    r.wait_running(torque=0.0)
+    r.run_for(0.2)
+    n_diag = len(r.diagnostics)
+    t0 = r.now
+    board.play("reversed")
+    start["k"] = board.k
+    r.torque = 0.3
+    assert_off_and_latched(r, "reversed", t0, n_diag, "shoulder does not follow the applied torque",
+                           "motor leads or encoder channels swapped", "reversed_sign")
+
+
+def test_a_board_that_ignores_the_commanded_duty_turns_the_motor_off(rig):
+    # the board applies (and reports) duty 1800 whatever is commanded; the arm follows that duty
+    start = {"k": None}
+    torque = MOTOR.link_torque(1800 / p.DUTY_FULL_SCALE * MOTOR.supply_voltage, 0.0)
+    a = torque / _m11()
+
+    def q_at(k):
+        if start["k"] is None or k <= start["k"]:
+            return 0.0
+        t = (k - start["k"]) * PERIOD
+        return 0.5 * a * min(t, 0.02) ** 2 + (a * 0.02) * max(0.0, t - 0.02)
+
+    def ignoring(j, f):
+        if f["flags"] & p.FLAG_ENABLED and not f["flags"] & p.FLAG_WATCHDOG:
+            f["duty"] = 1800
+        return [p.encode_board(**f)]
+    r = rig(wiring=True, counts_at=lambda k: (_counts(q_at(k)), 0))
+    board = r.board
+    r.wait_running(torque=0.0)
+    r.run_for(0.2)
+    n_diag = len(r.diagnostics)
+    t0 = r.now
+    board.play("ignoring", ignoring)
+    start["k"] = board.k
+    r.torque = 0.3
+    off = assert_off_and_latched(r, "ignoring", t0, n_diag, "board reports duty 1800",
+                                 "not applying the DRIVE frames", "duty_not_applied")
+    assert off - t0 <= 0.05                                   # 10 frames past the latency window
+
+
+def test_full_frames_of_a_board_that_applies_the_duty_never_trip_the_wiring_checks(rig):
+    # the arm at rest under 0.05 N m (below the friction allowance): nothing moves, nothing trips
+    r = rig(wiring=True)
+    r.wait_running(torque=0.05)
+    r.run_for(1.0)
+    d = r.last_diag()
+    assert int(d["wiring_faults"]) == 0 and r.status[-1] == "running"

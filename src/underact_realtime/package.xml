@@ -12,6 +12,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>underact_core</exec_depend>
+  <exec_depend>underact_sim</exec_depend>
   <exec_depend>underact_control</exec_depend>
   <exec_depend>underact_board_driver</exec_depend>
   <exec_depend>underact_bag</exec_depend>

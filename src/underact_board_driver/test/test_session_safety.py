@@ -11,11 +11,15 @@ from underact_board_driver import protocol as p
 from underact_board_driver.drive import CommandError, duty_for_torque
 from underact_board_driver.firmware import BoardFirmware
 from underact_board_driver.session import CONFIGURE, RUN, ZERO, BoardSession, SessionConfig
+from underact_board_driver.wiring import WiringConfig
 from underact_core.errors import ParameterError
 
 pytestmark = pytest.mark.unit
 
-CFG = SessionConfig()
+# the board's frames are written by hand, with no physics behind them: the S6 checks, which
+# hold the counts to the arm model, are off here (their tests are in test_wiring.py)
+NO_WIRING = WiringConfig(enabled=False)
+CFG = SessionConfig(wiring=NO_WIRING)
 RPC1 = CFG.shoulder.radians_per_count
 RPC2 = CFG.elbow.radians_per_count
 
@@ -349,7 +353,7 @@ def test_no_frames_and_commands_make_it_drive_other_than_the_model_says(actions,
 
 
 def test_in_lockstep_a_refused_command_still_gets_its_drive_so_the_board_advances():
-    b = Bench(SessionConfig(lockstep=True)).start(torque=0.3)
+    b = Bench(SessionConfig(lockstep=True, wiring=NO_WIRING)).start(torque=0.3)
     n = len(b.drives())
     for bad in (1e308, math.nan):
         with pytest.raises(CommandError):

@@ -3,17 +3,22 @@
 It stands where the simulator's plant stands: it publishes joint_states (shoulder, elbow;
 positions from the encoder counts, velocities from the filtered difference, effort = the
 link torque of the duty the board reports) and subscribes torque_command, which becomes a
-PWM duty through the DC motor model.  All protocol and safety logic is in session.py; this
-node only moves bytes, messages and time between it, pyserial and ROS.
+PWM duty through the DC motor model.  All protocol and safety logic is in session.py; the
+port, the session's lock, stamps and health are hardware.BoardHardware's, the same object
+the realtime control process drives; this node only moves its samples, commands, status
+and diagnostics over ROS.
 
-Threads: one I/O thread reads the port, feeds the session and publishes each sample as it
-arrives; torque commands are written from the executor thread.  A lock keeps them apart.
+Threads: one I/O thread waits on the port (BoardHardware.wait_step) and publishes each
+sample as it arrives; torque commands and board/reset come on the executor thread.  The
+hardware's lock keeps them apart.
 
 Topics (relative names)
   joint_states   sensor_msgs/JointState        out, one per good board frame
   torque_command std_msgs/Float64              in (N m at the shoulder)
   diagnostics    diagnostic_msgs/DiagnosticArray  out, every diagnostics_period
   board/status   std_msgs/String (latched)     out, on every change of the link's state
+  board/reset    std_msgs/Empty                in: the user re-homed the arm (BoardSession.reset:
+                                               S6 faults cleared, encoders zeroed at the pose)
 
 Clock modes (parameter clock_mode)
   realtime  (default) the board streams on its own clock; samples are stamped with the
@@ -32,7 +37,7 @@ import threading
 import time
 
 from rclpy.node import Node
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Empty, Float64, String
 from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
@@ -44,16 +49,16 @@ from underact_ros.qos import reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 
-from .drive import CommandError
 from .encoders import EncoderGeometry
-from .port import PortLost, SerialPort
-from .protocol import sequence_gap
-from .session import ERROR, FREE_RUN_RPM, RPM, RUN, SPEED_MARGIN, WARN, BoardSession, SessionConfig
+from .hardware import BoardHardware
+from .session import ERROR, FREE_RUN_RPM, RPM, SPEED_MARGIN, WARN, SessionConfig
+from . import wiring
 
 CLOCK_MODES = ("realtime", "lockstep")
 FRAME_SETS = ("full", "compact")
 DIAGNOSTICS_TOPIC = "diagnostics"
 STATUS_TOPIC = "board/status"
+RESET_TOPIC = "board/reset"
 
 
 def _positive(name, default, description):
@@ -99,6 +104,16 @@ def session_parameters() -> tuple:
                   "1/this: flagged"),
         _positive("log_throttle", d.log_throttle, "s: repeats of one kind of event are summed into one line per "
                   "this"),
+        Param("wiring.enabled", True, "S6: the wiring and feedback checks (frozen encoder, reversed sign, duty "
+              "not applied); off only for a board whose counts follow no arm (a test's script)"),
+        _positive("wiring.friction_torque", wiring.FRICTION_TORQUE, "N m: the most friction the shoulder may have "
+                  "(the model has none): the frozen-encoder and sign checks allow this"),
+        _positive("wiring.frozen_counts", wiring.FROZEN_COUNTS, "counts the model's slowest arm must have moved "
+                  "on a standing shoulder count for a frozen encoder"),
+        _positive("wiring.reverse_time", wiring.REVERSE_TIME, "s the shoulder's motion must fall short of the "
+                  "applied torque beyond friction and the model before the motor goes off"),
+        Param("wiring.duty_frames", wiring.DUTY_FRAMES, "full frames in a row whose reported duty is none the "
+              "driver sent before the motor goes off", low=1),
     )
 
 
@@ -127,7 +142,11 @@ def config_from_parameters(node) -> SessionConfig:
     ppr, quadrature = p["encoder.ppr"], p["encoder.quadrature"]
     shoulder = EncoderGeometry(ppr[0], quadrature, int(direction[0]))
     elbow = EncoderGeometry(ppr[1], quadrature, int(direction[1]))
+    motor = declare_motor(node)
     return SessionConfig(
+        wiring=wiring.WiringConfig(motor=motor, friction_torque=p["wiring.friction_torque"],
+                                   frozen_counts=p["wiring.frozen_counts"], reverse_time=p["wiring.reverse_time"],
+                                   duty_frames=p["wiring.duty_frames"], enabled=p["wiring.enabled"]),
         lockstep=p["clock_mode"] == "lockstep",
         compact=p["frame_set"] == "compact",
         stream_rate=p["stream_rate"],
@@ -136,7 +155,7 @@ def config_from_parameters(node) -> SessionConfig:
         command_timeout=p["command_timeout"],
         shoulder=shoulder, elbow=elbow,
         velocity_cutoff_hz=p["velocity_cutoff_hz"],
-        motor=declare_motor(node),
+        motor=motor,
         handshake_timeout=p["handshake_timeout"],
         link_timeout=p["link_timeout"],
         speed_limits=(p["plausibility.free_run_rpm"] * RPM * p["plausibility.speed_margin"],
@@ -148,6 +167,36 @@ def config_from_parameters(node) -> SessionConfig:
         rate_window=p["rate_window"],
         rate_tolerance=p["rate_tolerance"],
         log_throttle=p["log_throttle"])
+
+
+def make_hardware(node, config, p, stop=None, clock=time.monotonic, on_events=None) -> BoardHardware:
+    """The node's BoardHardware from its NODE_PARAMETERS values `p` (one-line ParameterError
+    for a trace file it cannot write); its log goes to the node's logger."""
+    log = node.get_logger()
+
+    def say(level, text):     # one call site per severity: rclpy refuses mixing them on one line
+        if level == "error":
+            log.error(text)
+        elif level == "warn":
+            log.warning(text)
+        else:
+            log.info(text)
+    try:
+        return BoardHardware(config, p["port"], p["write_timeout"], p["reconnect_interval"],
+                             trace_file=p["trace_file"], log=say, stop=stop, clock=clock,
+                             wall_ns=lambda: node.get_clock().now().nanoseconds, on_events=on_events)
+    except OSError as exc:
+        raise ParameterError(f"parameter trace_file: cannot write {p['trace_file']}: {exc}") from None
+
+
+def diagnostics_message(node, health, hardware_id: str, name: str) -> DiagnosticArray:
+    """The DiagnosticArray of a BoardHardware.health() (both hosts publish this)."""
+    status = DiagnosticStatus(name=name, hardware_id=hardware_id, message=health.status)
+    status.level = {ERROR: DiagnosticStatus.ERROR, WARN: DiagnosticStatus.WARN}.get(health.level, DiagnosticStatus.OK)
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in health.values.items()]
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
 
 
 class BoardDriverNode(Node):
@@ -162,37 +211,20 @@ class BoardDriverNode(Node):
         self.config = config_from_parameters(self)
         c = self.config
         p = declare_parameters(self, NODE_PARAMETERS)
-        self.port = SerialPort(p["port"], c.baud, p["write_timeout"])
+        self.stopping = threading.Event()
+        self.hardware = make_hardware(self, c, p, self.stopping, clock, lambda events: self.log_events(events))
+        self.port = self.hardware.port
+        self.session = self.hardware.session
+        self.lock = self.hardware.lock
         self.reconnect_interval = p["reconnect_interval"]
         self.log_period = p["log_period"]
-        diagnostics_period = p["diagnostics_period"]
-        # CSV, one line per DRIVE frame: host seq, time the torque command came (empty for a
-        # keep-alive), send time, board seq of the latest sample then (time.monotonic seconds)
-        trace_path = p["trace_file"]
-        try:
-            self.trace = open(trace_path, "w", buffering=1 << 16) if trace_path else None
-        except OSError as exc:
-            raise ParameterError(f"parameter trace_file: cannot write {trace_path}: {exc}") from None
-
-        self.trace_flushed = 0.0
-        self.session = BoardSession(c)
-        self.session.on_drive_sent = self._trace_drive if self.trace else None
-        self.lock = threading.Lock()
-        self.stopping = threading.Event()
         self.done = False
         self.exit_code = 0
         self.closed = False
         self.status = None
-        self.last_stamp = -1
-        self.sample_offset_ns = int(c.board_frame_time * 1e9)   # the board latched the counts this earlier
-        self.rate_mark = (self.clock(), 0)
-        self.frame_rate = 0.0
         self.last_log = self.clock()
-        self.last_open_error = None
         self.lockstep_subscribers = p["lockstep_subscribers"]
         self.start_delay = p["start_delay"]
-        self.board_index = None     # lockstep: board samples since the first (sequence gaps included)
-        self.board_seq = None
         # stop by itself (duty 0, bridge off, exit 0) after this much board time; 0 = run until stopped
         self.duration = p["duration"]
         self.first_stamp = None
@@ -203,7 +235,8 @@ class BoardDriverNode(Node):
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
         # raw, and joint_states published as bytes (underact_ros/cdr.py), as in the graph's nodes
         self.command_sub = self.create_subscription(Float64, COMMAND_TOPIC, self.on_command, reliable_qos(), raw=True)
-        self.create_timer(diagnostics_period, self.publish_diagnostics)
+        self.create_subscription(Empty, RESET_TOPIC, self.on_reset, reliable_qos())
+        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
 
         frames = "compact frames, " if c.compact else ""
         self.get_logger().info(f"port {self.port.path}; {frames}{c.link_budget().describe()}; "
@@ -227,6 +260,9 @@ class BoardDriverNode(Node):
         except Exception:    # the context may already be shut down while closing
             pass
 
+    def update_status(self):
+        self.set_status(self.hardware.status()[1])
+
     def log_events(self, events):
         log = self.get_logger()
         for e in events:     # one call site per severity: rclpy refuses mixing them on one line
@@ -237,14 +273,6 @@ class BoardDriverNode(Node):
             else:
                 log.info(e.text)
 
-    def _trace_drive(self, seq, command_time, sent_time, board_seq):
-        command = "" if command_time is None else f"{command_time:.6f}"
-        sample = "" if board_seq is None else str(board_seq)
-        self.trace.write(f"{seq},{command},{sent_time:.6f},{sample}\n")
-        if sent_time - self.trace_flushed > 0.02:
-            self.trace.flush()
-            self.trace_flushed = sent_time
-
     # ------------------------------------------------------------------ commands
     def on_command(self, data: bytes):
         """A serialized std_msgs/Float64 from torque_command."""
@@ -254,17 +282,12 @@ class BoardDriverNode(Node):
         except MessageError as exc:
             self.get_logger().error(f"torque_command rejected: {exc}", throttle_duration_sec=1.0)
             return
-        with self.lock:
-            try:
-                out = self.session.command(torque, now)
-            except CommandError as exc:
-                self.get_logger().error(str(exc), throttle_duration_sec=1.0)
-                return
-            if out and self.port.is_open:
-                try:
-                    self.port.write(out)
-                except PortLost:
-                    pass          # the I/O thread sees the same failure on its next read
+        self.hardware.command(torque, now)
+
+    def on_reset(self, msg=None):
+        """board/reset: the user re-homed the arm."""
+        self.hardware.reset(self.clock())
+        self.update_status()
 
     # ------------------------------------------------------------------ the I/O thread
     def wait_for_the_graph(self):
@@ -285,18 +308,9 @@ class BoardDriverNode(Node):
             if self.config.lockstep:
                 self.wait_for_the_graph()
             while not self.stopping.is_set():
-                if not self.port.is_open:
-                    self.try_open()
-                    continue
-                try:
-                    self.io_step()
-                except PortLost as exc:
-                    with self.lock:
-                        self.session.disconnect(self.clock())
-                        self.port.close()
-                    self.get_logger().error(f"serial port lost ({exc}); motor off, reconnecting every "
-                                            f"{self.reconnect_interval:g} s")
-                    self.set_status("disconnected", str(exc))
+                for s in self.hardware.wait_step(0.01):
+                    self.publish_sample(s)
+                self.update_status()
         except Exception as exc:
             if self.stopping.is_set() or not self.context.ok():
                 return             # shutting down (a signal closed the context): close() makes the board safe
@@ -306,61 +320,20 @@ class BoardDriverNode(Node):
             self.done = True
 
     def try_open(self):
-        try:
-            self.port.open()
-        except PortLost as exc:
-            if str(exc) != self.last_open_error:
-                self.get_logger().error(f"{exc}; retrying every {self.reconnect_interval:g} s (motor off)")
-                self.last_open_error = str(exc)
-            self.set_status("disconnected", str(exc))
-            self.stopping.wait(self.reconnect_interval)
-            return
-        self.last_open_error = None
-        with self.lock:
-            out = self.session.connect(self.clock())
-            self.port.write(out)
-        self.get_logger().info(f"opened {self.port.path}; configuring the board")
-        self.set_status("connecting", f"configuring the board on {self.port.path}")
-
-    def io_step(self):
-        now = self.clock()
-        with self.lock:
-            wait = self.session.next_deadline(now) - now
-        data = self.port.read(min(max(wait, 0.0), 0.01))
-        self.handle_bytes(data, self.clock())
+        if self.hardware.open_port():
+            self.set_status("connecting", f"configuring the board on {self.port.path}")
+        else:
+            self.update_status()
 
     def handle_bytes(self, data: bytes, now: float):
-        """What was read from the port at `now` (maybe nothing): into the session, the
-        session's due frames out, samples published, events logged, status updated."""
-        with self.lock:
-            samples = self.session.receive(data, now) if data else []
-            out = self.session.poll(now)
-            if out:
-                self.port.write(out)
-            events = self.session.drain_events()
-            _, word, detail = self.session.status()
-        for s in samples:
+        """What was read from the port at `now` (maybe nothing): BoardHardware.handle_bytes,
+        the samples published, the status updated."""
+        for s in self.hardware.handle_bytes(data, now):
             self.publish_sample(s)
-        if events:
-            self.log_events(events)
-        if word == "connecting":
-            detail = f"configuring the board on {self.port.path}"
-        elif word == "disconnected":
-            detail = f"no frames from the board on {self.port.path}; motor off, asking it to stream again"
-        self.set_status(word, detail)
+        self.update_status()
 
     def publish_sample(self, s):
-        if self.config.lockstep:
-            seq = s.frame.seq
-            self.board_index = 0 if self.board_index is None else \
-                self.board_index + sequence_gap(self.board_seq, seq) + 1
-            self.board_seq = seq
-            stamp = sample_time_ns(self.board_index, self.config.stream_rate)
-        else:
-            stamp = self.get_clock().now().nanoseconds - self.sample_offset_ns
-        if stamp <= self.last_stamp:
-            stamp = self.last_stamp + 1     # stamps are keys downstream: strictly increasing
-        self.last_stamp = stamp
+        stamp = self.hardware.stamp(s)
         self.state_out.publish(cdr.joint_state(stamp, s.x, s.effort))
         if self.first_stamp is None:
             self.first_stamp = stamp
@@ -371,42 +344,20 @@ class BoardDriverNode(Node):
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self):
         now = self.clock()
-        with self.lock:
-            st = self.session.stats.as_dict()
-            state = self.session.state
-            level = self.session.report_level()     # the worst since the last diagnostics
-            observed = self.session.observed_rate
-        t0, n0 = self.rate_mark
-        self.frame_rate = (st["frames"] - n0) / (now - t0) if now > t0 else 0.0
-        self.rate_mark = (now, st["frames"])
-        st["frame_rate_hz"] = round(self.frame_rate, 1)
-        st["observed_stream_rate_hz"] = "" if observed is None else round(observed, 1)
-        st["write_timeouts"] = self.port.write_timeouts
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        status = DiagnosticStatus()
-        status.name = "board_driver: serial link"
-        status.hardware_id = self.port.path
-        if level == ERROR or not self.port.is_open:
-            status.level = DiagnosticStatus.ERROR
-        elif level == WARN or state != RUN or (not self.config.lockstep
-                                               and self.frame_rate < 0.9 * self.config.stream_rate):
-            status.level = DiagnosticStatus.WARN
-        else:
-            status.level = DiagnosticStatus.OK
-        status.message = self.status or ""
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in st.items()]
-        msg.status = [status]
-        self.diag_pub.publish(msg)
+        health = self.hardware.health(now)
+        self.set_status(health.status)
+        self.diag_pub.publish(diagnostics_message(self, health, self.port.path, "board_driver: serial link"))
+        st = health.values
         if now - self.last_log >= self.log_period:
             self.last_log = now
             self.get_logger().info(
-                f"link {self.status}: {self.frame_rate:.1f} frames/s, {st['bad_frames']} bad frames, "
+                f"link {self.status}: {st['frame_rate_hz']} frames/s, {st['bad_frames']} bad frames, "
                 f"{st['dropped_frames']} dropped, {st['board_watchdog_trips']} board watchdog trips, "
                 f"{st['command_timeouts']} command timeouts, {st['commands_rejected']} rejected commands, "
                 f"{st['gaps']} gaps, {st['implausible_frames']} implausible frames, {st['duplicate_frames']} "
                 f"duplicate and {st['out_of_order_frames']} out-of-order frames, {st['reference_losses']} "
-                f"re-zeroes while running, {st['host_link_failures']} host->board failures")
+                f"re-zeroes while running, {st['host_link_failures']} host->board failures, "
+                f"{st['wiring_faults']} wiring faults")
 
     # ------------------------------------------------------------------ shutdown
     def close(self):
@@ -417,22 +368,19 @@ class BoardDriverNode(Node):
         self.stopping.set()
         if self.thread is not None:
             self.thread.join(timeout=2.0)
-        with self.lock:
-            if self.port.is_open:
-                self.port.send_and_close(self.session.shutdown_bytes())
-            st = self.session.stats
+        self.hardware.deactivate()
+        st = self.session.stats
         text = (f"stopped: sent duty 0 and disabled the bridge; {st.frames} frames, {st.bad_frames} bad, "
                 f"{st.dropped_frames} dropped, {st.board_watchdog_trips} board watchdog trips, "
                 f"{st.command_timeouts} command timeouts; safety: {st.implausible_frames} implausible frames, "
                 f"{st.reference_losses} re-zeroes while running, {st.commands_out_of_range} commands beyond "
                 f"max_command, {st.commands_clamped} clamped (peak {st.peak_command:.3f} N m), {st.blind_spells} "
-                f"blind spells, {st.rate_mismatches} rate mismatches, {st.host_link_failures} host->board failures")
+                f"blind spells, {st.rate_mismatches} rate mismatches, {st.host_link_failures} host->board failures, "
+                f"{st.wiring_faults} wiring faults")
         if self.context.ok():
             self.get_logger().info(text)
         else:    # after a signal the context is gone and so is /rosout: say it on stderr
             print(f"[board_driver] {text}", file=sys.stderr, flush=True)
-        if self.trace:
-            self.trace.close()
 
 
 def spin(args=None) -> int:

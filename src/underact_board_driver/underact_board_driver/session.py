@@ -64,8 +64,9 @@ at once (the board waits for the command that sample brings); the rest hold.
 """
 from __future__ import annotations
 
+import collections
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 from underact_core.model import DCMotor
 from underact_core.errors import ParameterError
@@ -74,6 +75,8 @@ from .drive import CommandError, CommandWatchdog, duty_for_torque, torque_for_du
 from .encoders import ELBOW_ENCODER, SHOULDER_ENCODER, EncoderGeometry, JointChannel, signed_delta
 from .compact import (COMPACT_COUNTER_MASK, COMPACT_FRAME_BYTES, CompactParser, compact_link_budget,
                       compact_step, decode_compact_board, encode_compact_drive)
+from .wiring import (FrozenTrack, ReverseTrack, WiringConfig, duty_applied, frozen_step, reverse_step,
+                     shoulder_residual, torque_of)
 from .protocol import (BOARD_FRAME_BYTES, HOST_FRAME_BYTES, BoardFrame, LinkBudget, LinkCapacityError, board_parser,
                        encode_configure, encode_drive, encode_zero, frame_time, link_budget, max_frame_rate)
 
@@ -141,6 +144,7 @@ class SessionConfig:
     log_throttle: float = 1.0          # s: repeats of one kind of event are summed into one line per this
     lockstep: bool = False             # the board runs on a virtual clock (board_emulator --clock lockstep)
     compact: bool = False              # run on the 5-byte compact frames (PROTOCOL.md); handshake on 10-byte ones
+    wiring: WiringConfig = field(default_factory=WiringConfig)   # S6 (wiring.py); its motor is `motor`
 
     def __post_init__(self):
         for name in ("board_watchdog", "command_timeout", "handshake_timeout", "link_timeout", "sample_margin",
@@ -288,6 +292,14 @@ class LinkStatistics:
     resumes: int = 0             # gaps after which the count continued
     rezeroes: int = 0            # gaps after which the board had lost its state
     faults: int = 0
+    wiring_faults: int = 0       # S6: frozen encoder, reversed sign, duty not applied (motor off until reset)
+    frozen_encoder: int = 0
+    reversed_sign: int = 0
+    duty_not_applied: int = 0
+    rehomes: int = 0             # resets by the user (board/reset): encoders zeroed at the home pose
+    frozen_peak_counts: float = 0.0     # S6 margins: the most counts the slowest arm had to move on a standing count
+    reverse_longest_s: float = 0.0      #   the longest time the residual stayed against the torque beyond its bound
+    duty_mismatch_longest: int = 0      #   the most full frames in a row whose duty was not one sent
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -408,6 +420,20 @@ class BoardSession:
         self.switch_zeroed = False       # SWITCH: the reference came from a ZERO just now
         self.last_full_seq = None        # SEQ of the last 10-byte frame parsed
         self.switch_retries = 0
+        # S6 (wiring.py): faults latched until reset(); the re-home the user owes after a lost reference
+        self.wiring = replace(config.wiring, motor=config.motor)
+        self.wiring_fault = None         # text of the latched S6 fault (None: none)
+        self.rehome_required = None      # why the arm must be re-homed before it is driven again
+        self.rehoming = False            # reset(): the ZERO handshake at the home pose is under way
+        self.sent = collections.deque(maxlen=64)   # (frame index then, duty, enable) of the recent DRIVEs
+        self._reset_wiring_tracks()
+
+    def _reset_wiring_tracks(self):
+        self.frozen = FrozenTrack()
+        self.reverse = ReverseTrack()
+        self.history = collections.deque()     # (frame index, (q1, q2) or None, S, Q) for the residual
+        self.history_base = None
+        self.duty_mismatches = 0
 
     # ------------------------------------------------------------------ compact frames
     def _compact_steps_ok(self, previous, frame, periods: int) -> bool:
@@ -492,7 +518,7 @@ class BoardSession:
         return duty_for_torque(self.config.motor, self.torque, self.shoulder_speed_for_drive())
 
     def _drive_allowed(self) -> bool:
-        return not (self.fault_latched or self.rate_wrong)
+        return not (self.fault_latched or self.rate_wrong or self.wiring_fault or self.rehome_required)
 
     def _drive_frame(self, now: float, enable: bool = True) -> bytes:
         if not self._drive_allowed():
@@ -510,6 +536,7 @@ class BoardSession:
         if self.board_watchdog_seen and self.watchdog_drive_time is None and self.state == RUN:
             self.watchdog_drive_time = now
             self.watchdog_frames = 0
+        self.sent.append((self.sequence_steps, duty if enable else 0, enable))
         seq = self._next_seq()
         if self.on_drive_sent is not None:
             self.on_drive_sent(seq, self.pending_command_time, now, self.pending_command_sample)
@@ -553,8 +580,13 @@ class BoardSession:
         if self.fault_latched:
             out.append((ERROR, "H-bridge fault, motor off until restart"))
         if self.reference_lost and self.state == ZERO:
-            out.append((ERROR, f"{self.reference_lost}; motor off, zeroing the encoders again"))
+            out.append((WARN if self.rehoming else ERROR, f"{self.reference_lost}; motor off, zeroing the encoders again"))
         if self.state == RUN:
+            if self.wiring_fault:
+                out.append((ERROR, f"{self.wiring_fault}; motor off until reset (board/reset)"))
+            elif self.rehome_required:
+                out.append((ERROR, f"encoder reference lost ({self.rehome_required}): motor off until the arm is "
+                                   f"re-homed (put it at its home pose, then board/reset)"))
             if self.host_link_dead:
                 out.append((ERROR, "the board's watchdog stays set while DRIVE frames are sent: the host->board "
                                    "direction is dead, motor stopped by the board"))
@@ -582,7 +614,8 @@ class BoardSession:
         if self.fault_latched:
             level, word, detail = ERROR, "fault", conditions[0][1]
         elif self.state == ZERO and self.reference_lost:
-            level, word, detail = ERROR, "rezeroing", conditions[0][1]
+            level, detail = conditions[0]
+            word = "rezeroing"
         elif self.state == SWITCH:
             level, word, detail = WARN, "connecting", "switching the board to compact frames"
         elif self.state == RUN:
@@ -659,9 +692,42 @@ class BoardSession:
     def _lose_reference(self, reason: str, now: float):
         self.stats.reference_losses += 1
         self._throttled("reference", "error", f"encoder reference lost: {reason}; motor off, zeroing the "
-                                              f"encoders again (angles will count from the pose then)", now)
+                                              f"encoders again (angles will count from the pose then); no "
+                                              f"driving until the arm is re-homed (board/reset)", now)
         self._note_level(ERROR)
+        self.rehome_required = reason
+        self.rehoming = False
         self._start_zeroing(now, reason)
+
+    def reset(self, now: float):
+        """The user's re-home (board/reset): the arm stands at its home pose.  Clears the S6
+        faults and the re-home a lost reference asked for; the encoders are zeroed at this
+        pose (the ZERO handshake, motor off meanwhile), then commands drive again.  An H-bridge
+        FAULT stays latched (restart).  The bytes go out with the next poll()."""
+        self.stats.rehomes += 1
+        was = self.wiring_fault or self.rehome_required
+        self.wiring_fault = None
+        self.rehome_required = None
+        self._reset_wiring_tracks()
+        self._event("warn", "reset by the user: zeroing the encoders at the present pose (the home pose), "
+                            "then driving again" + (f"; cleared: {was}" if was else ""))
+        if self.state in (RUN, SWITCH):
+            self.rehoming = True
+            self._start_zeroing(now, "re-homing at the user's reset")
+        elif self.state == ZERO:
+            self.rehoming = True
+        else:
+            self.referenced = False          # the next handshake zeroes the encoders
+
+    def _wiring_trip(self, kind: str, text: str, now: float):
+        """S6: motor off (DRIVE without ENABLE at once), one ERROR line, latched until reset()."""
+        self.wiring_fault = text
+        self.stats.wiring_faults += 1
+        setattr(self.stats, kind, getattr(self.stats, kind) + 1)
+        self._event("error", f"{text}: motor off (duty 0, bridge disabled) until reset (board/reset) or restart")
+        self._note_level(ERROR)
+        self.fresh_command = False
+        self.pending_send = True
 
     # ------------------------------------------------------------------ board -> host
     def receive(self, data, now: float) -> list:
@@ -716,7 +782,11 @@ class BoardSession:
             if self.referenced:
                 st.rezeroes += 1
                 self._event("error", "board frames are back but the board lost its state (reset?): "
-                                     "zeroing the encoders again, angles now count from the present pose")
+                                     "zeroing the encoders again, angles now count from the present pose; "
+                                     "no driving until the arm is re-homed (board/reset)")
+                if not self.rehoming:
+                    self.rehome_required = "the board lost its state during a gap"
+                self._note_level(ERROR)
             self._start_zeroing(now, None)
             self.pending_send = self.referenced or f.zeroed or f.enabled
             self._zero_step(f)
@@ -735,8 +805,14 @@ class BoardSession:
             self.referenced = True
             self.shoulder.start(f.count1)
             self.elbow.start(f.count2)
-            if self.reference_lost:
-                self._event("warn", f"encoders zeroed again after: {self.reference_lost}")
+            if self.rehoming:
+                self._event("warn", "encoders zeroed at the home pose: commands drive again")
+                self.rehoming = False
+                self.rehome_required = None
+                self.reference_lost = None
+            elif self.reference_lost:
+                self._event("warn", f"encoders zeroed again after: {self.reference_lost}; no driving until "
+                                    f"the arm is re-homed (board/reset)")
                 self.reference_lost = None
             else:
                 self._event("info", f"encoders zeroed; streaming {self.config.stream_rate:g} Hz at "
@@ -850,6 +926,10 @@ class BoardSession:
             q1, dq1 = self.shoulder.update(f.count1, elapsed)
             q2, dq2 = self.elbow.update(f.count2, elapsed)
         self.x = (q1, dq1, q2, dq2)
+        if steps is None:
+            self._reset_wiring_tracks()
+        elif self.wiring.enabled and self.wiring_fault is None:
+            self._check_wiring(f, steps, elapsed, now)
         if not c.lockstep:
             self._check_rate(now)
         self.blind = False
@@ -857,6 +937,76 @@ class BoardSession:
             self.confirming = False
             self.fresh_command = False  # S3: the command must come after the first sample published
         return self._sample(f, now)
+
+    def _check_wiring(self, f: BoardFrame, steps: int, elapsed: float, now: float):
+        """S6 on an accepted frame in RUN (wiring.py): frozen encoder, reversed sign, duty not applied."""
+        w, st, c = self.wiring, self.stats, self.config
+        driven = f.enabled and not f.watchdog and not f.fault
+        # frozen encoder: the shoulder's count stands while the slowest arm must have moved
+        self.frozen, travel = frozen_step(w, self.frozen, f.count1, f.duty, driven, elapsed,
+                                          c.shoulder.radians_per_count)
+        if travel > st.frozen_peak_counts:
+            st.frozen_peak_counts = round(travel, 2)
+        if travel >= w.frozen_counts:
+            return self._wiring_trip(
+                "frozen_encoder", f"shoulder encoder frozen: its count stood at {f.count1} while the applied duty "
+                                  f"{f.duty} must have turned the arm {travel:.0f} counts (the model's slowest arm, "
+                                  f"{w.friction_torque:g} N m of friction): loose encoder cable, or the arm blocked?",
+                now)
+        # reversed sign: the residual of the shoulder's equation of motion against the torque
+        period = self._period_in_use()
+        index = self.sequence_steps
+        tau = torque_of(w, f.duty, driven, self.x[1])
+        h = self.history
+        if h and (index - h[-1][0] > 8 or index - self.history_base > 1 << 20):
+            h.clear()
+        if not h:
+            self.history_base = index - 1
+            h.append((index - 1, None, 0.0, 0.0))
+        _, _, total, moment = h[-1]
+        for i in range(h[-1][0] + 1, index + 1):        # a lost frame's torque: the next frame's
+            total += tau
+            moment += (i - self.history_base) * tau
+            h.append((i, (self.x[0], self.x[2]) if i == index else None, total, moment))
+        half = max(2, round(w.reverse_window / period))
+        while len(h) > 2 * half + 1:
+            h.popleft()
+        if len(h) == 2 * half + 1 and h[0][1] is not None and h[half][1] is not None:
+            a, b, e = h[0], h[half], h[-1]
+            ia, ib, ie = (a[0] - self.history_base), (b[0] - self.history_base), (e[0] - self.history_base)
+            first = (b[3] - a[3]) - (ia + 0.5) * (b[2] - a[2])
+            second = (ie + 0.5) * (e[2] - b[2]) - (e[3] - b[3])
+            mean = (first + second) / (half * half)
+            residual, bound = shoulder_residual(w, a[1], b[1], e[1], half * period, mean,
+                                                (c.shoulder.radians_per_count, c.elbow.radians_per_count))
+            t = index * period
+            self.reverse, tripped = reverse_step(w, self.reverse, residual, bound, mean, t)
+            if self.reverse.since is not None:
+                longest = t - self.reverse.since
+                if longest > st.reverse_longest_s:
+                    st.reverse_longest_s = round(longest, 4)
+            if tripped:
+                return self._wiring_trip(
+                    "reversed_sign", f"shoulder does not follow the applied torque: {mean:+.2f} N m applied, its motion "
+                                     f"needs {residual + mean:+.2f} N m, {-residual * math.copysign(1, mean):.2f} N m "
+                                     f"short, beyond the {bound:.2f} N m friction and the model allow, for "
+                                     f"{w.reverse_time:g} s: motor leads or encoder channels swapped "
+                                     f"(encoder.direction), or the arm held?",
+                    now)
+        # duty not applied (full frames only: compact frames carry no duty)
+        if self.frame_mode != "compact" and driven:
+            if duty_applied(f.duty, self.sent, index):
+                self.duty_mismatches = 0
+            else:
+                self.duty_mismatches += 1
+                st.duty_mismatch_longest = max(st.duty_mismatch_longest, self.duty_mismatches)
+                if self.duty_mismatches >= w.duty_frames:
+                    return self._wiring_trip(
+                        "duty_not_applied", f"board reports duty {f.duty} for {self.duty_mismatches} frames while "
+                                            f"the driver sent {self.sent[-1][1] if self.sent else 0}: the board is not "
+                                            f"applying the DRIVE frames (its firmware, or another host on the line?)",
+                        now)
+        return None
 
     def _period_in_use(self) -> float:
         if (self.rate_wrong or self.rate_slow) and self.observed_rate:

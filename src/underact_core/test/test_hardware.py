@@ -60,3 +60,29 @@ def test_divergence_is_a_hardware_error_and_bad_setup_a_parameter_error():
         SimulatedHardware(SIMULATION_ARM, 300.0, 1000.0)
     with pytest.raises(ParameterError, match="initial_state"):
         SimulatedHardware(SIMULATION_ARM, initial_state=(1.0, 2.0))
+
+
+def test_a_loop_that_misses_its_periods_gets_duty_0_after_the_command_timeout():
+    from underact_core.model import PROTOTYPE_ARM, DCMotor
+    said = []
+    hw = SimulatedHardware(PROTOTYPE_ARM, 1000.0, 1000.0, motor=DCMotor(), torque_limit=1.0, command_timeout=0.05)
+    hw.on_timeout = said.append
+    hw.write(0.5)                      # one command, then the loop starves
+    hw.hold(49)
+    assert not hw.timed_out and hw.applied > 0.3          # held until the timeout
+    speed = hw.x[1]
+    hw.hold(1)
+    assert hw.timed_out and hw.command_timeouts == 1 and len(said) == 1 and "duty 0" in said[0]
+    hw.hold(500)
+    assert abs(hw.x[1]) < 0.05 * abs(speed)             # braked, not spinning on its last torque
+    assert hw.applied <= 0.0
+    hw.write(0.2)                      # a command again: driven again
+    assert not hw.timed_out and hw.applied > 0.0
+
+
+def test_without_a_command_timeout_the_plant_holds_the_torque():
+    from underact_core.model import PROTOTYPE_ARM
+    hw = SimulatedHardware(PROTOTYPE_ARM, 1000.0, 1000.0, torque_limit=1.0)
+    hw.write(0.1)
+    hw.hold(500)
+    assert not hw.timed_out and hw.applied == 0.1

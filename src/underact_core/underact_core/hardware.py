@@ -21,6 +21,13 @@ realtime loop also gets when it keeps its deadlines.  For a plant on the wall cl
 set_command() / physics_step() / end_period() split the same period into its RK4 steps,
 each with the command held at that moment.  `hold(periods)` advances whole periods with
 the held torque, for a loop that missed its deadlines.
+
+command_timeout (s, None = off) is the board driver's rule on the simulated arm: a period
+that starts command_timeout or more after the last command applies duty 0 (with the motor
+in the loop the armature shorted: braking, as the board does; without it no torque) until
+a command comes, and on_timeout(text) says so once per spell.  A realtime loop that misses
+its deadlines (hold) then fails as a real one would, instead of spinning the arm on its
+last torque.
 """
 from __future__ import annotations
 
@@ -29,7 +36,7 @@ from dataclasses import dataclass
 
 from .closed_loop import STALL_TORQUE, Rates
 from .interfaces import sample_time_ns
-from .model import ArmParameters, integrate, saturate
+from .model import ArmParameters, integrate, integrate_drive, motor_drive, saturate
 from .errors import ParameterError
 
 
@@ -69,7 +76,8 @@ class SimulatedHardware(Hardware):
     name = "plant_simulator"
 
     def __init__(self, arm: ArmParameters, control_rate: float = 100.0, physics_rate: float = 1000.0,
-                 initial_state=(0.0, 0.0, 0.0, 0.0), torque_limit: float = STALL_TORQUE, motor=None):
+                 initial_state=(0.0, 0.0, 0.0, 0.0), torque_limit: float = STALL_TORQUE, motor=None,
+                 command_timeout: float | None = None):
         self.rates = Rates(control_rate, physics_rate)     # ParameterError naming a bad rate
         self.rate = self.rates.control_rate
         x = tuple(float(v) for v in initial_state)
@@ -87,6 +95,17 @@ class SimulatedHardware(Hardware):
         self.last_valid = 0.0     # last finite command
         self.rejected = 0         # non-finite commands
         self.active = False
+        if command_timeout is not None and (isinstance(command_timeout, bool) or not isinstance(
+                command_timeout, (int, float)) or not math.isfinite(command_timeout) or command_timeout <= 0):
+            raise ParameterError(f"command_timeout must be a positive number of seconds, got {command_timeout!r}")
+        # periods after the last command from which duty 0 applies
+        self.timeout_periods = None if command_timeout is None else \
+            max(1, math.ceil(command_timeout * self.rate - 1e-9))
+        self.command_timeout = command_timeout
+        self.periods_without_command = 0
+        self.timed_out = False
+        self.command_timeouts = 0   # spells of duty 0 for want of a command
+        self.on_timeout = None      # callback(text) at the start of each
         self._period_sum = 0.0
         self._steps_in_period = 0
 
@@ -117,6 +136,8 @@ class SimulatedHardware(Hardware):
         else:
             self.rejected += 1
         self.held = saturate(self.last_valid, self.torque_limit)
+        self.periods_without_command = 0
+        self.timed_out = False
         return accepted
 
     def write(self, torque: float) -> bool:
@@ -130,6 +151,14 @@ class SimulatedHardware(Hardware):
         """Advance whole control periods with the held torque."""
         r = self.rates
         for _ in range(periods):
+            if self.timeout_periods is not None and not self.timed_out \
+                    and self.periods_without_command >= self.timeout_periods:
+                self.timed_out = True
+                self.command_timeouts += 1
+                if self.on_timeout is not None:
+                    self.on_timeout(f"no command for {self.command_timeout:g} s (the loop missed its periods): "
+                                    f"duty 0 at sample {self.k}, as the board's driver would")
+            self.periods_without_command += 1
             applied = self._effort()
             self.x = self._integrate(r.substeps)
             self.applied = applied
@@ -152,6 +181,9 @@ class SimulatedHardware(Hardware):
 
     def _integrate(self, steps: int) -> tuple:
         try:
+            if self.timed_out:
+                drive = motor_drive(self.motor, 0.0) if self.motor is not None else (0.0, 0.0)
+                return integrate_drive(self.arm, self.x, drive, self.rates.physics_dt, steps)
             return integrate(self.arm, self.x, self.held, self.rates.physics_dt, steps, self.motor)
         except (ValueError, OverflowError):     # math domain errors once the state is enormous
             raise HardwareError(f"state diverged at sample {self.k + 1}: {list(self.x)}") from None
@@ -159,6 +191,8 @@ class SimulatedHardware(Hardware):
     def _effort(self) -> float:
         """The torque at the joint at this sample: the held command, or with a motor in the
         loop the torque it gives at the present speed (what simulate() records)."""
+        if self.timed_out:
+            return 0.0 if self.motor is None else self.motor.link_torque(0.0, self.x[1])
         if self.motor is None:
             return self.held
         return self.motor.link_torque(self.motor.voltage_for_torque(self.held, self.x[1]), self.x[1])

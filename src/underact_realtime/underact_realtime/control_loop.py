@@ -57,12 +57,11 @@ from std_msgs.msg import Float64
 from underact_core.closed_loop import STALL_TORQUE, Rates, steps_for
 from underact_core.control_laws import COLLOCATED, GAIN_FIELDS, NONCOLLOCATED, OuterLoopGains
 from underact_core.hardware import SimulatedHardware
-from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC,
-                                      REFERENCE_TOPIC, STATE_TOPIC, MessageError,
-                                      reference_from_arrays)
+from underact_core.interfaces import ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC, STATE_TOPIC
 from underact_core.errors import ParameterError
-from underact_ros.parameters import (declare, declare_arm, declare_float, declare_motor_in_loop, declare_parameters,
-                                     declare_parameter, declare_vector, desired_state_param, mark_running)
+from underact_ros.parameters import (Param, declare, declare_arm, declare_float, declare_motor_in_loop,
+                                     declare_parameters, declare_parameter, declare_vector, desired_state_param,
+                                     mark_running)
 from underact_ros.cpu_affinity import NO_PINNING, checked_cpu, pin_loop
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
@@ -138,18 +137,19 @@ class SupervisorParameters(Node):
         self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
         self.active_pub = self.create_publisher(Float64, ACTIVE_TOPIC, reliable_qos())
         self.energy_pubs = [self.create_publisher(Float64, ENERGY_TOPIC.format(i), reliable_qos()) for i in (1, 2)]
-        self.create_subscription(JointState, REFERENCE_TOPIC, self.on_reference, reliable_qos(1, latched=True))
+        # /reference as a user publishes it (the ros2 CLI's default QoS, latched, best effort),
+        # applied at a cycle boundary and logged off the loop (underact_control/reference_input.py)
+        from underact_control.reference_input import ReferenceInput, log_reference_notices
+        self.reference_notices = collections.deque()
+        self.reference_input = ReferenceInput(self, self.on_reference)
+        self.create_timer(0.1, lambda: log_reference_notices(self, self.reference_notices))
         follow_sets(self, lambda params: supervisor_after(self.config, params), self.apply_parameters)
 
-    def on_reference(self, msg):
-        try:
-            value = reference_from_arrays(msg.name, msg.position, msg.velocity)
-        except MessageError as exc:
-            self.get_logger().warning(f"reference rejected: {exc}")
-            return
+    def on_reference(self, value):
+        from underact_control.reference_input import reference_change
         loop = self.loop_ref()
         if loop is not None:
-            loop.submit(lambda c, r=value: c.set_reference(r))
+            loop.submit(reference_change(value, self.reference_notices))
 
     def apply_parameters(self, config, reference):
         loop = self.loop_ref()
@@ -162,86 +162,83 @@ class SupervisorParameters(Node):
 
 
 class SimulatedPlantNode(Node):
-    """plant_simulator: the simulated hardware's parameters (the plant node's) and joint_states."""
+    """plant_simulator: the plant node's Param table (underact_sim.plant_simulator.PARAMETERS,
+    arm.*, motor_in_loop), the simulated hardware and joint_states.  In real time the plant
+    keeps the board's rules (REALTIME_PLANT_PARAMETERS): duty 0 once no command came for
+    command_timeout, and it says so."""
 
     def __init__(self):
         super().__init__("plant_simulator")
+        from underact_sim.plant_simulator import PARAMETERS
         arm = declare_arm(self)
-        rates = Rates(declare_float(self, "control_rate", 100.0), declare_float(self, "physics_rate", 1000.0))
-        self.clock_mode = declare_string(self, "clock_mode", "lockstep")
-        if self.clock_mode not in ("lockstep", "realtime"):
-            raise ParameterError(f"parameter clock_mode must be one of ['lockstep', 'realtime'], got {self.clock_mode!r}")
-        x0 = declare_vector(self, "initial_state", (0.0, 0.0, 0.0, 0.0), 4)
-        duration = declare_float(self, "duration", 30.0)
+        p = declare_parameters(self, PARAMETERS)
+        q = declare_parameters(self, REALTIME_PLANT_PARAMETERS)
+        rates = Rates(p["control_rate"], p["physics_rate"])
+        self.clock_mode = p["clock_mode"]
+        duration = p["duration"]
         self.steps = steps_for(duration, rates.control_rate) if duration > 0 else None
-        self.hardware = SimulatedHardware(arm, rates.control_rate, rates.physics_rate, x0,
-                                          declare_float(self, "torque_limit", STALL_TORQUE),
-                                          declare_motor_in_loop(self))
+        self.hardware = SimulatedHardware(arm, rates.control_rate, rates.physics_rate, p["initial_state"],
+                                          p["torque_limit"], declare_motor_in_loop(self),
+                                          command_timeout=q["command_timeout"] or None)
+        log = self.get_logger()
+        self.hardware.on_timeout = lambda text: log.warning(text)
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
+
+
+# the realtime form's plant, beyond the graph plant's table: the board's command timeout
+REALTIME_PLANT_PARAMETERS = (
+    Param("command_timeout", 0.05, "realtime: s without a command (a loop that misses its periods) after "
+          "which the plant applies duty 0, as the board's driver does (0 = hold the torque)", low=0.0),
+)
 
 
 class BoardNode(Node):
-    """board_driver: the board driver's parameters and joint_states."""
+    """board_driver: the board driver's Param tables (driver_node.session_parameters,
+    NODE_PARAMETERS), its BoardHardware, joint_states, and board/status, diagnostics and
+    board/reset, from the executor thread through BoardHardware.health() and reset(), which
+    take the session's lock (the loop thread holds it for each frame and command)."""
 
-    def __init__(self, stop):
-        super().__init__("board_driver")
-        from underact_board_driver.driver_node import config_from_parameters
-        from underact_board_driver.hardware import BoardHardware
+    def __init__(self, stop, clock=time.monotonic, **node_options):
+        super().__init__("board_driver", **node_options)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from std_msgs.msg import Empty, String
+        from underact_board_driver.driver_node import (DIAGNOSTICS_TOPIC, NODE_PARAMETERS, RESET_TOPIC, STATUS_TOPIC,
+                                                       config_from_parameters, make_hardware)
         config = config_from_parameters(self)
-        port = declare_string(self, "port", "/dev/ttyUSB0")
-        write_timeout = declare_float(self, "write_timeout", 0.05)
-        reconnect = declare_float(self, "reconnect_interval", 0.5)
-        trace = declare_string(self, "trace_file", "")
-        duration = declare_float(self, "duration", 0.0)
+        p = declare_parameters(self, NODE_PARAMETERS)
         self.clock_mode = "hardware"
         self.virtual_time = config.lockstep      # board_emulator --clock lockstep: board time
+        duration = p["duration"]
         self.steps = steps_for(duration, config.stream_rate) if duration > 0 else None
-        log = self.get_logger()
-
-        def say(level, text):     # one call site per severity: rclpy refuses mixing them on one line
-            if level == "error":
-                log.error(text)
-            elif level == "warn":
-                log.warning(text)
-            else:
-                log.info(text)
-        try:
-            self.hardware = BoardHardware(config, port, write_timeout, reconnect, trace_file=trace, log=say, stop=stop)
-        except OSError as exc:
-            raise ParameterError(f"parameter trace_file: cannot write {trace}: {exc}") from None
+        self.hardware = make_hardware(self, config, p, stop, clock)
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, reliable_qos())
-        # the driver's status and diagnostics topics, from the executor thread (never the loop)
-        from diagnostic_msgs.msg import DiagnosticArray
-        from std_msgs.msg import String
-        from underact_board_driver.driver_node import DIAGNOSTICS_TOPIC, STATUS_TOPIC
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable_qos(depth=10, latched=True))
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos(depth=10))
+        self.create_subscription(Empty, RESET_TOPIC, self.on_reset, reliable_qos())
         self.status = None
-        self.create_timer(declare_float(self, "diagnostics_period", 1.0), self.publish_health)
+        self.create_timer(p["diagnostics_period"], self.publish_health)
+        self.create_timer(0.02, self.publish_status)
 
-    def publish_health(self):
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-        from std_msgs.msg import String
-        from underact_board_driver.session import RUN
-        hw = self.hardware
-        session = hw.session
-        if session.state == RUN:
-            text = "fault: H-bridge fault, motor off until restart" if session.fault_latched else "running"
-        elif not hw.port.is_open:
-            text = f"disconnected: {hw.port.path} is not open"
-        else:
-            text = f"connecting: configuring the board on {hw.port.path}"
+    def publish_status(self):
+        text = self.hardware.status()[1]
         if text != self.status:
+            from std_msgs.msg import String
             self.status = text
             self.status_pub.publish(String(data=text))
-        status = DiagnosticStatus(name="board_driver: serial link (control_loop)", hardware_id=hw.port.path,
-                                  message=text)
-        status.level = (DiagnosticStatus.OK if text == "running" else
-                        DiagnosticStatus.WARN if text.startswith("connecting") else DiagnosticStatus.ERROR)
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in hw.stats.items()]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(msg)
+
+    def on_reset(self, msg=None):
+        self.hardware.reset()
+        self.publish_status()
+
+    def publish_health(self):
+        from underact_board_driver.driver_node import diagnostics_message
+        health = self.hardware.health()
+        if health.status != self.status:
+            from std_msgs.msg import String
+            self.status = health.status
+            self.status_pub.publish(String(data=health.status))
+        self.diag_pub.publish(diagnostics_message(self, health, self.hardware.port.path,
+                                                  "board_driver: serial link"))
 
 
 # ----------------------------------------------------------------------------- beside the loop
@@ -577,6 +574,9 @@ class ControlProcess:
 def main(args=None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+    from underact_ros.spin import help_requested
+    if help_requested(args, __doc__):
+        raise SystemExit(0)
 
     signals = stop_on_signals()
     stop = signals.__enter__()
