@@ -107,7 +107,10 @@ def test_controller_rejects_states_with_wrong_names_or_lengths():
 
 
 def test_supervisor_never_forwards_a_non_finite_controller_output():
-    collector = Collector({"torque_command": Float64, "supervisor/active_controller": Float64})
+    # the test's node stands for both controllers, so it reads the supervisor's reference
+    # announcements as they do (the supervisor opens torque_command only then)
+    collector = Collector({"torque_command": Float64, "supervisor/active_controller": Float64,
+                           "supervisor/reference": JointState})
     out_pubs = {w: collector.node.create_publisher(JointState, f"controller{w}/command", reliable_qos())
                 for w in (1, 2)}
     group = ProcessGroup(output=None)

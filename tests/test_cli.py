@@ -29,7 +29,7 @@ pytestmark = pytest.mark.graph
 GRAPH_NODES = ["/controller1", "/controller2", "/plant_simulator", "/reference", "/supervisor"]
 GRAPH_TOPICS = {"/joint_states", "/torque_command", "/controller1/torque", "/controller2/torque",
                 "/controller1/command", "/controller2/command", "/supervisor/active_controller",
-                "/supervisor/energy1", "/supervisor/energy2", "/reference"}
+                "/supervisor/energy1", "/supervisor/energy2", "/reference", "/supervisor/reference"}
 
 # --spin-time of the verbs whose answer must hold the whole graph.  Without a daemon the CLI
 # learns the graph from discovery, which Fast DDS repeats every 3 s by default: a participant

@@ -20,6 +20,7 @@ GRAPH_TOPICS = {
     itf.ENERGY_TOPIC.format(1): (FLOAT64, False),
     itf.ENERGY_TOPIC.format(2): (FLOAT64, False),
     itf.REFERENCE_TOPIC: (JOINT_STATE, True),
+    "supervisor/reference": (JOINT_STATE, True),   # underact_control.reference_input.ANNOUNCED_REFERENCE_TOPIC
     "/clock": (CLOCK, False),   # absolute: use_sim_time nodes read /clock in any namespace
 }
 

@@ -76,6 +76,10 @@ class Recorder(Node):
             entries = [parse_topic_entry(e) for e in p["topics"]]
         except ValueError as exc:
             raise ParameterError(str(exc))
+        for name, _ in entries:          # a bad name: one line, before any file exists
+            self._check_topic_name(name, "topics")
+        for name in p["ready_topics"]:
+            self._check_topic_name(name, "ready_topics")
         self.record_all = not entries
         output = p["output"]
         output_dir = p["output_dir"] or default_bag_dir()
@@ -114,6 +118,17 @@ class Recorder(Node):
         except BaseException:
             self.bag.finish()
             raise
+
+    def _check_topic_name(self, name, parameter):
+        """ParameterError (one line) unless `name` is a topic name ROS can resolve."""
+        from rclpy.validate_full_topic_name import validate_full_topic_name
+        from rclpy.validate_topic_name import validate_topic_name
+        try:
+            validate_topic_name(name)
+            validate_full_topic_name(self.resolve_topic_name(name))
+        except Exception as exc:      # InvalidTopicNameException, or rcl's RCLError for e.g. 'a//b'
+            reason = str(exc).splitlines()[0].split(":", 1)[-1].split(", at ")[0].strip().rstrip(":")
+            raise ParameterError(f"parameter {parameter}: {name!r} is not a valid topic name ({reason})") from None
 
     def _start(self, entries, sections, scenario, compression, chunk_size, discovery_period):
         self.started = time.monotonic()

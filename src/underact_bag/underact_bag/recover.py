@@ -66,10 +66,7 @@ def _recover_file(source: str, output: str, tally: _Tally) -> dict:
     start = end = None
     messages = 0
     metadata = []
-    try:
-        stream = open(output, "xb")
-    except OSError as exc:
-        raise BagError(f"cannot write {output}: {exc.strerror}")
+    stream = open(output, "xb")      # an OSError is the caller's (recover: one line, nothing left)
     with stream:
         writer = Writer(stream, compression=CompressionType.ZSTD, index_types=IndexType.ALL)
         writer.start(profile=PROFILE, library=LIBRARY)
@@ -137,6 +134,39 @@ def write_metadata_yaml(directory: str, metadata: dict) -> str:
     return target
 
 
+def _temporary(output: str) -> str:
+    """Where the recovered bag is written until it is complete: beside `output`, so that the
+    rename that completes it stays on one file system."""
+    head, tail = os.path.split(os.path.abspath(output))
+    return os.path.join(head, f".{tail}.partial-{os.getpid()}")
+
+
+def _write_error(output: str, exc: OSError) -> BagError:
+    """One line for a write that failed; a full disk says so, with what is free there."""
+    import errno
+    import shutil
+    where = os.path.dirname(os.path.abspath(output))
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        try:
+            free = f"{shutil.disk_usage(where).free / 2**20:.1f} MiB free"
+        except OSError:
+            free = "no room"
+        return BagError(f"cannot write {output}: the disk of {where} is full ({free}); nothing was written, "
+                        f"free some space or choose another disk with -o")
+    return BagError(f"cannot write {output}: {exc.strerror or exc}; nothing was written")
+
+
+def _remove(path: str):
+    import shutil
+    if os.path.isdir(path):
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        try:
+            os.remove(path)
+        except OSError:
+            pass
+
+
 def recover(path: str, output: str | None = None, force: bool = False) -> dict:
     """Write the readable part of `path` (a file or a bag directory) to `output`; returns
     {output, complete, messages, note} (output None when nothing had to be written)."""
@@ -162,16 +192,23 @@ def recover(path: str, output: str | None = None, force: bool = False) -> dict:
             raise BagError("the recovered bag must be written to another directory than the damaged one")
         if os.path.exists(output):
             raise BagError(f"{output} exists already; remove it or choose another with -o")
+        # written under a temporary name and renamed once complete: a failure leaves nothing
+        partial = _temporary(output)
         try:
-            os.makedirs(output)
+            os.makedirs(partial)
+            tally = _Tally()
+            notes = []
+            for index, source in enumerate(files):
+                result = _recover_file(source, os.path.join(partial, split_file_name(output, index)), tally)
+                notes.append(f"{os.path.basename(source)}: {result['note']}")
+            write_metadata_yaml(partial, tally.metadata())
+            os.rename(partial, output)
         except OSError as exc:
-            raise BagError(f"cannot write {output}: {exc.strerror}")
-        tally = _Tally()
-        notes = []
-        for index, source in enumerate(files):
-            result = _recover_file(source, os.path.join(output, split_file_name(output, index)), tally)
-            notes.append(f"{os.path.basename(source)}: {result['note']}")
-        write_metadata_yaml(output, tally.metadata())
+            _remove(partial)
+            raise _write_error(output, exc) from None
+        except BaseException:
+            _remove(partial)
+            raise
         return {"output": output, "complete": False, "messages": sum(f["message_count"] for f in tally.files),
                 "note": "; ".join(notes)}
     if complete and not force:
@@ -181,7 +218,16 @@ def recover(path: str, output: str | None = None, force: bool = False) -> dict:
         raise BagError("the recovered bag must be written to another file than the damaged one")
     if os.path.exists(output):
         raise BagError(f"{output} exists already; remove it or choose another with -o")
-    result = _recover_file(path, output, _Tally())
+    partial = _temporary(output)
+    try:
+        result = _recover_file(path, partial, _Tally())
+        os.rename(partial, output)
+    except OSError as exc:
+        _remove(partial)
+        raise _write_error(output, exc) from None
+    except BaseException:
+        _remove(partial)
+        raise
     return {"output": output, "complete": False, **result}
 
 

@@ -194,6 +194,9 @@ def run_metadata(run: RunConfig) -> dict:
     }
 
 
+# s from the sample a realtime graph's supervisor takes a new /reference at to the first it applies to
+REALTIME_REFERENCE_LEAD = 0.2
+
 EMULATOR_PRIORITY = 90     # board_emulator's SCHED_FIFO priority in real time (the loop asks 80)
 
 
@@ -251,7 +254,10 @@ def sim_graph(run: RunConfig) -> list:
                           params={"desired_state": desired, "switching_rule": run.switching_rule,
                                   "hysteresis_ratio": float(run.hysteresis_ratio),
                                   "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell),
-                                  "terminal_radius": float(run.terminal_radius)}))
+                                  "terminal_radius": float(run.terminal_radius),
+                                  # real time: a new /reference applies 0.2 s after the supervisor takes it,
+                                  # by which time every controller holds it (docs/design.md)
+                                  "reference_lead": REALTIME_REFERENCE_LEAD if run.real_time() else 0.0}))
     specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
                           params={"desired_state": desired}))
     if run.record:

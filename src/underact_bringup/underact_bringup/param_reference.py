@@ -66,7 +66,7 @@ def controller_rows(which: int) -> Callable[[], list]:
 def supervisor_rows() -> list:
     from underact_control import supervisor_node
     from underact_ros.parameters import desired_state_param
-    return list(supervisor_node.switching_parameters()) + [desired_state_param()]
+    return list(supervisor_node.switching_parameters()) + [desired_state_param(), supervisor_node.REFERENCE_LEAD]
 
 
 def reference_rows() -> list:

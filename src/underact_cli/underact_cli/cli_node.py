@@ -36,7 +36,9 @@ def split_node_name(full: str):
 def cli_node(ros_args=(), name="underact_cli"):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+    from underact_ros.qos import quick_acknowledgements
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    quick_acknowledgements()     # the workspace's Fast DDS profile: quick acks, frequent announcements
     args = ["underact", "--ros-args", *ros_args] if ros_args else ["underact"]
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"_{name}_{os.getpid()}", start_parameter_services=False)
@@ -67,9 +69,38 @@ def graph_signature(node):
     return nodes, topics
 
 
-def discover(node, spin_time: float):
-    """Spin for spin_time, then on until the graph (nodes, topics) has been quiet for
-    SETTLE_TIME: discovery of a whole graph trickles in over seconds on a loaded machine."""
+def nodes_without_endpoints(node) -> list:
+    """The discovered nodes (but this one) whose /rosout publisher is not known yet: every rclpy
+    and rclcpp node has one from its start, so a node without it is one whose endpoints have
+    not arrived (DDS announces a participant first and its endpoints after)."""
+    from rclpy.node import NodeNameNonExistentError
+    own = (node.get_name(), node.get_namespace())
+    missing = []
+    for name, namespace in node.get_node_names_and_namespaces():
+        if (name, namespace) == own:
+            continue
+        try:
+            topics = node.get_publisher_names_and_types_by_node(name, namespace)
+        except NodeNameNonExistentError:
+            topics = []
+        if not any(topic == "/rosout" for topic, _ in topics):
+            missing.append(namespace.rstrip("/") + "/" + name)
+    return sorted(missing)
+
+
+def graph_known(node, signature, quiet_s: float) -> bool:
+    """The graph as far as discovery gives it: every node has shown its endpoints (its /rosout
+    publisher), and nodes and endpoints have not changed for SETTLE_TIME."""
+    return quiet_s >= SETTLE_TIME and not nodes_without_endpoints(node)
+
+
+def discover(node, spin_time: float, warn=True) -> bool:
+    """Spin for spin_time, then on until the graph is known (graph_known): each discovered
+    node's endpoints have arrived, and nothing changed for SETTLE_TIME.  At most SETTLE_LIMIT
+    s more; then one line on stderr names the nodes still without endpoints and the limit, and
+    the answer is what is known.  Returns whether the graph was known."""
+    import sys
+
     import rclpy
     start = time.monotonic()
     last_change, signature = start, None
@@ -78,8 +109,16 @@ def discover(node, spin_time: float):
         current = graph_signature(node)
         if current != signature:
             signature, last_change = current, now
-        if now - start >= spin_time and (now - last_change >= SETTLE_TIME or now - start >= spin_time + SETTLE_LIMIT):
-            return
+        if now - start >= spin_time:
+            if graph_known(node, signature, now - last_change):
+                return True
+            if now - start >= spin_time + SETTLE_LIMIT:
+                missing = nodes_without_endpoints(node)
+                if warn and missing:
+                    print(f"warning: after {spin_time + SETTLE_LIMIT:g} s (--spin-time {spin_time:g} + "
+                          f"{SETTLE_LIMIT:g} s) the endpoints of {', '.join(missing)} are still not known; "
+                          f"the answer leaves them out", file=sys.stderr)
+                return False
         rclpy.spin_once(node, timeout_sec=0.05)
 
 

@@ -108,7 +108,8 @@ class ControllerNode(Node):
             return
         stamp, x = sample
         if stamp != self.last_stamp:
-            self.last_torque = float(self.controller.torque(x, self.reference.value, self.dt))
+            desired = self.reference.value_for(stamp)     # the supervisor's announcement in force at it
+            self.last_torque = float(self.controller.torque(x, desired, self.dt))
             self.last_stamp = stamp
         self.command_out.publish(cdr.joint_state(stamp, x, self.last_torque))
         if self.torque_out.readers():

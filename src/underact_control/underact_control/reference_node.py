@@ -2,8 +2,10 @@
 
 `desired_state` = [qd1, dqd1, qd2, dqd2] is a parameter; setting it at run time
 (`ros2 param set /reference desired_state "[1.0, 0.0, -1.0, 0.0]"`) publishes the new
-reference, which every control node follows.  Any other publisher on `reference` (for
-example `ros2 topic pub --once /reference sensor_msgs/msg/JointState ...`) works too.
+reference.  The supervisor takes it and announces it to both controllers with the sample
+from which all three apply it (reference_input.py, docs/design.md).  Any other publisher on
+`reference`, with any QoS (for example `ros2 topic pub --once /reference
+sensor_msgs/msg/JointState ...` with its defaults), works too.
 """
 from __future__ import annotations
 

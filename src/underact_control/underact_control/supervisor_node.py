@@ -40,14 +40,15 @@ from std_msgs.msg import Float64
 from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_COMMAND_TOPIC, ENERGY_TOPIC,
                                       MessageError, state_from_arrays)
 from underact_ros import cdr
-from underact_ros.parameters import Param, declare_parameters
+from underact_ros.parameters import Param, declare_parameter, declare_parameters, desired_state_param
 from underact_ros.qos import reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import spin_node
 from underact_core.switched_controller import CommandPairing  # noqa: F401  (the pairing lives in core)
 from underact_core.switching import SWITCHING_RULES, Supervisor, SwitchingConfig
 
-from .reference_input import ReferenceFollower
+from .reference_input import ANNOUNCED_REFERENCE_TOPIC, ReferenceInput, announcement_message, announcement_qos
+from .reference_sync import ReferencePlan, ReferenceTimeline, applied_line
 from .runtime_parameters import SWITCHING_FIELDS, follow_sets, supervisor_after
 
 _SWITCHING_DESCRIPTIONS = {
@@ -62,6 +63,14 @@ _SWITCHING_DESCRIPTIONS = {
     "velocity_weight1": "E1 = e1^2 + w1 de1^2 (1: eq. 3.36)",
     "velocity_weight2": "E2 = e2^2 + w2 de2^2 (1: eq. 3.36)",
 }
+
+
+REFERENCE_LEAD = Param(
+    "reference_lead", 0.0, "s from the sample at which the supervisor takes a new /reference to the first sample "
+    "it applies to.  0: the next sample, and the supervisor sends the command of the sample it took it at only "
+    "once every reader of supervisor/reference has acknowledged it (lockstep: every node from the same sample); "
+    "> 0: no wait (realtime: every node from the same sample as long as each has it within this time)", low=0.0)
+ACK_TIMEOUT_S = 5.0      # the longest the lockstep supervisor waits for its announcement's acknowledgements
 
 
 def switching_parameters() -> tuple:
@@ -113,7 +122,13 @@ class SupervisorNode(Node):
     def __init__(self):
         super().__init__("supervisor")
         self.logic = Supervisor(switching_config_from_parameters(self))
-        self.reference = ReferenceFollower(self)
+        # one reference for the whole graph (docs/design.md): the supervisor takes /reference,
+        # and announces each new desired state with the first sample it applies to
+        desired = declare_parameter(self, desired_state_param())
+        self.lead_ns = int(round(declare_parameter(self, REFERENCE_LEAD) * 1e9))
+        self.plan = ReferencePlan(desired)
+        self.timeline = ReferenceTimeline(desired)
+        self.announce_out = self.create_publisher(JointState, ANNOUNCED_REFERENCE_TOPIC, announcement_qos())
         self.pairing = CommandPairing()
         self.last_decided = None   # the newest stamp decided
         self.last_valid = 0.0
@@ -132,6 +147,7 @@ class SupervisorNode(Node):
         # outputs are matched, so a plant that waits for it starts only when the whole
         # control path can answer.
         self.ready_timer = self.create_timer(0.02, self.open_command_output)
+        self.reference_input = ReferenceInput(self, self.on_reference)
         # set parameters: checked, then applied between two samples (runtime_parameters.py)
         follow_sets(self, lambda params: supervisor_after(self.logic.config, params), self.apply_parameters)
         self.get_logger().info(describe_switching(self.logic.config))
@@ -140,20 +156,61 @@ class SupervisorNode(Node):
         if config != self.logic.config:
             self.logic.config = config
             self.get_logger().info(describe_switching(config))
-        if desired is not None:
-            self.reference.set(desired)
+        if desired is not None:       # this node's own parameter: this node only
+            if tuple(desired) != self.timeline.value:
+                self.get_logger().info(f"desired state now {list(desired)} (this node's desired_state)")
+            self.timeline.override(desired)
+
+    def on_reference(self, value):
+        """A new desired state on /reference: announced at the next sample decided (or at once
+        while no sample can flow yet: the command output is not open)."""
+        if not self.plan.propose(value):
+            return
+        if self.command_out is None:
+            self.announce(None)
+        else:
+            self.get_logger().info(f"reference {list(value)} taken; it applies from the sample after the next one "
+                                   f"decided" + (f" + {self.lead_ns * 1e-9:g} s" if self.lead_ns else ""))
+
+    def announce(self, after_ns):
+        """The pending desired state to every consumer, from the first sample after `after_ns`
+        (+ reference_lead); with no lead, wait until every reader holds it."""
+        ann = self.plan.announce(after_ns, self.lead_ns)
+        if ann is None:
+            return
+        self.timeline.add(ann)
+        self.announce_out.publish(announcement_message(ann))
+        self.get_logger().info(f"reference {ann.seq} {list(ann.value)} announced, from stamp {ann.from_ns} ns")
+        if after_ns is not None and self.lead_ns == 0:
+            from rclpy.duration import Duration
+            if not self.announce_out.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+                self.get_logger().warning(f"reference {ann.seq}: not every reader of {ANNOUNCED_REFERENCE_TOPIC} "
+                                          f"acknowledged it within {ACK_TIMEOUT_S:g} s; a controller may apply it late")
+
+    def controllers_hear_announcements(self) -> bool:
+        """Whether every node that publishes a controller's command reads supervisor/reference."""
+        readers = {(i.node_namespace, i.node_name)
+                   for i in self.get_subscriptions_info_by_topic(self.announce_out.topic_name)}
+        writers = {(i.node_namespace, i.node_name) for sub in self.output_subs
+                   for i in self.get_publishers_info_by_topic(sub.topic_name)}
+        return bool(writers) and writers <= readers
 
     def open_command_output(self):
-        if all(sub.get_publisher_count() >= 1 for sub in self.output_subs):
+        if all(sub.get_publisher_count() >= 1 for sub in self.output_subs) and self.controllers_hear_announcements():
             self.command_out = SamplePublisher(self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos()))
             self.ready_timer.cancel()
             self.get_logger().info("both controllers matched; torque_command open")
 
     def decide(self, stamp, x) -> int:
         """The decision for the state x sampled at `stamp`."""
+        if self.plan.pending is not None:
+            self.announce(stamp)      # before this sample's command: the next sample is not out yet
         self.last_decided = stamp
+        desired, applied = self.timeline.value_at(stamp)
+        if applied is not None:
+            self.get_logger().info(applied_line(applied, stamp))
         previous = self.logic.active
-        active = self.logic.select(stamp * 1e-9, x, self.reference.value)
+        active = self.logic.select(stamp * 1e-9, x, desired)
         if previous is not None and active != previous:
             self.get_logger().debug(f"switch to controller {active} (E1 {self.logic.energies[0]:.4g}, "
                                     f"E2 {self.logic.energies[1]:.4g})")

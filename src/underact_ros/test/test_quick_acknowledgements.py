@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from underact_ros.qos import HEARTBEAT_PERIOD_NS, NACK_SUPPRESSION_NS, quick_acknowledgements
+from underact_ros.qos import ANNOUNCEMENT_PERIOD_NS, HEARTBEAT_PERIOD_NS, NACK_SUPPRESSION_NS, quick_acknowledgements
 
 pytestmark = pytest.mark.graph
 
@@ -19,7 +19,9 @@ def test_the_profile_sets_only_the_writer_heartbeat_and_nack_suppression_and_is_
     assert (f"<nackSupressionDuration><sec>0</sec><nanosec>{NACK_SUPPRESSION_NS}</nanosec>"
             "</nackSupressionDuration>") in text
     assert 'is_default_profile="true"' in text and "<data_writer" in text
-    assert "<data_reader" not in text and "<participant" not in text
+    assert "<data_reader" not in text
+    # the participant: only its announcement period (the CLI's first call sees the whole graph)
+    assert f"<leaseAnnouncement><sec>0</sec><nanosec>{ANNOUNCEMENT_PERIOD_NS}</nanosec></leaseAnnouncement>" in text
 
 
 @pytest.mark.parametrize("variable", ["FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"])

@@ -16,11 +16,22 @@ def reliable_qos(depth: int = 5000, latched: bool = False):
 
 HEARTBEAT_PERIOD_NS = 20_000_000
 NACK_SUPPRESSION_NS = 5_000_000
+ANNOUNCEMENT_PERIOD_NS = 500_000_000
 _WRITER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <!-- written by underact (underact_ros.qos.quick_acknowledgements): Fast DDS's default writer,
      with a heartbeat every {period_ms:g} ms instead of every 3 s, and NACKs of a sample
-     ignored for {suppression_ms:g} ms after it is sent instead of 0 -->
+     ignored for {suppression_ms:g} ms after it is sent instead of 0; and its default
+     participant, which announces itself every {announcement_ms:g} ms instead of every 3 s -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="underact_default_participant" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>{announcement_ns}</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
   <data_writer profile_name="underact_default_writer" is_default_profile="true">
     <times>
       <heartbeatPeriod><sec>0</sec><nanosec>{period_ns}</nanosec></heartbeatPeriod>
@@ -33,7 +44,7 @@ _WRITER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 
 def quick_acknowledgements(environ=None) -> str | None:
     """Before rclpy.init: give this process's Fast DDS writers a 20 ms heartbeat period and
-    a 5 ms NACK suppression.
+    a 5 ms NACK suppression, and its participant a 0.5 s announcement period.
 
     A reliable reader acknowledges only when the writer's heartbeat asks, every 3 s by
     default, so each Publisher.wait_for_all_acked() (the lockstep control process's flow
@@ -41,7 +52,14 @@ def quick_acknowledgements(environ=None) -> str | None:
     21 s waiting.  With Fast DDS's suppression of 0, every sample sent woke the writer's
     event thread at once, per reader, to mark it unacknowledged: 24-26 us of CPU per 1 kHz
     lockstep sample in each graph node, 6-9 us with 5 ms (the README).  A lost sample's
-    repair can wait those 5 ms.  Nothing else changes.  A profiles file the user chose
+    repair can wait those 5 ms.
+
+    A participant announces itself to the peers it does not know every 3 s by default, and a
+    newcomer's own first announcements reach only some of the participants on the host (Fast
+    DDS sends them to the first few participant ports): a short-lived `underact topic list`
+    then learnt of some of a graph's nodes up to 2.5 s after it started (2 calls in 6 listed
+    none of them after 1.5 s).  Announced every 0.5 s, every node is known within about
+    0.1-0.5 s (README, the CLI guide).  Nothing else changes.  A profiles file the user chose
     (FASTRTPS_DEFAULT_PROFILES_FILE or FASTDDS_DEFAULT_PROFILES_FILE), or another RMW, is
     left alone.  Returns the file now in use by this process, or None."""
     import os
@@ -52,9 +70,11 @@ def quick_acknowledgements(environ=None) -> str | None:
     if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
         return None
     text = _WRITER_PROFILE.format(period_ms=HEARTBEAT_PERIOD_NS / 1e6, period_ns=HEARTBEAT_PERIOD_NS,
-                                  suppression_ms=NACK_SUPPRESSION_NS / 1e6, suppression_ns=NACK_SUPPRESSION_NS)
+                                  suppression_ms=NACK_SUPPRESSION_NS / 1e6, suppression_ns=NACK_SUPPRESSION_NS,
+                                  announcement_ms=ANNOUNCEMENT_PERIOD_NS / 1e6, announcement_ns=ANNOUNCEMENT_PERIOD_NS)
     path = os.path.join(tempfile.gettempdir(),
-                        f"underact-fastdds-{os.getuid()}-{HEARTBEAT_PERIOD_NS}-{NACK_SUPPRESSION_NS}.xml")
+                        f"underact-fastdds-{os.getuid()}-{HEARTBEAT_PERIOD_NS}-{NACK_SUPPRESSION_NS}-"
+                        f"{ANNOUNCEMENT_PERIOD_NS}.xml")
     try:
         with open(path) as f:
             current = f.read()

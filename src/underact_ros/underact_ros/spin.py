@@ -136,11 +136,35 @@ def run_until_done(node, executor, stop=None, after_stop=None) -> int:
             close()
 
 
+def help_requested(args=None, doc: str | None = None, prog: str | None = None) -> bool:
+    """Whether -h/--help comes before --ros-args in the command line; if so, print the
+    executable's help (its usage and `doc`, the node module's docstring) to stdout."""
+    import os
+    argv = list(sys.argv if args is None else args)
+    mine = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    if not any(a in ("-h", "--help") for a in mine):
+        return False
+    prog = prog or os.path.basename(argv[0] if argv else "node")
+    print(f"usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r __node:=NAME] ...]\n")
+    if doc:
+        print(doc.strip() + "\n")
+    print("Every parameter, with its bounds: docs/reference/parameters.md, or `underact param describe NODE NAME` "
+          "(`ros2 param describe`) while the node runs.  Ctrl-C or SIGTERM stops it.")
+    return True
+
+
+def _doc_of(make_node) -> str | None:
+    module = sys.modules.get(getattr(make_node, "__module__", "") or "")
+    return getattr(module, "__doc__", None)
+
+
 def spin_node(make_node, args=None, *, errors=(ParameterError,), executor=make_executor, after_stop=None) -> int:
     """Start rclpy, build the node, spin it until it is done (see the module); return the
     exit code.  `errors`: the exceptions of building the node that are bad input (one line,
     exit code 2); `executor`: a factory; `after_stop(node, executor)`: work after the stop."""
     from rclpy.executors import ExternalShutdownException
+    if help_requested(args, _doc_of(make_node)):
+        return 0
     node = None
     code = 0
     with ros_session(args) as stop:
