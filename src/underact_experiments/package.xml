@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>underact_core</exec_depend>
+  <exec_depend>underact_ros</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>underact_board_driver</exec_depend>
   <exec_depend>underact_bag</exec_depend>
   <exec_depend>underact_bringup</exec_depend>

@@ -20,6 +20,8 @@ setup(
         'console_scripts': [
             'study = underact_experiments.cli:main',
             'reproduce_thesis = underact_experiments.reproduce:main',
+            'identify = underact_experiments.identify:main',
+            'excitation = underact_experiments.excitation:main',
         ],
     },
 )

@@ -611,6 +611,101 @@ def integrate_batch(p, x, tau1, dt: float, substeps: int, motor: "DCMotor | None
     return x
 
 
+# ----------------------------------------------------------------------------------------
+# The equations of motion, linear in the base parameters (identification)
+# ----------------------------------------------------------------------------------------
+#
+# M(q) ddq + H(q, dq) + Fv dq + Fs sgn(dq) = (tau1, 0) is linear in seven numbers, the base
+# parameters: theta1, theta2, theta3 (the only combinations of m1, m2, l1, r1, r2, I1, I2 the
+# motion depends on: l2 does not enter at all) and the four friction coefficients.  Row i of
+# the regressor times the base parameters is the torque balance of joint i:
+#
+#   shoulder: tau1 = theta1 ddq1 + theta2 (ddq1 + ddq2)
+#                    + theta3 (cos q2 (2 ddq1 + ddq2) - sin q2 (2 dq1 dq2 + dq2^2))
+#                    + fv1 dq1 + fs1 sgn(dq1)
+#   elbow:       0 = theta2 (ddq1 + ddq2) + theta3 (cos q2 ddq1 + sin q2 dq1^2)
+#                    + fv2 dq2 + fs2 sgn(dq2)
+#
+# The same M and H as mass_matrix and coriolis_centripetal (a test checks Y p against them).
+
+BASE_PARAMETERS = ("theta1", "theta2", "theta3", "fv1", "fs1", "fv2", "fs2")
+BASE_PARAMETER_UNITS = ("kg m^2", "kg m^2", "kg m^2", "N m s/rad", "N m", "N m s/rad", "N m")
+
+
+def base_parameters(p: ArmParameters) -> tuple:
+    """The arm's base parameters, in the order of BASE_PARAMETERS."""
+    return (p.theta1, p.theta2, p.theta3, p.fv1, p.fs1, p.fv2, p.fs2)
+
+
+def regressor_rows(q2, dq1, dq2, ddq1, ddq2, sign1=None, sign2=None) -> tuple:
+    """(Y1, Y2): the shoulder's and the elbow's rows of the equations of motion, each a tuple
+    of seven coefficients of BASE_PARAMETERS, so that Y1 . p = tau1 and Y2 . p = 0.
+
+    Floats or numpy arrays (one row per element).  sign1, sign2: the sign the Coulomb
+    friction of each joint takes (default sgn(dq), 0 at rest: a joint at rest holds with any
+    friction in [-fs, fs], so its row is not an equation of the base parameters)."""
+    arrays = isinstance(q2, _ndarray)
+    c = np.cos(q2) if arrays else math.cos(q2)
+    s = np.sin(q2) if arrays else math.sin(q2)
+    if sign1 is None:
+        sign1 = am.sign(dq1)
+    if sign2 is None:
+        sign2 = am.sign(dq2)
+    zero = np.zeros_like(q2) if arrays else 0.0
+    both = ddq1 + ddq2
+    y1 = (ddq1, both, c * (2.0 * ddq1 + ddq2) - s * (2.0 * dq1 * dq2 + dq2 * dq2), dq1, sign1 + zero, zero, zero)
+    y2 = (zero, both, c * ddq1 + s * dq1 * dq1, zero, zero, dq2, sign2 + zero)
+    return y1, y2
+
+
+def base_parameters_realizable(theta1: float, theta2: float, theta3: float) -> str:
+    """'' if an arm of positive masses, lengths and inertias has these thetas, else why not.
+
+    Such an arm exists exactly when theta1, theta2 > 0, theta3 >= 0 and theta1 theta2 > theta3^2
+    (M(q) positive definite at every q2: det M = theta1 theta2 - theta3^2 cos^2 q2)."""
+    for name, value in (("theta1", theta1), ("theta2", theta2)):
+        if not (math.isfinite(value) and value > 0.0):
+            return f"{name} = {value:.6g} is not positive"
+    if not (math.isfinite(theta3) and theta3 >= 0.0):
+        return f"theta3 = {theta3:.6g} is negative (r2 would point away from link 2)"
+    if theta1 * theta2 <= theta3 * theta3:
+        return (f"theta1 theta2 = {theta1 * theta2:.6g} is not above theta3^2 = {theta3 * theta3:.6g}: "
+                f"M(q) would not be positive definite")
+    return ""
+
+
+def arm_with_base_parameters(base, template: ArmParameters = PROTOTYPE_ARM) -> ArmParameters:
+    """An ArmParameters whose base parameters (BASE_PARAMETERS order) are `base`.
+
+    Only the base parameters are meaningful: every arm with the same seven numbers moves the
+    same.  The masses and lengths are chosen to be consistent with them: m1, l1, l2 and the
+    Coulomb law of `template` are kept; m2 is the template's when that leaves I2 > 0 and
+    I1 > 0 (else the geometric mean of the range that does); then r2 = theta3 / (m2 l1),
+    I2 = theta2 - m2 r2^2, and theta1 - m2 l1^2 is split into m1 r1^2 + I1 with the
+    template's r1 if I1 stays positive (else half and half).  ParameterError (naming the
+    parameter) if no arm has these numbers or a friction is negative."""
+    t1, t2, t3, fv1, fs1, fv2, fs2 = (float(v) for v in base)
+    why = base_parameters_realizable(t1, t2, t3)
+    if why:
+        raise ParameterError(f"no arm has these base parameters: {why}")
+    l1, m1 = template.l1, template.m1
+    low, high = t3 * t3 / (t2 * l1 * l1), t1 / (l1 * l1)     # I2 > 0 needs m2 > low, I1 > 0 m2 < high
+    m2 = template.m2
+    if not (low * 1.01 < m2 < high * 0.99):
+        m2 = math.sqrt(low * high) if low > 0.0 else 0.5 * high
+    r2 = t3 / (m2 * l1)
+    i2 = t2 - m2 * r2 * r2
+    rest = t1 - m2 * l1 * l1
+    r1 = template.r1
+    i1 = rest - m1 * r1 * r1
+    if not i1 > 0.01 * rest:
+        r1 = math.sqrt(0.5 * rest / m1)
+        i1 = rest - m1 * r1 * r1
+    return ArmParameters(m1=m1, m2=m2, l1=l1, l2=template.l2, r1=r1, r2=r2, I1=i1, I2=i2,
+                         fv1=fv1, fv2=fv2, fs1=fs1, fs2=fs2,
+                         coulomb_velocity_scale=template.coulomb_velocity_scale)
+
+
 def kinetic_energy(p: ArmParameters, x: State) -> float:
     """K = 1/2 dq^T M(q) dq (eq. 2.9); the whole energy, since the plane is horizontal."""
     _, dq1, q2, dq2 = x

@@ -27,7 +27,7 @@ MODULE_KEYS = {
     "serial": "python3-serial", "mcap": "python3-mcap", "mcap_ros2": "python3-mcap-ros2-support",
     "foxglove": "python3-foxglove-sdk", "pytest": "python3-pytest", "hypothesis": "python3-hypothesis",
     "sympy": "python3-sympy", "mujoco": "python3-mujoco", "rosbags": "python3-rosbags",
-    "dask": "python3-dask-distributed", "tqdm": "python3-tqdm", "numba": "python3-numba",
+    "dask": "python3-dask-distributed", "tqdm": "python3-tqdm", "numba": "python3-numba", "scipy": "python3-scipy",
 }
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "ament_index_python", "launch", "launch_ros", "rosidl_runtime_py"}
 STARTERS = {"NodeSpec", "executable_path"}       # first argument: the package started

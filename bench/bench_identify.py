@@ -1,0 +1,84 @@
+"""Identification of the base parameters on a simulated arm the identifier does not see.
+
+    python bench/bench_identify.py [--seed 7] [--spread 0.2] [--duration 60] [--rate 2048] [--cutoff 10]
+
+The plant: Table 5.1 with each mass, length, centre of mass and inertia multiplied by a seeded
+draw from U(1 - spread, 1 + spread), the elbow's friction likewise, and shoulder friction
+(Table 5.1 has none) drawn from fv1 in U(0.001, 0.003) N m s/rad, fs1 in U(0.005, 0.015) N m.
+The excitation (`excitation`'s default Fourier torque) runs on it for --duration s (60 s at
+2048 Hz by default: the run the identify_time_s target is stated for); the bag
+records what the board driver would publish: encoder-quantised angles (1072 x 4 and
+1024 x 4 counts/rev) and the driver's 50 Hz velocity filter.  `identify` reads the bag.
+
+Table (true, identified, 95 % interval, relative error per base parameter), then as its last
+line JSON: identify_time_s (wall time of identify: reading the bag, filtering, the fit),
+max_rel_error_sim (largest |identified - true| / true over the seven), and null for the
+figures not measured yet (max_rel_error_board: through the board emulator;
+robust_share_nominal, robust_share_identified: study robustness with and without
+identification; model_error_cases_converged: x1..x3 on the model identified from Table 4.1).
+"""
+import json
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from underact_core.model import BASE_PARAMETERS, PROTOTYPE_ARM, ArmParameters, base_parameters
+from underact_experiments import excitation, identify
+
+import benchlib
+
+
+def perturbed_arm(seed: int, spread: float) -> ArmParameters:
+    rng = np.random.default_rng(seed)
+    p = PROTOTYPE_ARM
+    scaled = {name: getattr(p, name) * rng.uniform(1.0 - spread, 1.0 + spread)
+              for name in ("m1", "m2", "l1", "l2", "r1", "r2", "I1", "I2", "fv2", "fs2")}
+    return ArmParameters(**scaled, fv1=rng.uniform(0.001, 0.003), fs1=rng.uniform(0.005, 0.015))
+
+
+def main(argv=None):
+    ap = benchlib.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=7, help="seed of the plant's draw (default 7)")
+    ap.add_argument("--spread", type=float, default=0.2, help="relative spread of the draw (default 0.2)")
+    ap.add_argument("--duration", type=float, default=60.0, help="s of excitation (default 60)")
+    ap.add_argument("--rate", type=float, default=2048.0, help="sample rate, Hz (default 2048)")
+    ap.add_argument("--cutoff", type=float, default=identify.DEFAULT_CUTOFF)
+    a = ap.parse_args(argv)
+    if not 0.0 <= a.spread < 0.9 or a.duration <= 0 or a.rate <= 0 or a.cutoff <= 0:
+        ap.error("spread must be in [0, 0.9) and duration, rate and cutoff positive")
+    plant = perturbed_arm(a.seed, a.spread)
+    exc = excitation.fourier_excitation()
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = os.path.join(tmp, "excite")
+        rec = excitation.run(plant, exc, a.duration, a.rate, sensor=excitation.EncoderSensor())
+        try:
+            peaks = excitation.check_limits(rec, exc)
+        except excitation.ExcitationError as e:
+            ap.exit(2, f"bench_identify.py: error: the plant of seed {a.seed}: {e}\n")
+        excitation.write_bag(bag, rec)
+        args = identify.parser().parse_args([bag, "--out", os.path.join(tmp, "id.yaml"), "--cutoff", str(a.cutoff)])
+        started = time.perf_counter()
+        try:
+            fit, _, _, _ = identify.identify(args)
+        except identify.IdentifyError as e:
+            ap.exit(2, f"bench_identify.py: error: identify: {e}\n")
+        elapsed = time.perf_counter() - started
+    true = np.array(base_parameters(plant))
+    rel = np.abs(fit.values - true) / np.abs(true)
+    print(f"plant: Table 5.1 drawn with seed {a.seed}, spread {a.spread:g}; {a.duration:g} s at {a.rate:g} Hz, "
+          f"encoders quantised, driver velocity filter; peak shoulder speed {peaks['shoulder_speed']:.2f} rad/s")
+    print(f"{'parameter':<9} {'true':>12} {'identified':>12} {'+- 95 %':>10} {'rel. error':>10}")
+    for name, t, v, h, r in zip(BASE_PARAMETERS, true, fit.values, fit.half_width, rel):
+        print(f"{name:<9} {t:12.5g} {v:12.5g} {h:10.2g} {100 * r:9.2f} %")
+    print(f"condition number {fit.condition_number:.3g}; rows {fit.rows[0]} shoulder, {fit.rows[1]} elbow; "
+          f"identify {elapsed:.2f} s")
+    benchlib.print_result({"max_rel_error_sim": round(float(rel.max()), 5), "max_rel_error_board": None,
+                           "robust_share_nominal": None, "robust_share_identified": None,
+                           "model_error_cases_converged": None, "identify_time_s": round(elapsed, 3)})
+
+
+if __name__ == "__main__":
+    sys.exit(main())
