@@ -30,6 +30,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.pty]
 
 pytest.importorskip("rclpy")
 
+from underact_core.cases import PROTOTYPE_CASES     # noqa: E402
 from underact_testing.board import ClosedLoop      # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,8 +38,6 @@ PROTOTYPE_GAINS = ROOT / "config" / "gains_prototype.yaml"
 RATE = 1000.0
 DURATION = 20.0
 BAND = 0.05
-CASES = {"x_d1": (2.0, 0.0, 0.0, 0.0), "x_d2": (0.0, 0.0, 1.5, 0.0),
-         "x_d3": (1.0, 0.0, -1.0, 0.0), "x_d4": (1.0, 0.0, 1.0, 0.0)}
 
 
 def driver_counts(loop):
@@ -93,12 +92,13 @@ def assert_the_link_carried_the_loop(loop, trace, t0, clean=True):
 # it, and tests/test_realtime_process.py checks that on board time both forms send the board
 # the same duties.  (20 s of board time take 20 s through the graph and about 7 s through the
 # control process.)
-FORMS = {"x_d1": "realtime", "x_d2": "realtime", "x_d3": "realtime", "x_d4": "realtime"}
+FORMS = {"xd1": "realtime", "xd2": "realtime", "xd3": "realtime", "xd4": "realtime"}
 
 
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("case", list(PROTOTYPE_CASES))
 def test_prototype_case_converges_through_the_board(tmp_path, case):
-    loop, error, trace, t0 = run_case(tmp_path, CASES[case], gains_files=[str(PROTOTYPE_GAINS)], form=FORMS[case])
+    loop, error, trace, t0 = run_case(tmp_path, PROTOTYPE_CASES[case], gains_files=[str(PROTOTYPE_GAINS)],
+                                      form=FORMS[case])
     print(f"{case} ({FORMS[case]} form): through the board, prototype gains, e = ({error[0]:+.4f}, "
           f"{error[1]:+.4f}) rad at {DURATION:g} s")
     assert_the_link_carried_the_loop(loop, trace, t0)
@@ -111,7 +111,8 @@ def test_one_percent_corrupted_bytes_still_converge_and_are_counted(tmp_path):
     still end within 0.05 rad when 1 % of the bytes are damaged in both directions."""
     # through the control process (bringup --board's default); the graph form's driver node meets
     # the same damage in test_lockstep_runs_are_identical, and both use one BoardSession
-    loop, error, trace, t0 = run_case(tmp_path, CASES["x_d2"], emulator_args=("--flip-rate", "0.01", "--seed", "11"),
+    loop, error, trace, t0 = run_case(tmp_path, PROTOTYPE_CASES["xd2"],
+                                      emulator_args=("--flip-rate", "0.01", "--seed", "11"),
                                       gains_files=[str(PROTOTYPE_GAINS)], form="realtime")
     frames, bad, dropped = driver_counts(loop)
     print(f"1 % flipped bytes, x_d2, prototype gains: e = ({error[0]:+.4f}, {error[1]:+.4f}) rad; driver got "
@@ -138,7 +139,7 @@ def test_lockstep_runs_are_identical(tmp_path):
     for k, endpoint in enumerate(("pty", "socket")):
         workdir = tmp_path / f"run{k}"
         workdir.mkdir()
-        loop = ClosedLoop(str(ROOT), str(workdir), CASES["x_d3"], stream_rate=RATE, baud=115200,
+        loop = ClosedLoop(str(ROOT), str(workdir), PROTOTYPE_CASES["xd3"], stream_rate=RATE, baud=115200,
                           emulator_args=("--flip-rate", "0.01", "--seed", "5"),
                           controller_params_files=[str(PROTOTYPE_GAINS)], endpoint=endpoint)
         try:
@@ -162,7 +163,8 @@ def test_the_thesis_sample_time_on_the_thesis_line_with_compact_frames(tmp_path)
     lets the period pass meanwhile)."""
     from underact_board_driver.protocol import CMD_DRIVE
     rate = 2048.0
-    loop, error, trace, t0 = run_case(tmp_path, CASES["x_d2"], emulator_args=("--flip-rate", "0.01", "--seed", "3"),
+    loop, error, trace, t0 = run_case(tmp_path, PROTOTYPE_CASES["xd2"],
+                                      emulator_args=("--flip-rate", "0.01", "--seed", "3"),
                                       gains_files=[str(PROTOTYPE_GAINS)], form="realtime", rate=rate,
                                       driver_params={"frame_set": "compact"})
     frames, bad, dropped = driver_counts(loop)

@@ -50,6 +50,57 @@ def test_the_arm_hardly_depends_on_the_physics_rate_because_back_emf_acts_inside
     assert abs(fine[1]) > 10.0          # the shoulder is moving fast: back-EMF matters
 
 
+def test_swapped_motor_leads_reverse_the_torque_and_back_emf_still_brakes():
+    right, swapped = ArmPlant(8192), ArmPlant(8192, reversed_leads=True)
+    for plant in (right, swapped):
+        plant.set_drive(p.DUTY_FULL_SCALE // 2, True)
+        plant.advance(0.5)
+    assert right.x[1] > 5.0 and swapped.x[1] == pytest.approx(-right.x[1], rel=1e-9)
+    swapped.set_drive(0, True)                   # duty 0 brakes either way round
+    swapped.advance(0.8)
+    assert abs(swapped.x[1]) < 0.1 * abs(right.x[1])
+
+
+def _wired_board(**faults):
+    from underact_board_driver.emulator.board import BoardEmulator, WiringFaults
+    from underact_board_driver.emulator.trace import Trace
+    from underact_board_driver.encoders import EncoderGeometry
+    emu = BoardEmulator(_PendingBytes(b""), 115200, 8192.0, EncoderGeometry(1072, 4), EncoderGeometry(1024, 4),
+                        LinkFaults(), LinkFaults(), trace=Trace(None), out=open(os.devnull, "w"),
+                        wiring=WiringFaults(**faults))
+    emu.deliver(0.0, p.HostFrame(0, p.CMD_ZERO, 0, 0, 0))
+    return emu
+
+
+def _drive(emu, t, duty, enable=True):
+    emu.deliver(t, p.HostFrame(1, p.CMD_DRIVE, p.DRIVE_ENABLE if enable else 0, duty & 0xFFFF, 0))
+
+
+def test_a_frozen_encoder_stops_counting_while_the_arm_moves_on():
+    emu = _wired_board(freeze_encoder=0.2)
+    _drive(emu, 0.0, 1000)
+    emu.plant.advance(0.1)
+    moving = emu.counts()[0]
+    emu.plant.advance(0.2)
+    frozen = emu.counts()[0]
+    assert frozen > moving > 0
+    q1 = emu.plant.x[0]
+    emu.plant.advance(0.5)
+    assert emu.plant.x[0] > q1 + 1.0                        # the arm moves on
+    assert emu.counts()[0] == frozen                        # its counter does not
+
+
+def test_a_board_that_ignores_the_duty_applies_and_reports_its_own():
+    emu = _wired_board(ignore_duty=1800, ignore_duty_after=0.1)
+    _drive(emu, 0.05, 300)
+    assert emu.firmware.applied_duties()[0] == 300          # before the fault: the duty sent
+    _drive(emu, 0.1, 300)
+    assert emu.firmware.applied_duties()[0] == 1800
+    assert p.decode_board(emu.latch(0.1)).duty == 1800      # and it reports the duty it applies
+    _drive(emu, 0.11, 0, enable=False)                      # ENABLE still acts
+    assert emu.firmware.applied_duties()[0] == 0 and not emu.firmware.bridge_enabled
+
+
 def test_fault_rates_are_what_was_asked():
     f = LinkFaults(flip_rate=0.01, seed=1)
     data = bytes(200000)
@@ -78,6 +129,10 @@ def run_emulator(*args, timeout=10):
     (["--socket", "/tmp/a.sock", "--link", "/tmp/b"], "not allowed with"),
     (["--initial-state", "1,2,3"], "--initial-state"),
     (["--sched-priority", "100"], "SCHED_FIFO priority 1-99"),
+    (["--freeze-encoder", "-1"], "--freeze-encoder"),
+    (["--ignore-duty", "3000"], "-2047..2047"),
+    (["--ignore-duty", "half"], "--ignore-duty"),
+    (["--ignore-duty-after", "1"], "--ignore-duty-after needs --ignore-duty"),
     (["--no-such-option"], "unrecognized"),
     (["--port", "/dev/underact-no-such-port", "--duration", "1"], "cannot open serial port"),
     (["--trace", "/nonexistent-dir/trace.csv"], "trace.csv")])

@@ -16,7 +16,8 @@ What it models
     16-bit counters that wrap, counting encoder edges (floor of angle / count size), with
     ZERO as an offset; the watchdog of the CONFIGURE frame; streaming at its rate;
   - faults (--drop-rate, --flip-rate, --latency-ms, --disconnect-after/--reconnect-after,
-    --fault-after).
+    --fault-after), and the wiring faults the driver's S6 rules catch (--freeze-encoder,
+    --reverse-motor, --ignore-duty/--ignore-duty-after: board.WiringFaults).
 
 Clock: by default the arm runs in real time.  --clock lockstep runs it on a virtual clock
 instead: one stream period per frame the host answers with (run_lockstep), so a closed
@@ -35,6 +36,6 @@ The package, by responsibility:
   endpoints.py  PtyEndpoint, SocketEndpoint, SerialEndpoint: where the bytes go
   trace.py      Trace: the CSV event trace tests and benchmarks read
   events.py     Event (what can happen) and EventQueue (which happens next)
-  board.py      BoardEmulator: the event loops, real time and lockstep
+  board.py      BoardEmulator: the event loops, real time and lockstep; WiringFaults
   cli.py        the board_emulator command line (python -m underact_board_driver.emulator)
 """

@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import dataclass, replace
 
 from ..encoders import EncoderGeometry
 from ..firmware_c import firmware_factory
 from ..compact import COMPACT_FRAME_BYTES
-from ..protocol import BOARD_FRAME_BYTES, CMD_CONFIGURE, max_frame_rate
+from ..protocol import BOARD_FRAME_BYTES, CMD_CONFIGURE, CMD_DRIVE, max_frame_rate
 from .events import Event, EventQueue
 from .link import LinkFaults, UartLine
 from .plant import ArmPlant
@@ -19,19 +20,37 @@ STALL = 0.002     # s between two looks at the port beyond which this process wa
 DRAIN_LIMIT = 0.1  # s: after a stop request, how long the board still takes what the host wrote
 
 
+@dataclass(frozen=True)
+class WiringFaults:
+    """The wiring faults of a first bring-up the board can be given (the driver's S6 rules,
+    wiring.py, are there to catch them).  Times are board seconds from power-up.
+      freeze_encoder     from this time on the shoulder's counter stops changing (a loose
+                         encoder cable) while the arm moves on;
+      reverse_motor      the motor's leads are swapped: its torque has the wrong sign;
+      ignore_duty        the board applies (and reports) this duty whatever DRIVE frames ask,
+                         from ignore_duty_after on; ENABLE and the watchdog still act."""
+    freeze_encoder: float | None = None
+    reverse_motor: bool = False
+    ignore_duty: int | None = None
+    ignore_duty_after: float = 0.0
+
+
 class BoardEmulator:
     def __init__(self, endpoint, baud: int, physics_rate: float, shoulder: EncoderGeometry,
                  elbow: EncoderGeometry, faults_to_board: LinkFaults, faults_to_host: LinkFaults,
                  latency: float = 0.0, disconnect_after: float | None = None,
                  reconnect_after: float | None = None, fault_after: float | None = None,
                  x0=(0.0, 0.0, 0.0, 0.0), trace: Trace | None = None, clock=time.monotonic, out=sys.stdout,
-                 firmware: str = "python"):
+                 firmware: str = "python", wiring: WiringFaults = WiringFaults()):
         self.endpoint = endpoint
         self.line = UartLine(baud, latency, faults_to_board, faults_to_host)
         # "python": firmware.BoardFirmware, the reference; "c": the C core that is flashed (firmware_c)
         self.firmware = firmware_factory(firmware)(max_stream_rate=math.floor(max_frame_rate(baud, BOARD_FRAME_BYTES)))
         self.clock = clock
-        self.plant = ArmPlant(physics_rate, x0)
+        self.wiring = wiring
+        self.plant = ArmPlant(physics_rate, x0, reversed_leads=wiring.reverse_motor)
+        self.frozen_count = None       # the shoulder's count the frozen encoder shows (None: counting)
+        self.ignoring_duty = False     # the DRIVE frames' duty is being ignored
         self.geometry = (shoulder, elbow)
         self.latency = latency
         self.disconnect_after = disconnect_after
@@ -55,8 +74,21 @@ class BoardEmulator:
         print(f"board emulator: {text}", file=self.out, flush=True)
 
     def counts(self) -> tuple:
+        """The encoders' edge counts at the arm's present time (a frozen shoulder encoder's
+        stand at the count it showed when it froze)."""
         x = self.plant.x
-        return (self.geometry[0].counts(x[0]), self.geometry[1].counts(x[2]))
+        counts = (self.geometry[0].counts(x[0]), self.geometry[1].counts(x[2]))
+        freeze = self.wiring.freeze_encoder
+        if freeze is not None and self.plant.t - self.t0 >= freeze:
+            if self.frozen_count is None:
+                self.frozen_count = counts[0]
+                self.wiring_fault(self.plant.t, "freeze-encoder", f"shoulder encoder frozen at count {counts[0]}")
+            counts = (self.frozen_count, counts[1])
+        return counts
+
+    def wiring_fault(self, t: float, name: str, text: str):
+        self.trace.write(f"X,{t:.6f},{name}")
+        self.say(f"{text} at t={t - self.t0:.3f} s")
 
     def next_sample_time(self):
         if self.stream_rate <= 0.0:
@@ -70,7 +102,14 @@ class BoardEmulator:
     def deliver_at(self, t: float, frame):
         """Apply one host frame at time t (the arm is already there)."""
         fw = self.firmware
-        if fw.apply(frame, t, self.counts()):
+        applied = frame
+        w = self.wiring
+        if w.ignore_duty is not None and frame.command == CMD_DRIVE and t - self.t0 >= w.ignore_duty_after:
+            if not self.ignoring_duty:
+                self.ignoring_duty = True
+                self.wiring_fault(t, "ignore-duty", f"the board applies duty {w.ignore_duty} whatever it is sent")
+            applied = replace(frame, arg0=w.ignore_duty & 0xFFFF)
+        if fw.apply(applied, t, self.counts()):
             self.trace.write(f"C,{t:.6f},{frame.seq},{frame.command},{frame.flags},{frame.arg0},{frame.arg1}")
             if frame.command == CMD_CONFIGURE and fw.stream_rate != self.stream_rate:
                 self.stream_rate = fw.stream_rate
@@ -138,6 +177,8 @@ class BoardEmulator:
         self.say(f"serial device {self.endpoint.path}" + (
             f" ({self.endpoint.describe()})" if self.endpoint.describe() != self.endpoint.path else "")
             + clock_note)
+        if self.wiring.reverse_motor:
+            self.wiring_fault(self.t0, "reverse-motor", "the motor's leads are swapped: its torque is reversed")
 
     def read_host(self, wait: float) -> bytes:
         """Whatever the host wrote, waiting up to `wait` s for it."""

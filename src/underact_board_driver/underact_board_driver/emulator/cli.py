@@ -12,7 +12,8 @@ from underact_core.errors import ParameterError
 
 from ..encoders import EncoderGeometry
 from ..firmware_c import FirmwareLibraryError
-from .board import BoardEmulator
+from ..protocol import DUTY_FULL_SCALE
+from .board import BoardEmulator, WiringFaults
 from .endpoints import PtyEndpoint, SerialEndpoint, SocketEndpoint, UsageError
 from .link import LinkFaults
 from .trace import Trace
@@ -73,6 +74,17 @@ def _priority(text: str) -> int:
     return v
 
 
+def _duty(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+    if not -DUTY_FULL_SCALE <= v <= DUTY_FULL_SCALE:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a duty in -{DUTY_FULL_SCALE}..{DUTY_FULL_SCALE} "
+                                         f"(1/{DUTY_FULL_SCALE} of the supply)")
+    return v
+
+
 def _state(text: str) -> tuple:
     try:
         v = tuple(float(p) for p in text.split(","))
@@ -108,6 +120,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disconnect-after", type=_positive, help="close the port after this many seconds")
     p.add_argument("--reconnect-after", type=_positive, help="reopen it this many seconds after closing")
     p.add_argument("--fault-after", type=_positive, help="latch an H-bridge fault after this many seconds")
+    p.add_argument("--freeze-encoder", type=_nonnegative, metavar="S",
+                   help="wiring fault: from S seconds on the shoulder's counter stops changing (a loose encoder "
+                        "cable) while the arm moves on")
+    p.add_argument("--reverse-motor", action="store_true",
+                   help="wiring fault: the motor's leads are swapped, its torque has the wrong sign")
+    p.add_argument("--ignore-duty", type=_duty, metavar="D",
+                   help="wiring fault: the board applies and reports duty D (-2047..2047) whatever DRIVE frames "
+                        "ask (ENABLE and the watchdog still act)")
+    p.add_argument("--ignore-duty-after", type=_nonnegative, metavar="S",
+                   help="with --ignore-duty: from S seconds on (default: from power-up)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
                    help="realtime: the arm runs on the wall clock; lockstep: virtual time, one stream period "
                         "per answer from the host, so closed-loop results do not depend on machine load "
@@ -137,6 +159,8 @@ def emulator_from_args(args) -> BoardEmulator:
         raise UsageError("--disconnect-after needs --clock realtime (in lockstep nothing moves while unplugged)")
     if args.reconnect_after is not None and args.disconnect_after is None:
         raise UsageError("--reconnect-after needs --disconnect-after")
+    if args.ignore_duty_after is not None and args.ignore_duty is None:
+        raise UsageError("--ignore-duty-after needs --ignore-duty")
     if args.disconnect_after is not None and not (args.link or args.socket):
         raise UsageError("--disconnect-after needs --link or --socket (the driver must be pointed at a path that "
                          "survives the pty being replaced)")
@@ -164,7 +188,9 @@ def emulator_from_args(args) -> BoardEmulator:
                          f_board, f_host, latency=args.latency_ms / 1000.0,
                          disconnect_after=args.disconnect_after, reconnect_after=args.reconnect_after,
                          fault_after=args.fault_after, x0=args.initial_state, trace=Trace(args.trace),
-                         firmware=args.firmware)
+                         firmware=args.firmware,
+                         wiring=WiringFaults(args.freeze_encoder, args.reverse_motor, args.ignore_duty,
+                                             args.ignore_duty_after or 0.0))
 
 
 def main(argv=None) -> int:

@@ -14,12 +14,17 @@ class ArmPlant:
     """The prototype arm and its motor (PROTOTYPE_ARM driven by PROTOTYPE_MOTOR: the armature
     voltage of the applied duty, held, gives the link torque n kt (V - ke n dq1) / Ra,
     back-EMF acting inside each step), integrated with underact_core.model.integrate_drive
-    from one event to the next in steps of at most 1 / physics_rate."""
+    from one event to the next in steps of at most 1 / physics_rate.
+
+    reversed_leads: the motor's leads swapped (a wiring fault, board_emulator --reverse-motor):
+    the armature sees minus the voltage the duty asks, so the torque's sign is reversed while
+    back-EMF still opposes the motion."""
 
     def __init__(self, physics_rate: float, x0=(0.0, 0.0, 0.0, 0.0), t0: float = 0.0,
-                 arm=PROTOTYPE_ARM, motor=PROTOTYPE_MOTOR):
+                 arm=PROTOTYPE_ARM, motor=PROTOTYPE_MOTOR, reversed_leads: bool = False):
         self.arm = arm
         self.motor = motor
+        self.reversed_leads = reversed_leads
         self.max_step = 1.0 / physics_rate
         self.x = tuple(float(v) for v in x0)
         self.t = t0
@@ -37,4 +42,6 @@ class ArmPlant:
     def set_drive(self, duty: int, driven: bool):
         """The applied duty on an enabled bridge (driven), or a disabled bridge: the motor coasts."""
         voltage = duty * self.motor.supply_voltage / DUTY_FULL_SCALE
+        if self.reversed_leads:
+            voltage = -voltage
         self.drive = motor_drive(self.motor, voltage) if driven else COASTING

@@ -13,6 +13,9 @@ class Trace:
     C,t,seq,command,flags,arg0,arg1                 a host frame applied
     W,t                                             the board watchdog tripped
     D,t / R,t / F,t                                 disconnect / reconnect / fault injected
+    X,t,name                                        a wiring fault takes effect (freeze-encoder,
+                                                    reverse-motor, ignore-duty)
+    Under --ignore-duty a C line holds the duty the host sent, the S lines the one applied.
     """
 
     def __init__(self, path: str | None):
@@ -67,6 +70,7 @@ class TraceData:
     disconnects: list = field(default_factory=list)
     reconnects: list = field(default_factory=list)
     faults: list = field(default_factory=list)
+    wiring: list = field(default_factory=list)      # (t, name) of the wiring faults as they take effect
 
     def state_at(self, t: float) -> Sample:
         """The last sample latched at or before t."""
@@ -94,6 +98,8 @@ def read_trace(path: str) -> TraceData:
                                               int(parts[10])))
                 elif kind == "C" and len(parts) == 7:
                     out.applied.append(Applied(float(parts[1]), *(int(v) for v in parts[2:])))
+                elif kind == "X" and len(parts) == 3:
+                    out.wiring.append((float(parts[1]), parts[2]))
                 elif kind in "WDRF" and len(parts) == 2:
                     {"W": out.watchdog, "D": out.disconnects, "R": out.reconnects, "F": out.faults}[kind].append(
                         float(parts[1]))
