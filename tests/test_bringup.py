@@ -42,7 +42,9 @@ def test_signal_to_bringup_stops_every_node(sig, times):
                 matched = True
             if matched and seen_controller:
                 break
-        assert set(pids) == {"plant_simulator", "controller1", "controller2", "supervisor", "reference"}, lines
+        # the recorder of the run's figures (joint_states, torque_command, the active controller)
+        assert set(pids) == {"recorder", "plant_simulator", "controller1", "controller2", "supervisor",
+                             "reference"}, lines
         time.sleep(1.0)  # the run is going
         for _ in range(times):
             proc.send_signal(sig)
@@ -59,6 +61,8 @@ def test_signal_to_bringup_stops_every_node(sig, times):
     assert "Traceback" not in out, out[-2000:]
     assert proc.returncode == 130
     assert not [label for label, pid in pids.items() if alive(pid)]
+    # a run stopped by hand ends with the figures of what it ran
+    assert "figures of the run (from joint_states, torque_command and the active controller" in out, out[-2000:]
     # logs arrive prefixed with the node's name
     assert any(line.startswith("[controller1] ") for line in lines)
     assert any(line.startswith("[plant_simulator] ") for line in lines)

@@ -11,11 +11,14 @@ with BagWriter (the recorder's conventions).
     python -m underact_bag.recording_process   the process: reads its standard input
 
 On the pipe: first a 4-byte little-endian length and a JSON header {"path", "topics":
-[[name, type, offered_qos_profiles], ...], "metadata": [[name, {key: text}], ...]}; then
-records <H topic index, I length, q log_time ns, q publish_time ns> + payload.  The
-process answers one line on its standard output once the bag is open ("ready PATH", or
-"error: TEXT" and exit 2), and at the end of its input, after finishing the bag, a JSON
-line {"messages": N, "error": TEXT or null}.
+[[name, type, offered_qos_profiles], ...], "metadata": [[name, {key: text}], ...],
+"min_free_bytes": N}; then records <H topic index, I length, q log_time ns, q publish_time
+ns> + payload.  The process answers one line on its standard output once the bag is open
+("ready PATH", or "error: TEXT" and exit 2); one line "stopped: TEXT" at the moment the
+recording stops early (a disk below min_free_bytes, a write error: the bag is closed then,
+valid, with every message taken until then, and what comes after is read and dropped); and
+at the end of its input, after finishing the bag, a JSON line {"messages": N, "error": TEXT
+or null}.
 
 What ends a recording is the end of its input: the process ignores SIGINT and SIGTERM
 (the Ctrl-C of a terminal reaches the whole process group), so that it takes every message
@@ -36,6 +39,12 @@ import time
 
 RECORD = struct.Struct("<HIqq")
 
+# the exit code of a process that ran to its end but whose recording stopped early (a full
+# disk, a write error): the realtime control process's; bringup says what it means
+EXIT_RECORDING_CUT_SHORT = 3
+
+DEFAULT_MIN_FREE_BYTES = 16 * 1024 * 1024     # the recorder's min_free_mb default, 16 MiB
+
 
 class RecordingError(RuntimeError):
     """The recording process could not open the bag, or stopped; the text says why."""
@@ -44,9 +53,11 @@ class RecordingError(RuntimeError):
 class RecordingProcess:
     """The writer's side: pack messages (write), hand them over (flush), finish (finish)."""
 
-    def __init__(self, path: str, topics, metadata=(), keys=None, ready_timeout: float = 60.0):
+    def __init__(self, path: str, topics, metadata=(), keys=None, ready_timeout: float = 60.0,
+                 min_free_bytes: int = DEFAULT_MIN_FREE_BYTES):
         """topics: (name, type, offered_qos_profiles) of each channel; keys: what write() is
-        given for each of them (default: the names)."""
+        given for each of them (default: the names); min_free_bytes: the recording stops,
+        the bag closed, when less is free on its disk (and does not start below it)."""
         self.path = os.path.abspath(path)
         self.topics = [tuple(t) for t in topics]
         keys = [name for name, _, _ in self.topics] if keys is None else list(keys)
@@ -64,7 +75,9 @@ class RecordingProcess:
         self.buffer = bytearray()
         self.error = None
         self.result = None
-        header = json.dumps({"path": self.path, "topics": self.topics,
+        self._answers = b""          # what the process said on its standard output since "ready"
+        self._next_look = 0.0
+        header = json.dumps({"path": self.path, "topics": self.topics, "min_free_bytes": int(min_free_bytes),
                              "metadata": [[name, record] for name, record in metadata]}).encode()
         try:
             self._write_all(struct.pack("<I", len(header)) + header)
@@ -99,10 +112,33 @@ class RecordingProcess:
         self.buffer += RECORD.pack(self.index[topic], len(payload), log_time, publish_time)
         self.buffer += payload
 
+    def stopped(self) -> str | None:
+        """The text of an early stop the process has reported ("stopped: TEXT"), or None.
+        Looks at its output at most every 50 ms, without blocking."""
+        if self.error is None and time.monotonic() >= self._next_look:
+            self._next_look = time.monotonic() + 0.05
+            fd = self.proc.stdout.fileno()
+            while select.select([fd], [], [], 0)[0]:
+                chunk = os.read(fd, 65536)
+                if not chunk:
+                    self.error = self.error or f"the recording process ended (exit {self.proc.poll()})"
+                    break
+                self._answers += chunk
+            for line in self._answers.decode(errors="replace").splitlines():
+                if line.startswith("stopped: "):
+                    self.error = line[len("stopped: "):]
+                    break
+        return self.error
+
     def flush(self):
         """Hand the packed messages to the process (blocks while the pipe is full; the GIL is
-        released meanwhile).  RecordingError when the process is gone."""
-        if not self.buffer or self.error:
+        released meanwhile).  RecordingError when the process is gone or has reported that
+        the recording stopped (the packed messages are then dropped: they would not be
+        written)."""
+        if self.stopped():
+            self.buffer = bytearray()
+            raise RecordingError(self.error)
+        if not self.buffer:
             return
         data, self.buffer = self.buffer, bytearray()
         try:
@@ -123,7 +159,7 @@ class RecordingProcess:
             self.proc.stdin.close()
         except OSError:
             pass
-        out = b""
+        out = self._answers
         deadline = time.monotonic() + timeout
         while True:
             left = deadline - time.monotonic()
@@ -168,7 +204,7 @@ def serve(fd_in: int, out) -> int:
         print(f"error: no recording header on the pipe ({exc or 'end of input'})", file=out, flush=True)
         return 2
     try:
-        bag = BagWriter(header["path"])
+        bag = BagWriter(header["path"], min_free_bytes=int(header.get("min_free_bytes", DEFAULT_MIN_FREE_BYTES)))
         for name, record in header["metadata"]:
             bag.add_metadata(name, record)
         names = []
@@ -181,10 +217,18 @@ def serve(fd_in: int, out) -> int:
     print(f"ready {bag.path}", file=out, flush=True)
     error = None
     pending = b""
+
+    def stop_now(text):        # said at once: the writer's side reports it while the run goes on
+        try:
+            print(f"stopped: {text}", file=out, flush=True)
+        except OSError:
+            pass
+        return text
     while True:
         ready, _, _ = select.select([fd_in], [], [], 0.1)
         if not ready:
-            error = error or bag.tick()
+            if error is None and bag.tick():
+                error = stop_now(bag.failed)
             continue
         chunk = os.read(fd_in, 1 << 20)
         if not chunk:
@@ -200,11 +244,11 @@ def serve(fd_in: int, out) -> int:
                 try:
                     bag.write(names[index], pending[at + RECORD.size:end], log_time, publish_time)
                 except BagError as exc:
-                    error = str(exc)
+                    error = stop_now(str(exc))
             at = end
         pending = pending[at:]
-        if error is None:
-            error = bag.tick()
+        if error is None and bag.tick():
+            error = stop_now(bag.failed)
     try:
         bag.finish()
     except BagError as exc:

@@ -139,19 +139,7 @@ def extract_signals(bag_path: str, progress: bool | None = None) -> RunSignals:
         sig.positions = [sig.positions[i] for i in order]
         sig.velocities = [sig.velocities[i] for i in order]
         efforts = [efforts[i] for i in order]
-    t0 = sig.stamps_ns[0]
-    sig.t = [(s - t0) * 1e-9 for s in sig.stamps_ns]
-    # effort of sample k was applied over [t_{k-1}, t_k]
-    sig.torque_t = sig.t[:-1]
-    sig.torque = efforts[1:]
-    if not any(math.isfinite(u) for u in sig.torque) and command:
-        sig.torque_t, sig.torque = [], []
-    cmd_stamps = _pair_by_order(sig.stamps_ns, state_log, command, command_log)
-    sig.command_t = [(s - t0) * 1e-9 for s in cmd_stamps]
-    sig.command = command
-    act_stamps = _pair_by_order(sig.stamps_ns, state_log, active, active_log)
-    sig.active_t = [(s - t0) * 1e-9 for s in act_stamps]
-    sig.active = active
+    _place_in_time(sig, efforts, state_log, command, command_log, active, active_log)
     if reference is not None:
         sig.desired, sig.desired_source = reference, f"topic {names['reference']} (last message)"
     else:
@@ -159,6 +147,60 @@ def extract_signals(bag_path: str, progress: bool | None = None) -> RunSignals:
         if found:
             sig.desired, sig.desired_source = found
     return sig
+
+
+def _place_in_time(sig, efforts, state_log, command, command_log, active, active_log):
+    """The conventions of the module docstring: t from the first stamp, each effort at the
+    previous sample's time, each decision paired with its state."""
+    t0 = sig.stamps_ns[0]
+    sig.t = [(s - t0) * 1e-9 for s in sig.stamps_ns]
+    # effort of sample k was applied over [t_{k-1}, t_k]
+    sig.torque_t = sig.t[:-1]
+    sig.torque = list(efforts[1:])
+    if not any(math.isfinite(u) for u in sig.torque) and command:
+        sig.torque_t, sig.torque = [], []
+    cmd_stamps = _pair_by_order(sig.stamps_ns, state_log, command, command_log)
+    sig.command_t = [(s - t0) * 1e-9 for s in cmd_stamps]
+    sig.command = list(command)
+    act_stamps = _pair_by_order(sig.stamps_ns, state_log, active, active_log)
+    sig.active_t = [(s - t0) * 1e-9 for s in act_stamps]
+    sig.active = list(active)
+
+
+class SampleSignals:
+    """The same signals, taken sample by sample by the process that runs the loop (the
+    realtime control process knows every sample; no bag needed).  add() per sample, in
+    order: its stamp, state [q1, dq1, q2, dq2], joint_states effort, and the active
+    controller of the decision taken on it (None for a last sample no command answers).
+    About 40 bytes per sample."""
+
+    def __init__(self):
+        from array import array
+        self.stamps = array("q")
+        self.values = array("d")      # q1, dq1, q2, dq2, effort per sample
+        self.active = array("b")
+        self.command = array("d")
+
+    def __len__(self):
+        return len(self.stamps)
+
+    def add(self, stamp: int, x, effort: float, active=None, command=None):
+        self.stamps.append(int(stamp))
+        self.values.extend((x[0], x[1], x[2], x[3], effort))
+        if active is not None:
+            self.active.append(int(active))
+            self.command.append(command if command is not None else math.nan)
+
+    def signals(self, desired, desired_source: str = "the run's reference at its end") -> RunSignals:
+        if not len(self.stamps):
+            raise ValueError("no samples were taken")
+        v = self.values
+        sig = RunSignals(stamps_ns=list(self.stamps), positions=list(zip(v[0::5], v[2::5])),
+                         velocities=list(zip(v[1::5], v[3::5])),
+                         desired=tuple(float(d) for d in desired), desired_source=desired_source)
+        _place_in_time(sig, list(v[4::5]), list(self.stamps), list(self.command), list(self.stamps[:len(self.command)]),
+                       list(self.active), list(self.stamps[:len(self.active)]))
+        return sig
 
 
 def figures_of(sig: RunSignals, band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW) -> dict:

@@ -13,7 +13,11 @@ environment already chose a range.
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import shutil
 import sys
+import tempfile
 import time
 
 from underact_core.errors import ParameterError
@@ -21,10 +25,10 @@ from underact_core.errors import ParameterError
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_ros.spin import stop_on_signals
 
-from .graph import RunConfig, graph_for
+from .graph import RunConfig, graph_for, record_path, resolved_form
 
 BOARD_GAINS = "gains_prototype.yaml"
-from .processes import LaunchError, ProcessGroup
+from .processes import LaunchError, ProcessGroup, how_it_ended
 
 
 def add_run_arguments(parser: argparse.ArgumentParser):
@@ -78,8 +82,9 @@ def add_run_arguments(parser: argparse.ArgumentParser):
                         help="realtime form in real time: run the loop's thread on this CPU, and the rest of "
                              "the run off it (default: the last CPU when there are two or more; -1: do not pin)")
     parser.add_argument("--wait-for-readers", type=int, default=0, metavar="N",
-                        help="lockstep: start only when N readers of joint_states besides the run's own are "
-                             "matched (a ros2 topic echo, a test), so that they see the run from its first sample")
+                        help="start only when N readers of joint_states besides the run's own are matched (a "
+                             "recorder or a ros2 topic echo started on its own, a test), so that they see the run "
+                             "from its first sample; either clock mode (a real board's graph form streams at once)")
     hw = parser.add_argument_group("hardware path (the board driver replaces the simulator)")
     hw.add_argument("--board", metavar="PORT", default="",
                     help="serial device of the control board, or the link path of --emulate")
@@ -131,18 +136,36 @@ def run_config_from(args) -> RunConfig:
                      extra_subscribers=args.wait_for_readers, cpu_affinity=args.cpu_affinity)
 
 
-def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
+# bringup's exit status (docs/guide/simulation.md, "Exit status")
+EXIT_OK = 0            # the run ended and every node stopped cleanly
+EXIT_NODE_FAILED = 1   # a node died, failed, or had to be killed; or the run did not end in time
+EXIT_BAD_INPUT = 2     # a bad option or a node that cannot be started: one line, nothing started
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM
+
+
+def run_graph(specs, output=None, timeout=None, run_for=None, errors=None) -> tuple:
     """Start the specs, wait for the run to end, stop everything; (exit code, group).
 
-    The run ends when a required node (the simulator) exits, or after `run_for` seconds
-    when no node is required (the board: it runs until stopped; None = until Ctrl-C).
+    The run ends when a required node (the simulator) exits with code 0, or after `run_for`
+    seconds when no node is required (the board: it runs until stopped; None = until Ctrl-C).
+    Any other node that ends before that (a crash, a SIGKILL, a recorder that stopped) is a
+    failure: one line on `errors` (default stderr) names it and how it ended, the rest is
+    stopped in the staged order (motor off first) and the code is EXIT_NODE_FAILED.  So is a
+    node that ends the stop with a code other than 0, or that had to be killed.
     SIGINT and SIGTERM only set a flag, which the start-up and the wait look at: a signal
     never lands as an exception in the middle of starting or stopping a process, and a
     second one during the stop does not cut it short (the board's motor-off stage
-    included).  Either gives exit code 130.
+    included).  Either gives EXIT_INTERRUPTED.
     """
+    errors = sys.stderr if errors is None else errors
     group = ProcessGroup(output=output)
-    code = 0
+    code = EXIT_OK
+    reported = set()
+
+    def failed(label, why):
+        reported.add(label)
+        print(f"bringup: {label} {why}", file=errors, flush=True)
+
     with stop_on_signals() as stopped:
         try:
             for spec in specs:
@@ -152,20 +175,23 @@ def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
                 if output is not None:
                     print(f"[bringup] started {spec.label} (pid {proc.pid})", file=output, flush=True)
             timed = not any(spec.required for spec in specs)
-            ended = None if stopped.is_set() else group.wait_required(run_for if timed else timeout, stop=stopped)
+            ended = None if stopped.is_set() else group.wait_required(run_for if timed else timeout, stop=stopped,
+                                                                      any_node=True)
             if stopped.is_set():
-                code = 130
+                code = EXIT_INTERRUPTED
             elif ended is None and timed:
-                code = 0                      # the board run's time is up: a normal end
+                code = EXIT_OK                # the board run's time is up: a normal end
             elif ended is None:
-                print("bringup: run did not end in time; stopping the graph", file=sys.stderr)
-                code = 1
+                print("bringup: the run did not end in time; stopping the graph", file=errors, flush=True)
+                code = EXIT_NODE_FAILED
             else:
-                code = group.returncodes()[ended] or 0
-                if timed:
-                    print(f"bringup: {ended} exited (code {code}); stopping the graph", file=sys.stderr)
-                    code = code or 1
-                time.sleep(0.3)  # let the last messages reach the other nodes
+                returncode = group.returncodes()[ended]
+                if group.specs[ended].required and returncode == 0:
+                    time.sleep(0.3)  # the run's end: let the last messages reach the other nodes
+                else:
+                    failed(ended, how_it_ended(returncode) + explained(group.specs[ended], returncode)
+                           + ("" if group.specs[ended].required else " before the run ended") + "; stopping the graph")
+                    code = EXIT_NODE_FAILED
         finally:
             # In stages: the nodes (the board driver sends duty 0 and disables the bridge), then
             # the board emulator (so it still hears that), then the recorder, so it sees
@@ -174,28 +200,112 @@ def run_graph(specs, output=None, timeout=None, run_for=None) -> tuple:
             group.stop(only=[s.label for s in specs if s.executable not in last])
             group.stop(only=[s.label for s in specs if s.executable == "board_emulator"])
             group.stop()
+    for label, returncode in group.returncodes().items():
+        if label in reported:
+            continue
+        if label in group.escalated:
+            failed(label, f"did not stop when asked and was killed ({group.escalated[label]})")
+        elif returncode:
+            failed(label, how_it_ended(returncode) + explained(group.specs[label], returncode))
+        else:
+            continue
+        code = code if code != EXIT_OK else EXIT_NODE_FAILED
     return code, group
 
 
+def explained(spec, returncode: int) -> str:
+    """What a node's own exit code means, where the node defines one."""
+    from underact_bag.recording_process import EXIT_RECORDING_CUT_SHORT
+    if spec.executable == "control_loop" and returncode == EXIT_RECORDING_CUT_SHORT:
+        return ": its recording was cut short"
+    return ""
+
+
+# what the bringup records for the run's figures when the user records nothing (graph form)
+FIGURE_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller", "reference")
+
+
+def arrange_figures(run: RunConfig, workdir: str) -> dict:
+    """Set the run up so that it ends with its figures; returns where they will come from:
+    {"bag": path or "", "keep_bag": the user's recording, "report": the control process's
+    figures JSON or ""}.  The realtime form knows every sample and writes them itself; the
+    graph form's come from its recording, or from a recorder of FIGURE_TOPICS that the
+    bringup adds (behind the same barrier as any recording) and removes at the end."""
+    source = {"bag": "", "keep_bag": bool(run.record), "report": ""}
+    if run.record:
+        run.record = source["bag"] = record_path(run)
+    if resolved_form(run) == "realtime":
+        run.figures_report = source["report"] = os.path.join(workdir, "figures.json")
+    elif not run.record:
+        run.record = source["bag"] = os.path.join(workdir, "figures_bag")
+        run.record_topics = FIGURE_TOPICS
+    return source
+
+
+def run_figures_of(source: dict) -> tuple:
+    """(figures dict, where they came from) or (None, why there are none)."""
+    if source["report"] and os.path.isfile(source["report"]):
+        with open(source["report"]) as f:
+            return json.load(f), "every sample of the control process"
+    if not source["bag"] or not os.path.exists(source["bag"]):
+        return None, "the run recorded no sample"
+    from underact_bag.bagfile import BagError
+    from underact_bag.signals import extract_signals, figures_of
+    try:
+        return figures_of(extract_signals(source["bag"], progress=False)), (
+            "its recording" if source["keep_bag"] else "joint_states, torque_command and the active controller, "
+                                                       "recorded for them")
+    except (BagError, ValueError, OSError) as exc:
+        return None, str(exc)
+
+
+def print_run_figures(source: dict, out=None):
+    """The block `make demo` prints (underact_core.metrics.format_figures), then the bag."""
+    from underact_core.metrics import format_figures
+    out = sys.stdout if out is None else out
+    fig, origin = run_figures_of(source)
+    print(file=out)
+    if fig is None:
+        print(f"bringup: no figures: {origin}", file=out)
+    else:
+        print(f"figures of the run (from {origin}):", file=out)
+        print(format_figures(fig), file=out)
+    if source["keep_bag"]:
+        cut = (fig or {}).get("bag_error")
+        print(f"bag:       {source['bag']}" + (f" (cut short: {cut})" if cut else ""), file=out)
+    out.flush()
+
+
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="bringup", description="Start the underact graph: simulator (default) or board (--board).")
+    parser = argparse.ArgumentParser(prog="bringup", description="Start the underact graph: simulator (default) or board (--board).",
+                                     epilog="Exit status: 0 the run ended and every node stopped cleanly; 1 a node "
+                                            "died, failed or had to be killed (one line names it and how it ended), "
+                                            "the recording was cut short, or the run did not end in time; 2 a bad "
+                                            "option; 130 Ctrl-C or SIGTERM.")
     add_run_arguments(parser)
     parser.add_argument("--print-commands", action="store_true", help="print the ros2 run lines and exit")
     args = parser.parse_args(argv)
+    workdir = None
     try:
         run = run_config_from(args)
-        specs = graph_for(run)
         if args.print_commands:
-            for spec in specs:
+            for spec in graph_for(run):
                 print(spec.ros2_run_line())
-            return 0
+            return EXIT_OK
+        workdir = tempfile.mkdtemp(prefix="underact-bringup-")
+        source = arrange_figures(run, workdir)
+        specs = graph_for(run)
         realtime_board = run.board_port and not (run.emulate_board and run.clock_mode == "lockstep")
         run_for = run.duration if (realtime_board and run.duration > 0) else None
         code, _ = run_graph(specs, output=sys.stdout, run_for=run_for)
+        print_run_figures(source)
         return code
     except (ParameterError, LaunchError) as exc:
         print(f"bringup: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    finally:
+        if workdir:
+            shutil.rmtree(workdir, ignore_errors=True)
 
 
 if __name__ == "__main__":

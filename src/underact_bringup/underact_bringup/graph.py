@@ -77,6 +77,7 @@ class RunConfig:
     record: str = ""                  # "": no recording; a path or "auto" (bag directory bags/<date>_<scenario>/)
     record_topics: tuple = ()         # () = every topic of the graph
     timing_report: str = ""
+    figures_report: str = ""          # realtime form: the control process writes the run's figures here
     extra_subscribers: int = 0        # other readers of joint_states the plant must wait for
     controller_gains: str = ""        # params file with kp/kv per controller ("" = thesis gains)
     # the hardware path: a serial port replaces the simulator with the board driver
@@ -276,13 +277,30 @@ def sim_graph(run: RunConfig) -> list:
 ALWAYS_PUBLISHED = tuple(t for t in GRAPH_TOPICS if t not in (itf.STATE_TOPIC, "/clock"))
 
 
+def record_path(run: RunConfig) -> str:
+    """Where the run records: the path given, or for 'auto' a new name under bags/ (a bag
+    directory in the graph form, an MCAP file in the realtime form); '' for no recording."""
+    if not run.record:
+        return ""
+    if run.record != "auto":
+        return os.path.abspath(run.record)
+    from underact_bag.bagfile import default_bag_name
+    from underact_bag.runinfo import default_bag_dir
+    suffix = {} if resolved_form(run) == "realtime" else {"suffix": ""}
+    return os.path.join(default_bag_dir(), default_bag_name(run.scenario, **suffix))
+
+
 def recorder_spec(run: RunConfig) -> NodeSpec:
     params = {"scenario": run.scenario, "run_metadata": json.dumps(run_metadata(run))}
     if run.record_topics:
         params["topics"] = [str(t) for t in run.record_topics]
-    if run.clock_mode == "lockstep":
-        recorded = {t.lstrip("/") for t in run.record_topics} if run.record_topics else set(ALWAYS_PUBLISHED)
-        params["ready_topics"] = [t for t in ALWAYS_PUBLISHED if t in recorded]
+    # the barrier in both clock modes: the plant (lockstep or realtime) starts when it sees its
+    # joint_states readers, and the recorder's comes only once it has matched a writer on every
+    # other topic it records, so the bag has every topic from the run's first sample
+    recorded = {t.lstrip("/") for t in run.record_topics} if run.record_topics else set(ALWAYS_PUBLISHED)
+    ready = [t for t in ALWAYS_PUBLISHED if t in recorded]
+    if ready:
+        params["ready_topics"] = ready
     if run.record != "auto":
         params["output"] = os.path.abspath(run.record)
     return NodeSpec("underact_bag", "recorder", "recorder", params=params)
@@ -358,11 +376,10 @@ def realtime_params_file(run: RunConfig, directory: str | None = None) -> str:
     loop = {"hardware": "board" if run.board_port else "sim", "publish_decimation": int(run.publish_decimation),
             "wait_for_subscribers": int(run.extra_subscribers), "timing_report": run.timing_report,
             "cpu_affinity": int(run.loop_cpu())}
+    if run.figures_report:
+        loop["figures_report"] = os.path.abspath(run.figures_report)
     if run.record:
-        from underact_bag.bagfile import default_bag_name
-        from underact_bag.runinfo import default_bag_dir
-        loop["record"] = (os.path.abspath(run.record) if run.record != "auto"
-                          else os.path.join(default_bag_dir(), default_bag_name(run.scenario)))
+        loop["record"] = record_path(run)
         loop["scenario"] = run.scenario
         loop["run_metadata"] = json.dumps(run_metadata(run))
         if run.record_topics:

@@ -20,6 +20,19 @@ class LaunchError(RuntimeError):
     """A node that cannot be started; the text says which and why."""
 
 
+def how_it_ended(returncode: int | None) -> str:
+    """'exited with code N' or 'was killed by SIGKILL' (a Popen returncode)."""
+    if returncode is None:
+        return "is still running"
+    if returncode < 0:
+        try:
+            name = signal.Signals(-returncode).name
+        except ValueError:
+            name = f"signal {-returncode}"
+        return f"was killed by {name}"
+    return f"exited with code {returncode}"
+
+
 def executable_path(package: str, executable: str) -> str:
     from ament_index_python.packages import PackageNotFoundError, get_package_prefix
     try:
@@ -102,6 +115,7 @@ class ProcessGroup:
         self.procs: dict = {}
         self.specs: dict = {}
         self.lines: dict = {}
+        self.escalated: dict = {}     # label -> the signal stop() had to escalate to
         self._threads = []
         self._write_lock = threading.Lock()
 
@@ -131,13 +145,13 @@ class ProcessGroup:
     def running(self, label) -> bool:
         return self.procs[label].poll() is None
 
-    def wait_required(self, timeout: float | None = None, stop=None) -> str | None:
-        """Block until a required node exits (or any node, if none is required), or timeout,
-        or `stop` (a threading.Event) is set.
+    def wait_required(self, timeout: float | None = None, stop=None, any_node: bool = False) -> str | None:
+        """Block until a required node exits (or any node, if none is required or `any_node`),
+        or timeout, or `stop` (a threading.Event) is set.
 
         Returns the label of the node that ended, or None on timeout or stop.
         """
-        labels = [k for k, s in self.specs.items() if s.required] or list(self.procs)
+        labels = ([k for k, s in self.specs.items() if s.required] if not any_node else []) or list(self.procs)
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             for label in labels:
@@ -175,8 +189,10 @@ class ProcessGroup:
             alive = [p for p in procs if p.poll() is None]
             if not alive:
                 break
-            for p in alive:
-                p.send_signal(escalate)
+            for label, p in zip(labels, procs):
+                if p.poll() is None:
+                    self.escalated[label] = escalate.name
+                    p.send_signal(escalate)
             deadline = time.monotonic() + 2.0
         if only is None:
             for t in self._threads:

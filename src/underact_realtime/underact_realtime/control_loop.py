@@ -36,7 +36,13 @@ Parameters of node control_loop:
                      loop's GIL); its recording process runs on the other CPUs (-1 = do not
                      pin, the default; bringup gives the realtime form the last CPU:
                      underact_ros/cpu_affinity.py)
-  timing_report      JSON file for the loop's figures ('' = none)
+  min_free_mb        MiB: the recording does not start with less free on its disk, and stops
+                     (one ERROR line at once, the bag closed and valid, exit code 3 at the end;
+                     the loop runs on) when less is left (16, the recorder's)
+  timing_report      JSON file for the loop's timing figures ('' = none)
+  figures_report     JSON file for the run's figures (underact_core.metrics.run_figures of every
+                     sample: final error, settling, overshoot, switches, peak torque), which it
+                     also logs at the end ('' = log only)
   max_queue          samples the side thread may fall behind before the realtime loop
                      drops a sample's messages (counted; lockstep waits instead) (20000)
 """
@@ -71,7 +77,7 @@ from underact_control.runtime_parameters import controller_after, follow_sets, s
 from underact_control.supervisor_node import describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
 
-from underact_bag.recording_process import RecordingError, RecordingProcess
+from underact_bag.recording_process import EXIT_RECORDING_CUT_SHORT, RecordingError, RecordingProcess
 from underact_ros import cdr
 from .loop import ControlLoop
 
@@ -275,8 +281,11 @@ class SidePublisher:
         self.published = 0
         self.taken = 0
         self.bag_error = None
+        self.last_k = None
         self.cpu_ns = 0
         self.record_cpu_ns = 0
+        from underact_bag.signals import SampleSignals
+        self.samples = SampleSignals()        # every sample taken, for the run's figures
         self.thread = threading.Thread(target=self._run, name="loop-publisher", daemon=True)
         if not inline:          # inline, the loop's thread does it all
             self.thread.start()
@@ -315,6 +324,9 @@ class SidePublisher:
         """One sample's messages, each serialized only if it is published to a matched
         reader now or recorded."""
         self.taken += 1
+        self.last_k = k
+        self.samples.add(sample.stamp, sample.x, sample.effort, None if output is None else output.active,
+                         None if output is None else output.command)
         publishing = k % self.decimation == 0 or output is None
         recording = self.bag is not None and self.bag_error is None
         # in LOOP_TOPICS' order: the sample (None: its JointState), then the cycle's outputs
@@ -354,10 +366,11 @@ class SidePublisher:
         t = time.thread_time_ns()
         try:
             self.bag.flush()
-        except RecordingError as exc:     # stop recording, never the loop
+        except RecordingError as exc:     # stop recording, never the loop; say so now
             self.bag_error = str(exc)
             if self.log:
-                self.log(f"recording stopped: {exc}")
+                self.log(f"recording stopped (noticed at sample {self.last_k}): {exc}; the run goes on "
+                         f"unrecorded, the bag holds the samples before")
         self.record_cpu_ns += time.thread_time_ns() - t
 
     def close(self, timeout=10.0):
@@ -368,7 +381,7 @@ class SidePublisher:
             self.thread.join(timeout)
 
 
-def open_bag(path, topics, publishers, node, scenario, run_metadata_text):
+def open_bag(path, topics, publishers, node, scenario, run_metadata_text, min_free_mb=16.0):
     """The recording process for the loop's topics (by relative name), with the recorder's
     metadata records; ParameterError (one line) when it cannot open the bag."""
     import socket
@@ -393,7 +406,8 @@ def open_bag(path, topics, publishers, node, scenario, run_metadata_text):
     channels = [(publishers[t].topic_name, GRAPH_TOPICS[t][0], profiles_to_yaml([publishers[t].qos_profile]))
                 for t in topics]
     try:
-        return RecordingProcess(path, channels, metadata, keys=topics)   # written by relative name
+        return RecordingProcess(path, channels, metadata, keys=topics,   # written by relative name
+                                min_free_bytes=int(min_free_mb * 1024 * 1024))
     except RecordingError as exc:
         raise ParameterError(str(exc)) from None
 
@@ -418,12 +432,16 @@ class ControlProcess:
         self.record_topics = record_topics
         scenario = declare_string(n, "scenario", "run")
         run_metadata = declare_string(n, "run_metadata", "")
+        min_free_mb = declare_float(n, "min_free_mb", 16.0)
+        if not (math.isfinite(min_free_mb) and min_free_mb >= 0.0):
+            raise ParameterError(f"parameter min_free_mb must be a finite number >= 0, got {min_free_mb!r}")
         self.wait_for = declare_count(n, "wait_for_subscribers", 0)
         self.start_delay = declare_float(n, "start_delay", 0.5)
         self.priority = declare_count(n, "sched_priority", 80)
         # a CPU this process cannot pin to: one line now
         self.cpu = checked_cpu(declare(n, "cpu_affinity", NO_PINNING), "parameter cpu_affinity")
         self.timing_report = declare_string(n, "timing_report", "")
+        self.figures_report = declare_string(n, "figures_report", "")
         max_queue = declare_count(n, "max_queue", 20000, low=1)
         requested_mode = declare_string(n, "clock_mode", "")
 
@@ -457,7 +475,8 @@ class ControlProcess:
         self.publishers = publishers
         bag = None
         if self.record:
-            bag = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata)
+            bag = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata,
+                           min_free_mb)
         self.bag = bag
         self.sink = SidePublisher(publishers, self.decimation, max_queue, bag, record_topics,
                                   log=n.get_logger().error, ack_every=500 if virtual_time else 0,
@@ -568,7 +587,34 @@ class ControlProcess:
         if self.timing_report:
             with open(self.timing_report, "w") as f:
                 json.dump(report, f, indent=2)
-        return 1 if self.loop.error else 0
+        self.report_figures(recorded)
+        if self.loop.error:
+            return 1
+        return EXIT_RECORDING_CUT_SHORT if recorded.get("error") else 0
+
+    def report_figures(self, recorded):
+        """The run's figures from every sample the loop took: logged, and written to
+        figures_report (with the bag's path and what it holds, if recording)."""
+        from underact_bag.signals import figures_of
+        log = self.node.get_logger()
+        try:
+            figures = figures_of(self.sink.samples.signals(self.control.reference))
+        except ValueError as exc:
+            log.warning(f"no figures: {exc}")
+            return
+        figures["desired_state"] = list(self.control.reference)
+        figures["samples"] = len(self.sink.samples)
+        if self.bag is not None:
+            figures["bag"] = self.bag.path
+            figures["bag_messages"] = recorded.get("messages", 0)
+            figures["bag_error"] = recorded.get("error")
+        log.info("figures: " + json.dumps(figures))
+        if self.figures_report:
+            try:
+                with open(self.figures_report, "w") as f:
+                    json.dump(figures, f, indent=2)
+            except OSError as exc:
+                log.error(f"cannot write figures_report {self.figures_report}: {exc.strerror or exc}")
 
 
 def main(args=None):
