@@ -15,7 +15,9 @@ line JSON: identify_time_s (wall time of identify: reading the bag, filtering, t
 max_rel_error_sim (largest |identified - true| / true over the seven), and null for the
 figures not measured yet (max_rel_error_board: through the board emulator;
 robust_share_nominal, robust_share_identified: study robustness with and without
-identification; model_error_cases_converged: x1..x3 on the model identified from Table 4.1).
+identification), and model_error_cases_converged: of x1..x3 on the Table 4.1 arm under the
+`thesis` set, with the controllers on the model identified from a (stronger) excitation of
+that arm, how many end within 0.01 rad on both joints after 30 s.
 """
 import json
 import os
@@ -25,7 +27,10 @@ import time
 
 import numpy as np
 
-from underact_core.model import BASE_PARAMETERS, PROTOTYPE_ARM, ArmParameters, base_parameters
+from underact_core.cases import THESIS_CASES
+from underact_core.closed_loop import simulate
+from underact_core.conditions import THESIS
+from underact_core.model import BASE_PARAMETERS, PROTOTYPE_ARM, SIMULATION_ARM, ArmParameters, base_parameters
 from underact_experiments import excitation, identify
 
 import benchlib
@@ -37,6 +42,33 @@ def perturbed_arm(seed: int, spread: float) -> ArmParameters:
     scaled = {name: getattr(p, name) * rng.uniform(1.0 - spread, 1.0 + spread)
               for name in ("m1", "m2", "l1", "l2", "r1", "r2", "I1", "I2", "fv2", "fs2")}
     return ArmParameters(**scaled, fv1=rng.uniform(0.001, 0.003), fs1=rng.uniform(0.005, 0.015))
+
+
+# x1..x3 on the Table 4.1 arm: its shoulder is three times heavier than Table 5.1's, so the
+# excitation is 2.5 times stronger (with the default 0.06 N m the elbow swings at 1.6 rad/s at
+# most, and the noise of the twice-differentiated encoder angles biases the elbow's parameters
+# by about 18 %; with 0.15 N m, 6.4 rad/s, they come out within 0.5 %).
+MODEL_ERROR_PEAK = 0.15
+CONVERGED = 0.01
+
+
+def model_error_cases(rate: float, duration: float, cutoff: float, tmp: str) -> tuple:
+    """(cases within CONVERGED rad, {case: (e1, e2)}): x1..x3 under the `thesis` set on the
+    Table 4.1 arm, the controllers on the model identified from an encoder-quantised
+    excitation of that arm."""
+    exc = excitation.fourier_excitation(peak=MODEL_ERROR_PEAK)
+    rec = excitation.run(SIMULATION_ARM, exc, duration, rate, sensor=excitation.EncoderSensor())
+    excitation.check_limits(rec, exc)
+    bag = os.path.join(tmp, "excite_table_4_1")
+    excitation.write_bag(bag, rec)
+    args = identify.parser().parse_args([bag, "--out", os.path.join(tmp, "id41.yaml"), "--cutoff", str(cutoff)])
+    _, model, _, _ = identify.identify(args)
+    finals = {}
+    for case, x0 in THESIS_CASES.items():
+        tr = simulate(SIMULATION_ARM, x0, (0.0, 0.0, 0.0, 0.0), 30.0, controller_model=model,
+                      **THESIS.simulate_kwargs())
+        finals[case] = (abs(tr.x[-1][0]), abs(tr.x[-1][2]))
+    return sum(1 for e in finals.values() if max(e) <= CONVERGED), finals
 
 
 def main(argv=None):
@@ -66,6 +98,7 @@ def main(argv=None):
         except identify.IdentifyError as e:
             ap.exit(2, f"bench_identify.py: error: identify: {e}\n")
         elapsed = time.perf_counter() - started
+        converged, finals = model_error_cases(a.rate, a.duration, a.cutoff, tmp)
     true = np.array(base_parameters(plant))
     rel = np.abs(fit.values - true) / np.abs(true)
     print(f"plant: Table 5.1 drawn with seed {a.seed}, spread {a.spread:g}; {a.duration:g} s at {a.rate:g} Hz, "
@@ -75,9 +108,11 @@ def main(argv=None):
         print(f"{name:<9} {t:12.5g} {v:12.5g} {h:10.2g} {100 * r:9.2f} %")
     print(f"condition number {fit.condition_number:.3g}; rows {fit.rows[0]} shoulder, {fit.rows[1]} elbow; "
           f"identify {elapsed:.2f} s")
+    print("x1..x3 on Table 4.1, controllers on the model identified from it (final |e| q1 / q2, rad): "
+          + ", ".join(f"{c} {e1:.4f} / {e2:.4f}" for c, (e1, e2) in finals.items()))
     benchlib.print_result({"max_rel_error_sim": round(float(rel.max()), 5), "max_rel_error_board": None,
                            "robust_share_nominal": None, "robust_share_identified": None,
-                           "model_error_cases_converged": None, "identify_time_s": round(elapsed, 3)})
+                           "model_error_cases_converged": converged, "identify_time_s": round(elapsed, 3)})
 
 
 if __name__ == "__main__":

@@ -29,7 +29,10 @@ from underact_core import interfaces as itf
 from underact_core.metrics import DEFAULT_BAND, DEFAULT_STEADY_WINDOW, run_figures
 
 from .bagfile import BagError
-from .reader import Progress, bag_info, iter_decoded, run_metadata
+from .reader import Progress, bag_info, iter_raw, run_metadata
+
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+FLOAT64_TYPE = "std_msgs/msg/Float64"
 
 
 @dataclass
@@ -85,6 +88,24 @@ def _pair_by_order(state_stamps, state_log, values, value_log):
     return out
 
 
+def _messages(bag_path: str, topics):
+    """(topic, log_time_ns, value) of the run's topics in log time order: a JointState as
+    (stamp_ns, names, position, velocity, effort), a Float64 as its float.  The two types
+    are read straight from their CDR bytes (underact_ros.cdr, an order of magnitude cheaper
+    than a generic decoder); a topic of another type is a BagError naming it."""
+    from underact_ros import cdr
+    readers = {JOINT_STATE_TYPE: cdr.read_joint_state, FLOAT64_TYPE: cdr.read_float64}
+    for schema, channel, message in iter_raw(bag_path, topics):
+        type_name = schema.name if schema else None
+        read = readers.get(type_name)
+        if read is None:
+            raise BagError(f"{bag_path}: topic {channel.topic} is a {type_name}, not one of {sorted(readers)}")
+        try:
+            yield channel.topic, message.log_time, read(message.data)
+        except itf.MessageError as exc:
+            raise BagError(f"{bag_path}: a {channel.topic} message cannot be read: {exc}") from None
+
+
 def extract_signals(bag_path: str, progress: bool | None = None) -> RunSignals:
     """The signals of a run from its bag (see the module docstring for the conventions)."""
     info = bag_info(bag_path)
@@ -101,14 +122,14 @@ def extract_signals(bag_path: str, progress: bool | None = None) -> RunSignals:
     efforts = []
     command, command_log, active, active_log = [], [], [], []
     reference = None
-    for topic, log_time, _pub, msg in iter_decoded(bag_path, wanted):
+    for topic, log_time, msg in _messages(bag_path, wanted):
         bar.step()
         if topic == names["state"]:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp, joint_names, position, velocity, effort = msg
             if stamp in seen:
                 continue
             try:
-                x = itf.state_from_arrays(msg.name, msg.position, msg.velocity)
+                x = itf.state_from_arrays(joint_names, position, velocity)
             except itf.MessageError as exc:
                 raise BagError(f"{bag_path}: a joint_states message is not the arm's: {exc}")
             seen.add(stamp)
@@ -116,16 +137,17 @@ def extract_signals(bag_path: str, progress: bool | None = None) -> RunSignals:
             state_log.append(log_time)
             sig.positions.append((x[0], x[2]))
             sig.velocities.append((x[1], x[3]))
-            efforts.append(float(msg.effort[0]) if len(msg.effort) else math.nan)
+            efforts.append(float(effort[0]) if len(effort) else math.nan)
         elif topic == names["command"]:
-            command.append(float(msg.data))
+            command.append(float(msg))
             command_log.append(log_time)
         elif topic == names["active"]:
-            active.append(int(round(msg.data)))
+            active.append(int(round(msg)))
             active_log.append(log_time)
         elif topic == names["reference"]:
+            _stamp, joint_names, position, velocity, _effort = msg
             try:
-                reference = itf.reference_from_arrays(msg.name, msg.position, msg.velocity)
+                reference = itf.reference_from_arrays(joint_names, position, velocity)
             except itf.MessageError:
                 pass
     bar.close()
