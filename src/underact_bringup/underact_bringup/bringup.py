@@ -9,6 +9,7 @@ environment already chose a range.
     ros2 run underact_bringup bringup --print-commands     # the equivalent ros2 run lines
     ros2 run underact_bringup bringup --board /dev/ttyUSB0 --prototype-case xd3   # the real arm
     ros2 run underact_bringup bringup --board /tmp/board --emulate --prototype-case xd1
+    ros2 run underact_bringup bringup --board /dev/ttyUSB0 --excitation --record   # for identify
 """
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ from underact_core.errors import ParameterError
 from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_ros.spin import stop_on_signals
 
+from underact_core.excitation import DEFAULT_DURATION as EXCITATION_DURATION, DEFAULT_RATE as EXCITATION_RATE
+
 from .graph import RunConfig, graph_for, record_path, resolved_form
 
 BOARD_GAINS = "gains_prototype.yaml"
@@ -32,17 +35,24 @@ from .processes import LaunchError, ProcessGroup, how_it_ended
 
 
 def add_run_arguments(parser: argparse.ArgumentParser):
-    parser.add_argument("--case", choices=sorted(THESIS_CASES), default="x3",
+    parser.add_argument("--case", choices=sorted(THESIS_CASES), default=None,
                         help="thesis simulation case (initial state, target the origin); default x3")
     parser.add_argument("--initial-state", type=float, nargs=4, metavar=("Q1", "DQ1", "Q2", "DQ2"),
                         help="initial state, overrides --case")
     parser.add_argument("--desired-state", type=float, nargs=4, metavar=("Q1", "DQ1", "Q2", "DQ2"),
                         default=None, help="desired state (default the origin)")
-    parser.add_argument("--duration", type=float, default=30.0, help="run length in s (default 30)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help=f"run length in s (default 30; with --excitation {EXCITATION_DURATION:g}, the excitation's)")
+    parser.add_argument("--excitation", action="store_true",
+                        help="drive the shoulder with the identification's excitation (underact_core.excitation: "
+                             "ten harmonics of 0.2 Hz, 0.06 N m peak, a weak hold on 0) in place of the two "
+                             "controllers and the supervisor, from rest; realtime form only; record it with "
+                             "--record for `identify`")
     parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default=None,
                         help="lockstep (default; with --board only for --emulate: board time) or realtime "
                              "(the default for a real board)")
-    parser.add_argument("--control-rate", type=float, default=100.0, help="Hz (default 100)")
+    parser.add_argument("--control-rate", type=float, default=100.0,
+                        help="Hz (default 100; 1000 with --board or --excitation)")
     parser.add_argument("--physics-rate", type=float, default=1000.0, help="Hz, a multiple of the control rate")
     parser.add_argument("--torque-limit", type=float, default=1.41, help="N m (default 1.41, the stall torque)")
     parser.add_argument("--plant-arm", default="arm_simulation.yaml",
@@ -101,10 +111,21 @@ def add_run_arguments(parser: argparse.ArgumentParser):
 
 
 def run_config_from(args) -> RunConfig:
-    initial = tuple(args.initial_state) if args.initial_state else THESIS_CASES[args.case]
-    scenario = args.case if not args.initial_state else "custom"
+    if args.excitation:
+        given = [name for name, value in (("--case", args.case), ("--prototype-case", args.prototype_case),
+                                          ("--desired-state", args.desired_state)) if value]
+        if given:
+            raise ParameterError(f"--excitation has no target: it drives the shoulder from rest with its own torque; "
+                                 f"drop {' and '.join(given)}")
+    case = args.case or "x3"
+    initial = tuple(args.initial_state) if args.initial_state else (
+        (0.0, 0.0, 0.0, 0.0) if args.excitation else THESIS_CASES[case])
+    scenario = ("excitation" if args.excitation else case) if not args.initial_state else "custom"
+    duration = args.duration if args.duration is not None else (EXCITATION_DURATION if args.excitation else 30.0)
     desired = tuple(args.desired_state) if args.desired_state else (0.0, 0.0, 0.0, 0.0)
     controller_arm, gains, rate = args.controller_arm, args.gains or "", args.control_rate
+    if args.excitation and args.control_rate == 100.0:
+        rate = EXCITATION_RATE      # the excitation's samples: what identify is tested on
     clock_mode = args.clock_mode or ("realtime" if args.board and not args.emulate else "lockstep")
     if args.board:
         # the prototype: Table 5.1 model, gains tuned for it, the board's 1 kHz stream
@@ -112,7 +133,7 @@ def run_config_from(args) -> RunConfig:
         gains = BOARD_GAINS if args.gains is None else args.gains
         rate = args.control_rate if args.control_rate != 100.0 else 1000.0
         initial = (0.0, 0.0, 0.0, 0.0)
-        scenario = "board"
+        scenario = "board_excitation" if args.excitation else "board"
     if args.prototype_case:
         desired = PROTOTYPE_CASES[args.prototype_case]
         scenario = f"{scenario}_{args.prototype_case}"
@@ -123,7 +144,7 @@ def run_config_from(args) -> RunConfig:
     if args.wait_for_readers < 0:
         raise ParameterError(f"--wait-for-readers must be 0 or more, got {args.wait_for_readers}")
     return RunConfig(scenario=scenario, initial_state=initial, desired_state=desired,
-                     duration=args.duration, clock_mode=clock_mode, control_rate=rate,
+                     duration=duration, clock_mode=clock_mode, control_rate=rate, excitation=args.excitation,
                      physics_rate=args.physics_rate if not args.board else rate,
                      torque_limit=args.torque_limit, plant_arm=args.plant_arm,
                      controller_arm=controller_arm, outer_loop=args.outer_loop,
@@ -259,12 +280,26 @@ def run_figures_of(source: dict) -> tuple:
         return None, str(exc)
 
 
-def print_run_figures(source: dict, out=None):
-    """The block `make demo` prints (underact_core.metrics.format_figures), then the bag."""
+def print_run_figures(source: dict, out=None, excitation: bool = False):
+    """The block `make demo` prints (underact_core.metrics.format_figures), then the bag.  An
+    excitation has no target to measure against: its run prints the peak torque and the bag,
+    and the command that identifies from it."""
     from underact_core.metrics import format_figures
     out = sys.stdout if out is None else out
     fig, origin = run_figures_of(source)
     print(file=out)
+    if excitation:
+        if fig is None:
+            print(f"bringup: no figures: {origin}", file=out)
+        else:
+            print(f"excitation run: {fig.get('samples', 0)} samples over {fig.get('duration_s', 0.0):.3f} s, "
+                  f"max |torque| {fig.get('max_abs_torque', float('nan')):.3f} N m", file=out)
+        if source["keep_bag"]:
+            cut = (fig or {}).get("bag_error")
+            print(f"bag:       {source['bag']}" + (f" (cut short: {cut})" if cut else ""), file=out)
+            print(f"identify:  ros2 run underact_experiments identify {source['bag']} --out identified.yaml", file=out)
+        out.flush()
+        return
     if fig is None:
         print(f"bringup: no figures: {origin}", file=out)
     else:
@@ -298,7 +333,7 @@ def main(argv=None):
         realtime_board = run.board_port and not (run.emulate_board and run.clock_mode == "lockstep")
         run_for = run.duration if (realtime_board and run.duration > 0) else None
         code, _ = run_graph(specs, output=sys.stdout, run_for=run_for)
-        print_run_figures(source)
+        print_run_figures(source, excitation=run.excitation)
         return code
     except (ParameterError, LaunchError) as exc:
         print(f"bringup: {exc}", file=sys.stderr)

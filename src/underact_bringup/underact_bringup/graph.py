@@ -98,6 +98,9 @@ class RunConfig:
     # realtime form in real time: the CPU of the loop's thread (underact_ros/cpu_affinity.py);
     # None = the last CPU when this process may use two or more, -1 = do not pin
     cpu_affinity: int | None = None
+    # the identification's excitation (underact_core.excitation, its defaults, clipped to
+    # torque_limit) in place of both controllers and the supervisor; realtime form only
+    excitation: bool = False
 
     def real_time(self) -> bool:
         """Whether the run keeps the wall clock (not lockstep, not the emulator's board time)."""
@@ -115,6 +118,9 @@ class RunConfig:
             raise ParameterError(f"outer loop must be 'pd' or 'pid', got {self.outer_loop!r}")
         if self.form not in ("", "graph", "realtime"):
             raise ParameterError(f"form must be 'graph' or 'realtime', got {self.form!r}")
+        if self.excitation and self.form == "graph":
+            raise ParameterError("--excitation runs in the realtime form only (the control process runs it in "
+                                 "place of the controllers); drop --form graph")
         if isinstance(self.publish_decimation, bool) or not isinstance(self.publish_decimation, int) \
                 or self.publish_decimation < 1:
             raise ParameterError(f"publish decimation must be a whole number >= 1, got {self.publish_decimation!r}")
@@ -130,6 +136,12 @@ class RunConfig:
             c = condition_set(self.conditions)
             self.torque_limit = c.torque_limit
             self.motor_in_loop = c.motor_in_loop
+        if self.excitation:
+            excitation_for(self)                      # raises ParameterError if the limit is below its peak
+            other = [t for t in self.record_topics if t.lstrip("/") not in (itf.STATE_TOPIC, itf.COMMAND_TOPIC)]
+            if other:
+                raise ParameterError(f"--excitation publishes only {itf.STATE_TOPIC} and {itf.COMMAND_TOPIC}: "
+                                     f"cannot record {' '.join(other)}")
         from underact_core.switching import SWITCHING_RULES
         if self.cpu_affinity is not None:     # a CPU we may not run on: one line now
             from underact_ros.cpu_affinity import checked_cpu
@@ -143,6 +155,18 @@ class RunConfig:
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
                 raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")
+
+
+def excitation_for(run: RunConfig):
+    """The run's excitation: underact_core.excitation's default, clipped to the run's torque limit."""
+    from underact_core.excitation import DEFAULT_PEAK, ExcitationError, fourier_excitation
+    if not (math.isfinite(run.torque_limit) and run.torque_limit > DEFAULT_PEAK):
+        raise ParameterError(f"--excitation peaks at {DEFAULT_PEAK:g} N m: --torque-limit must be above it, got "
+                             f"{run.torque_limit!r}")
+    try:
+        return fourier_excitation(torque_limit=float(run.torque_limit))
+    except ExcitationError as exc:
+        raise ParameterError(str(exc)) from None
 
 
 def software_version() -> str:
@@ -185,7 +209,9 @@ def run_metadata(run: RunConfig) -> dict:
     if run.outer_loop == "pid":
         ki = dict(PID_INTEGRAL_GAINS)
     ki1, ki2 = ki[1], ki[2]
+    extra = {"excitation": {"excitation": excitation_for(run).to_json()}} if run.excitation else {}
     return {
+        **extra,
         "run": {k: json.dumps(v) if not isinstance(v, str) else v for k, v in asdict(run).items()},
         "plant_arm": {k: repr(v) for k, v in arm_of(plant_file).items()},
         "controller_arm": {k: repr(v) for k, v in arm_of(controller_file).items()},
@@ -311,7 +337,7 @@ REALTIME_NODES = ("control_loop", "plant_simulator", "board_driver", "controller
 
 
 def resolved_form(run: RunConfig) -> str:
-    return run.form or ("realtime" if run.board_port else "graph")
+    return run.form or ("realtime" if run.board_port or run.excitation else "graph")
 
 
 def graph_for(run: RunConfig) -> list:
@@ -376,6 +402,8 @@ def realtime_params_file(run: RunConfig, directory: str | None = None) -> str:
     loop = {"hardware": "board" if run.board_port else "sim", "publish_decimation": int(run.publish_decimation),
             "wait_for_subscribers": int(run.extra_subscribers), "timing_report": run.timing_report,
             "cpu_affinity": int(run.loop_cpu())}
+    if run.excitation:
+        loop["excitation"] = excitation_for(run).to_json()
     if run.figures_report:
         loop["figures_report"] = os.path.abspath(run.figures_report)
     if run.record:
@@ -417,6 +445,7 @@ def realtime_graph(run: RunConfig, directory: str | None = None) -> list:
     specs.append(NodeSpec("underact_realtime", "control_loop",   # no __node remap: it holds several nodes
                           params_files=[realtime_params_file(run, directory)],
                           required=not run.board_port or bool(board_time)))
-    specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[config_file("graph.yaml")],
-                          params={"desired_state": [float(v) for v in run.desired_state]}))
+    if not run.excitation:      # the excitation has no target
+        specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[config_file("graph.yaml")],
+                              params={"desired_state": [float(v) for v in run.desired_state]}))
     return specs

@@ -11,7 +11,9 @@ motion instead of drifting.  The recorded effort is the whole torque applied, so
 does not disturb the identification.  Checked before the run, on the arm model it is given:
 the torque stays within the stall torque and each joint's speed within its limit (shoulder:
 the gearbox's 150 rpm free run; elbow: the board driver's plausibility limit); the
-regressor's condition number over the run is printed (`condition`).
+regressor's condition number over the run is printed (`condition`).  The signal
+(FourierExcitation, fourier_excitation) lives in underact_core.excitation, which the realtime
+control process runs too (`bringup --excitation`); it is re-exported here.
 
 Length: 20 s by default, four periods of 5 s: the period puts the harmonics at 0.2 to 2 Hz,
 five times below the identification's 10 Hz filter; four periods of data give intervals of
@@ -42,62 +44,16 @@ from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER, Velo
 from underact_board_driver.session import FREE_RUN_RPM, RPM, SessionConfig
 from underact_core import identification as idf
 from underact_core import interfaces as itf
-from underact_core.closed_loop import STALL_TORQUE
 from underact_core.errors import ParameterError
+# the signal itself is pure math in underact_core (the realtime control process runs it too)
+from underact_core.excitation import (DEFAULT_DURATION, DEFAULT_RATE, ExcitationError, FourierExcitation,  # noqa: F401
+                                      fourier_excitation)
 from underact_core.hardware import SimulatedHardware
 from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, ArmParameters
 from underact_ros import cdr
 
 SPEED_LIMITS = (FREE_RUN_RPM * RPM, SessionConfig().speed_limits[1])   # rad/s: shoulder, elbow
-DEFAULT_DURATION = 20.0
-DEFAULT_RATE = 1000.0
 MAX_CONDITION = 100.0       # of the scaled regressor: above it identify calls the excitation too little
-
-
-class ExcitationError(ValueError):
-    """Bad options or an excitation beyond the limits; one line."""
-
-
-@dataclass(frozen=True)
-class FourierExcitation:
-    """tau(t, x) = sum_k a_k sin(k w t) + b_k cos(k w t) - kp q1 - kd dq1, w = 2 pi / period,
-    clipped to +-torque_limit."""
-    period: float = 5.0
-    sine: tuple = ()
-    cosine: tuple = ()
-    hold_kp: float = 0.02
-    hold_kd: float = 0.002
-    torque_limit: float = STALL_TORQUE
-
-    def feedforward(self, t: float) -> float:
-        w = 2.0 * math.pi / self.period
-        return sum(a * math.sin((k + 1) * w * t) + b * math.cos((k + 1) * w * t)
-                   for k, (a, b) in enumerate(zip(self.sine, self.cosine)))
-
-    def torque(self, t: float, x) -> float:
-        u = self.feedforward(t) - self.hold_kp * x[0] - self.hold_kd * x[1]
-        return max(-self.torque_limit, min(self.torque_limit, u))
-
-    def peak_feedforward(self) -> float:
-        return max(abs(self.feedforward(t)) for t in np.linspace(0.0, self.period, 4001))
-
-
-def fourier_excitation(peak: float = 0.06, harmonics: int = 10, period: float = 5.0, seed: int = 1,
-                       torque_limit: float = STALL_TORQUE) -> FourierExcitation:
-    """Seeded coefficients N(0, 1) / k, scaled so the feedforward's peak is `peak` N m."""
-    if not (peak > 0.0 and math.isfinite(peak)) or peak > torque_limit:
-        raise ExcitationError(f"--peak must be above 0 and at most the torque limit {torque_limit:g} N m, got {peak!r}")
-    if not (isinstance(harmonics, int) and 1 <= harmonics <= 50):
-        raise ExcitationError(f"--harmonics must be a whole number in 1..50, got {harmonics!r}")
-    if not (period > 0.0 and math.isfinite(period)):
-        raise ExcitationError(f"--period must be a positive number of seconds, got {period!r}")
-    rng = np.random.default_rng(seed)
-    k = np.arange(1, harmonics + 1)
-    a, b = rng.normal(size=harmonics) / k, rng.normal(size=harmonics) / k
-    raw = FourierExcitation(period, tuple(a), tuple(b), torque_limit=torque_limit)
-    scale = peak / raw.peak_feedforward()
-    return FourierExcitation(period, tuple(float(v) for v in a * scale), tuple(float(v) for v in b * scale),
-                             torque_limit=torque_limit)
 
 
 @dataclass

@@ -45,6 +45,12 @@ Parameters of node control_loop:
                      also logs at the end ('' = log only)
   max_queue          samples the side thread may fall behind before the realtime loop
                      drops a sample's messages (counted; lockstep waits instead) (20000)
+  excitation         '' (default: the switched controller) or a FourierExcitation as JSON
+                     (underact_core.excitation, FourierExcitation.to_json): the loop then runs
+                     the excitation in place of both controllers and the supervisor, node
+                     `excitation` publishes torque_command (the excitation's torque of each
+                     sample, clipped to its torque limit), and only joint_states and
+                     torque_command are published and recorded (`bringup --excitation`)
 """
 from __future__ import annotations
 
@@ -76,6 +82,7 @@ from underact_control.controller_node import controller_model_from_parameters, g
 from underact_control.runtime_parameters import controller_after, follow_sets, supervisor_after
 from underact_control.supervisor_node import describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
+from underact_core.excitation import ExcitationController
 
 from underact_bag.recording_process import EXIT_RECORDING_CUT_SHORT, RecordingError, RecordingProcess
 from underact_ros import cdr
@@ -247,6 +254,41 @@ class BoardNode(Node):
                                                   "board_driver: serial link"))
 
 
+# the excitation (`bringup --excitation`) publishes the sample and the torque only
+EXCITATION_TOPICS = (STATE_TOPIC, COMMAND_TOPIC)
+
+
+def excitation_of(text: str):
+    """The FourierExcitation of parameter excitation's JSON, None for ''; ParameterError, one line."""
+    if not text:
+        return None
+    from underact_core.excitation import ExcitationError, FourierExcitation
+    try:
+        return FourierExcitation.from_json(text)
+    except ExcitationError as exc:
+        raise ParameterError(f"parameter excitation: {exc}") from None
+
+
+class ExcitationNode(Node):
+    """excitation: in place of controller1, controller2 and supervisor, the node that publishes
+    torque_command, the excitation's torque of each sample (underact_core.excitation)."""
+
+    def __init__(self, excitation, rate: float):
+        super().__init__("excitation")
+        self.excitation = excitation
+        self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
+        self.get_logger().info(
+            f"excitation in place of the controllers and the supervisor: {len(excitation.sine)} harmonics of "
+            f"{1.0 / excitation.period:g} Hz, peak feedforward {excitation.peak_feedforward():.3g} N m, hold "
+            f"kp {excitation.hold_kp:g} N m/rad kd {excitation.hold_kd:g} N m s/rad, clipped to "
+            f"{excitation.torque_limit:g} N m, at {rate:g} Hz")
+
+    def report(self, peaks: dict):
+        self.get_logger().info(f"excitation: peak torque {peaks['torque']:.3f} N m (limit "
+                               f"{self.excitation.torque_limit:g}), shoulder {peaks['shoulder_speed']:.2f} rad/s, "
+                               f"elbow {peaks['elbow_speed']:.2f} rad/s")
+
+
 # ----------------------------------------------------------------------------- beside the loop
 class SidePublisher:
     """The loop's sink: takes each cycle's numbers, and in its own thread serializes them
@@ -335,7 +377,9 @@ class SidePublisher:
         outs, recorded = self.outs, self.recorded
         kept = []
         for topic, value in zip(LOOP_TOPICS, values):
-            out = outs[topic]
+            out = outs.get(topic)
+            if out is None:       # not published by this process (the excitation publishes two)
+                continue
             send = publishing and out.readers() > 0
             keep = recording and topic in recorded
             if send or keep:
@@ -425,10 +469,16 @@ class ControlProcess:
             raise ParameterError(f"parameter hardware must be 'sim' or 'board', got {kind!r}")
         self.decimation = declare_count(n, "publish_decimation", 1, low=1)
         self.record = declare_string(n, "record", "")
+        excitation = excitation_of(declare_string(n, "excitation", ""))
         record_topics = list(declare(n, "record_topics", list(LOOP_TOPICS)))
+        topics = LOOP_TOPICS
+        if excitation is not None:
+            topics = EXCITATION_TOPICS
+            if record_topics == list(LOOP_TOPICS):      # the default: all the excitation publishes
+                record_topics = list(EXCITATION_TOPICS)
         for t in record_topics:
-            if t not in LOOP_TOPICS:
-                raise ParameterError(f"parameter record_topics: {t!r} is not one of the loop's topics {list(LOOP_TOPICS)}")
+            if t not in topics:
+                raise ParameterError(f"parameter record_topics: {t!r} is not one of the loop's topics {list(topics)}")
         self.record_topics = record_topics
         scenario = declare_string(n, "scenario", "run")
         run_metadata = declare_string(n, "run_metadata", "")
@@ -454,24 +504,32 @@ class ControlProcess:
             mode = requested_mode
         self.mode = mode
         virtual_time = mode == "lockstep" or getattr(self.hw_node, "virtual_time", False)
-        self.controllers = [ControllerParameters(w, ref) for w in (COLLOCATED, NONCOLLOCATED)]
-        self.supervisor = SupervisorParameters(ref)
-        c1, c2 = self.controllers
         rate = self.hardware.rate
-        for c in self.controllers:
-            if c.control_rate and abs(c.control_rate - rate) > 1e-9:
-                c.get_logger().warning(f"control_rate {c.control_rate:g} Hz ignored: the loop runs at the "
-                                       f"hardware's {rate:g} Hz")
-        if not (c1.desired == c2.desired == self.supervisor.desired):
-            raise ParameterError("parameter desired_state must be the same for controller1, controller2 and "
-                                 "supervisor in one control process")
-        self.control = SwitchedController(c1.arm, c1.gains, c2.gains, self.supervisor.config, rate, c1.desired,
-                                          model2=c2.arm)
-        publishers = {STATE_TOPIC: self.hw_node.state_pub,
-                      CONTROLLER_TORQUE_TOPIC.format(1): c1.torque_pub, CONTROLLER_TORQUE_TOPIC.format(2): c2.torque_pub,
-                      COMMAND_TOPIC: self.supervisor.command_pub, ACTIVE_TOPIC: self.supervisor.active_pub,
-                      ENERGY_TOPIC.format(1): self.supervisor.energy_pubs[0],
-                      ENERGY_TOPIC.format(2): self.supervisor.energy_pubs[1]}
+        self.excitation = None
+        if excitation is not None:
+            # in place of both controllers and the supervisor: the excitation's torque of each sample
+            self.controllers, self.supervisor = [], None
+            self.excitation = ExcitationNode(excitation, rate)
+            self.control = ExcitationController(excitation)
+            publishers = {STATE_TOPIC: self.hw_node.state_pub, COMMAND_TOPIC: self.excitation.command_pub}
+        else:
+            self.controllers = [ControllerParameters(w, ref) for w in (COLLOCATED, NONCOLLOCATED)]
+            self.supervisor = SupervisorParameters(ref)
+            c1, c2 = self.controllers
+            for c in self.controllers:
+                if c.control_rate and abs(c.control_rate - rate) > 1e-9:
+                    c.get_logger().warning(f"control_rate {c.control_rate:g} Hz ignored: the loop runs at the "
+                                           f"hardware's {rate:g} Hz")
+            if not (c1.desired == c2.desired == self.supervisor.desired):
+                raise ParameterError("parameter desired_state must be the same for controller1, controller2 and "
+                                     "supervisor in one control process")
+            self.control = SwitchedController(c1.arm, c1.gains, c2.gains, self.supervisor.config, rate, c1.desired,
+                                              model2=c2.arm)
+            publishers = {STATE_TOPIC: self.hw_node.state_pub,
+                          CONTROLLER_TORQUE_TOPIC.format(1): c1.torque_pub, CONTROLLER_TORQUE_TOPIC.format(2): c2.torque_pub,
+                          COMMAND_TOPIC: self.supervisor.command_pub, ACTIVE_TOPIC: self.supervisor.active_pub,
+                          ENERGY_TOPIC.format(1): self.supervisor.energy_pubs[0],
+                          ENERGY_TOPIC.format(2): self.supervisor.energy_pubs[1]}
         self.publishers = publishers
         bag = None
         if self.record:
@@ -491,7 +549,8 @@ class ControlProcess:
 
     @property
     def nodes(self):
-        return [self.node, self.hw_node, *self.controllers, self.supervisor]
+        return [n for n in (self.node, self.hw_node, *self.controllers, self.supervisor, self.excitation)
+                if n is not None]
 
     def wait_for_readers(self):
         if self.wait_for <= 0:
@@ -579,6 +638,9 @@ class ControlProcess:
         if hasattr(self.hardware, "stats"):
             report["board"] = self.hardware.stats
         log = self.node.get_logger()
+        if self.excitation is not None:
+            report["excitation_peaks"] = dict(self.control.peaks)
+            self.excitation.report(self.control.peaks)
         if self.loop.error:
             log.error(self.loop.error)
         log.info("timing: " + json.dumps(report))
