@@ -1,9 +1,10 @@
 """Robustness: Monte Carlo over the plant's parameters, with the controllers on the nominal
-model, and optionally the board path's sensing (encoder quantisation and the driver's velocity
-filter, one-sample delay).
+model (and, with --identify, also on each plant's identified model), and optionally the board
+path's sensing (encoder quantisation and the driver's velocity filter, one-sample delay).
 
     study robustness [--draws 10000] [--spread 0.2] [--distribution FILE.yaml]
-                     [--cases x1 x2 x3] [--encoders [--velocity-cutoff 50]] [--delay 1] [--control-rate 2048] ...
+                     [--cases x1 x2 x3] [--encoders [--velocity-cutoff 50]] [--delay 1] [--control-rate 2048]
+                     [--identify [--excitation-peak N_M] [--excitation-duration 20] [--excitation-rate 1000]] ...
 
 Each draw is one plant (every parameter of --parameters drawn independently, uniform within
 +-spread of its nominal value, or as the YAML says) and one initial state (one of --cases,
@@ -11,6 +12,22 @@ drawn too).  Writes robustness.json (success rate, final-error quantiles, every 
 figures, the worst draws) and robustness.png (final-error distribution), and for each of
 the --worst worst draws a params file with its plant (worst_K_arm.yaml) and the bringup
 line that replays it.
+
+--identify: each drawn plant is also identified before it is controlled, as the arm would be:
+`excitation`'s default Fourier torque (ten harmonics of 0.2 Hz, seed 1) scaled to
+--excitation-peak runs on the plant for --excitation-duration s at --excitation-rate Hz, seen
+through the board's encoders and the driver's velocity filter (excitation.EncoderSensor);
+underact_core.identification fits the seven base parameters from it in memory (identify's
+10 Hz filter and condition limit) and the same draw is run again with the controllers on
+that model, and once more on the plant's own parameters (the exact model: the share that
+identification can at best reach).  The default peak is 0.15 N m on the Table 4.1 arm
+(bench_identify's MODEL_ERROR_PEAK: with 0.06 N m its elbow hardly swings) and 0.06 N m on
+Table 5.1.  A draw whose excitation passes the torque or speed limits
+(excitation.check_limits) or whose identification fails counts as a miss, and the two are
+counted apart.  The identifications run as Dask tasks (or in process with --workers 0)
+before the closed-loop chunks; their time per draw is in the printed summary (not in
+robustness.json, which a rerun reproduces).  success_rate stays the nominal model's share,
+over the same draws.
 
 Distribution YAML (every key optional):
     spread: 0.2                  # default relative half-width, uniform
@@ -22,20 +39,26 @@ Distribution YAML (every key optional):
 from __future__ import annotations
 
 import os
-from dataclasses import replace
+import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from underact_core.batch import Sensor
 from underact_core.cases import THESIS_CASES
-from underact_core.model import ArmParameters, BatchArm, ParameterError
+from underact_core.model import ArmParameters, BatchArm, ParameterError, base_parameters
 from underact_core.sensing import check_cutoff_hz
 
 from ..output import pyplot, results_dir, write_json
-from ..runner import StudyError, runner_for, software_version
+from ..runner import StudyError, _progress, runner_for, software_version
 from .common import ARMS, ORIGIN, add_common_arguments, check_common, jobs_for, rule
 
 DEFAULT_PARAMETERS = ("m1", "m2", "l1", "r1", "r2", "I1", "I2", "fv2", "fs2")
+# --identify: the excitation's peak per arm table (N m), identify's filter (Hz), draws per task
+EXCITATION_PEAKS = {"simulation": 0.15, "prototype": 0.06}
+IDENTIFY_CUTOFF = 10.0
+IDENTIFY_CHUNK = 8
+EXCITATION_SEED = 1           # excitation's default Fourier coefficients
 
 
 def add_arguments(p):
@@ -55,6 +78,14 @@ def add_arguments(p):
                         "quotient)")
     p.add_argument("--delay", type=int, default=0, choices=(0, 1), help="samples of sensing delay")
     p.add_argument("--worst", type=int, default=5, help="worst draws to write out for replay")
+    p.add_argument("--identify", action="store_true",
+                   help="also run every draw with the controllers on the model identified from an excitation of "
+                        "that plant (see above)")
+    p.add_argument("--excitation-peak", type=float, default=None,
+                   help="N m, the Fourier excitation's peak with --identify (default 0.15 on the simulation arm, "
+                        "0.06 on the prototype)")
+    p.add_argument("--excitation-duration", type=float, default=20.0, help="s of excitation per draw (default 20)")
+    p.add_argument("--excitation-rate", type=float, default=1000.0, help="Hz, its sample rate (default 1000)")
 
 
 def distribution(a, nominal: ArmParameters) -> dict:
@@ -114,6 +145,131 @@ def draw(a, nominal: ArmParameters, dist: dict):
     return plants, x0, case_index, values
 
 
+# ------------------------------------------------------------------------------------------
+# --identify: excite each drawn plant, fit its base parameters, give the controllers that model
+# ------------------------------------------------------------------------------------------
+
+FAILURES = ("excitation_beyond_limits", "identification_error")
+
+
+@dataclass(frozen=True)
+class IdentifyJob:
+    """Draws [start, stop): their plants, the excitation and how long and how fast it runs."""
+    start: int
+    stop: int
+    plants: tuple
+    excitation: object            # underact_core.excitation.FourierExcitation
+    duration: float
+    rate: float
+    template: ArmParameters       # the identified arm keeps its m1, l1, l2 (only the base parameters matter)
+
+
+def identify_plant(plant: ArmParameters, job: IdentifyJob) -> tuple:
+    """(identified ArmParameters or None, fitted base parameters or None, failure kind or '', message)."""
+    from underact_core import identification as idf
+
+    from .. import excitation as ex
+    rec = ex.run(plant, job.excitation, job.duration, job.rate, sensor=ex.EncoderSensor())
+    try:
+        ex.check_limits(rec, job.excitation)
+    except ex.ExcitationError as e:
+        return None, None, "excitation_beyond_limits", str(e)
+    try:
+        samples = idf.prepare(*rec.arrays(), cutoff_hz=IDENTIFY_CUTOFF)
+        fit = idf.solve(samples.regressor(), max_condition=ex.MAX_CONDITION)
+        model, _ = idf.arm_parameters(fit, job.template)
+    except idf.IdentificationError as e:
+        return None, None, "identification_error", str(e)
+    return model, tuple(float(v) for v in fit.values), "", ""
+
+
+def identify_chunk(job: IdentifyJob) -> dict:
+    """identify_plant for each draw of the job, with its wall time (excitation + fit, s)."""
+    out = {"models": [], "base": [], "failure": [], "message": [], "seconds": []}
+    for plant in job.plants:
+        started = time.perf_counter()
+        model, base, failure, message = identify_plant(plant, job)
+        out["seconds"].append(time.perf_counter() - started)
+        for key, v in (("models", model), ("base", base), ("failure", failure), ("message", message)):
+            out[key].append(v)
+    return out
+
+
+def map_tasks(runner, fn, items: list, desc: str) -> list:
+    """fn over items, as the runner runs its chunks (Dask tasks, or in process), in item order."""
+    results = [None] * len(items)
+    bar = _progress(len(items), desc, runner.progress)
+    try:
+        if runner.client is None:
+            for i, item in enumerate(items):
+                results[i] = fn(item)
+                bar.update(1)
+        else:
+            from dask.distributed import as_completed
+            futures = runner.client.map(fn, items, pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            for future in as_completed(futures):
+                results[index[future.key]] = future.result()
+                bar.update(1)
+    finally:
+        bar.close()
+    return results
+
+
+def excitation_for(a):
+    """The excitation of --identify, or StudyError naming the bad option."""
+    from underact_core.closed_loop import STALL_TORQUE
+
+    from ..excitation import fourier_excitation
+    peak = EXCITATION_PEAKS[a.arm] if a.excitation_peak is None else a.excitation_peak
+    if not (np.isfinite(peak) and 0.0 < peak <= STALL_TORQUE):
+        raise StudyError(f"--excitation-peak must be above 0 and at most the stall torque {STALL_TORQUE:g} N m, "
+                         f"got {peak!r}")
+    if not (np.isfinite(a.excitation_duration) and a.excitation_duration > 0.0):
+        raise StudyError(f"--excitation-duration must be a positive number of seconds, got {a.excitation_duration!r}")
+    if not (np.isfinite(a.excitation_rate) and a.excitation_rate > 2.0 * IDENTIFY_CUTOFF):
+        raise StudyError(f"--excitation-rate must be above {2.0 * IDENTIFY_CUTOFF:g} Hz (twice identify's "
+                         f"{IDENTIFY_CUTOFF:g} Hz filter), got {a.excitation_rate!r}")
+    return fourier_excitation(peak, seed=EXCITATION_SEED), peak
+
+
+def identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excitation, template) -> dict:
+    """Identify every plant (Dask tasks), then run the identified draws with the controllers on
+    their own models.  Per-draw arrays over all draws (NaN / '' where identification failed)."""
+    n = len(plants)
+    tasks = [IdentifyJob(s, e, tuple(plants[s:e]), excitation, a.excitation_duration, a.excitation_rate, template)
+             for s, e in [(s, min(n, s + IDENTIFY_CHUNK)) for s in range(0, n, IDENTIFY_CHUNK)]]
+    started = time.perf_counter()
+    parts = map_tasks(runner, identify_chunk, tasks, "identify")
+    wall = time.perf_counter() - started
+    got = {key: [v for part in parts for v in part[key]] for key in parts[0]}
+    idx = np.array([i for i, m in enumerate(got["models"]) if m is not None], dtype=np.int64)
+    err = np.full(n, np.nan)
+    diverged = np.zeros(n, bool)
+    if idx.size:
+        model_arm = BatchArm([got["models"][i] for i in idx])
+        jobs = jobs_for(x0[idx], chunk, base_kwargs,
+                        per_arm=lambda s, e: {"plant": batch_arm.take(idx[s:e]),
+                                              "controller_model": model_arm.take(np.arange(s, e))})
+        r = runner.run(jobs, desc="robustness, identified")
+        err[idx], diverged[idx] = r["final_error"], r["diverged"]
+    # the bound identification can reach: the controllers on each plant's own parameters
+    exact = runner.run(jobs_for(x0, chunk, base_kwargs,
+                                per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e)),
+                                                      "controller_model": batch_arm.take(np.arange(s, e))}),
+                       desc="robustness, exact model")
+    rel = np.full(n, np.nan)
+    for i in idx:
+        true = np.array(base_parameters(plants[i]))
+        nonzero = true != 0.0
+        rel[i] = float(np.max(np.abs(np.array(got["base"][i])[nonzero] - true[nonzero]) / np.abs(true[nonzero])))
+    seconds = np.array(got["seconds"])
+    return {"final_error": err, "diverged": diverged, "identified": np.isin(np.arange(n), idx),
+            "failure": got["failure"], "message": got["message"], "max_rel_error": rel,
+            "seconds": seconds, "wall_s": wall, "exact_final_error": exact["final_error"],
+            "exact_ok": ~exact["diverged"] & (exact["final_error"] <= a.tolerance)}
+
+
 def run(a) -> dict:
     cond, kw = check_common(a)
     if a.draws < 1:
@@ -123,6 +279,7 @@ def run(a) -> dict:
         raise StudyError(f"unknown case {unknown[0]!r} (one of {', '.join(sorted(THESIS_CASES))})")
     if a.worst < 0:
         raise StudyError(f"--worst must be 0 or more, got {a.worst}")
+    excitation, peak = excitation_for(a) if a.identify else (None, None)
     software = software_version()          # before the run: the code that computed it
     nominal = ARMS[a.arm]
     dist = distribution(a, nominal)
@@ -139,11 +296,13 @@ def run(a) -> dict:
     batch_arm = BatchArm(plants)
     out = results_dir(a.out or os.path.join("results", "robustness"))
     chunk = a.chunk_size or 2048   # large batches run fastest (bench_batch); results do not depend on it
-    jobs = jobs_for(x0, chunk, dict(x_desired=ORIGIN, duration=a.duration, switching=rule(a.rule), band=a.band,
-                                    controller_model=nominal, sensor=sensor, **kw),
-                    per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e))})
+    base_kwargs = dict(x_desired=ORIGIN, duration=a.duration, switching=rule(a.rule), band=a.band,
+                       controller_model=nominal, sensor=sensor, **kw)
+    jobs = jobs_for(x0, chunk, base_kwargs, per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e))})
     with runner_for(a) as runner:
         r = runner.run(jobs, desc="robustness")
+        ident = (identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excitation, nominal)
+                 if a.identify else None)
     ok = ~r["diverged"] & (r["final_error"] <= a.tolerance)
     err = r["final_error"]
     order = np.lexsort((np.arange(a.draws), -np.where(np.isfinite(err), err, np.inf)))   # worst first, stable
@@ -171,9 +330,37 @@ def run(a) -> dict:
             "final_error_quantiles": q, "worst": worst,
             "per_draw": {"case": [a.cases[k] for k in case_index], "final_error": err,
                          "settling_time": r["settling_time"], "switches": r["switches"], "parameters": values}}
+    summary = {"out": out, "success_rate": round(data["success_rate"], 4), "final_error_quantiles": q}
+    err_id = None
+    if ident is not None:
+        err_id = ident["final_error"]
+        ok_id = ident["identified"] & ~ident["diverged"] & (np.nan_to_num(err_id, nan=np.inf) <= a.tolerance)
+        failed = {kind: int(sum(f == kind for f in ident["failure"])) for kind in FAILURES}
+        first = {kind: {"draw": ident["failure"].index(kind), "message": ident["message"][ident["failure"].index(kind)]}
+                 for kind in FAILURES if failed[kind]}
+        data["identification"] = {
+            "excitation": {"peak": peak, "harmonics": len(excitation.sine),
+                           "period": excitation.period, "seed": EXCITATION_SEED, "duration": a.excitation_duration,
+                           "rate": a.excitation_rate, "sensor": "encoders, the board driver's velocity filter"},
+            "cutoff_hz": IDENTIFY_CUTOFF, "success_rate": float(ok_id.mean()),
+            "nominal_success_rate": data["success_rate"], "exact_model_success_rate": float(ident["exact_ok"].mean()),
+            "diverged": int(ident["diverged"].sum()),
+            "failed": failed, "first_failure": first}
+        data["per_draw"].update({"final_error_identified": err_id, "final_error_exact_model": ident["exact_final_error"],
+                                 "identification_failure": ident["failure"],
+                                 "identified_max_rel_error": ident["max_rel_error"]})
+        finite_rel = ident["max_rel_error"][np.isfinite(ident["max_rel_error"])]
+        summary.update({
+            "success_rate_identified": round(float(ok_id.mean()), 4), "identification_failed": failed,
+            "success_rate_exact_model": round(float(ident["exact_ok"].mean()), 4),
+            "identified_max_rel_error_p50_max": [round(float(np.median(finite_rel)), 5),
+                                                 round(float(finite_rel.max()), 5)] if finite_rel.size else None,
+            "identify_s_per_draw_mean_max": [round(float(ident["seconds"].mean()), 3),
+                                             round(float(ident["seconds"].max()), 3)],
+            "identify_wall_s": round(ident["wall_s"], 1)})
     write_json(os.path.join(out, "robustness.json"), data)
-    plot(data, err, os.path.join(out, "robustness.png"))
-    return {"out": out, "success_rate": round(data["success_rate"], 4), "final_error_quantiles": q}
+    plot(data, err, os.path.join(out, "robustness.png"), err_id)
+    return summary
 
 
 def write_arm_params(path, arm: ArmParameters):
@@ -184,17 +371,24 @@ def write_arm_params(path, arm: ArmParameters):
         f.write("\n".join(lines) + "\n")
 
 
-def plot(data, err, path):
+def plot(data, err, path, err_identified=None):
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.6))
+    bins = np.logspace(-5, 1, 61)
     shown = np.clip(np.where(np.isfinite(err), err, 10.0), 1e-5, 10.0)
-    ax.hist(shown, bins=np.logspace(-5, 1, 61), color="tab:blue")
+    ax.hist(shown, bins=bins, color="tab:blue", label="nominal model")
+    title = f"{100 * data['success_rate']:.1f} % within tolerance"
+    if err_identified is not None:
+        shown = np.clip(np.where(np.isfinite(err_identified), err_identified, 10.0), 1e-5, 10.0)
+        ax.hist(shown, bins=bins, histtype="step", color="tab:orange", lw=1.5,
+                label="identified model (failed identifications at 10)")
+        title = (f"within tolerance: {100 * data['success_rate']:.1f} % nominal, "
+                 f"{100 * data['identification']['success_rate']:.1f} % identified")
     ax.set_xscale("log")
     ax.axvline(data["tolerance"], color="red", lw=1, label=f"tolerance {data['tolerance']:g} rad")
     ax.set_xlabel("final error, worse joint (rad; diverged at 10)")
     ax.set_ylabel("draws")
-    ax.set_title(f"{data['draws']} draws, rule {data['rule']}, {data['conditions']} set: "
-                 f"{100 * data['success_rate']:.1f} % within tolerance", fontsize=9)
+    ax.set_title(f"{data['draws']} draws, rule {data['rule']}, {data['conditions']} set: {title}", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=72)
