@@ -121,24 +121,30 @@ class Runner:
         self.client = self.cluster = None
         return False
 
-    def run(self, jobs: list, desc: str = "") -> dict:
-        """Run the chunks and join their figures in arm order: {figure: array over all arms}."""
-        results = [None] * len(jobs)
-        bar = _progress(len(jobs), desc, self.progress)
+    def map(self, fn, items: list, desc: str = "", **resources) -> list:
+        """fn over items, in process or as Dask tasks (with `resources`, e.g. threads=1), the
+        results in item order, with a progress bar."""
+        results = [None] * len(items)
+        bar = _progress(len(items), desc, self.progress)
         try:
             if self.client is None:
-                for i, job in enumerate(jobs):
-                    results[i] = run_job(job)
+                for i, item in enumerate(items):
+                    results[i] = fn(item)
                     bar.update(1)
             else:
                 from dask.distributed import as_completed
-                futures = self.client.map(run_job, jobs, threads=1, pure=False)
+                futures = self.client.map(fn, items, pure=False, **resources)
                 index = {f.key: i for i, f in enumerate(futures)}
                 for future in as_completed(futures):
                     results[index[future.key]] = future.result()
                     bar.update(1)
         finally:
             bar.close()
+        return results
+
+    def run(self, jobs: list, desc: str = "") -> dict:
+        """Run the chunks and join their figures in arm order: {figure: array over all arms}."""
+        results = self.map(run_job, jobs, desc, threads=1)
         return {name: np.concatenate([r[name] for r in results]) for name in FIGURES}
 
 

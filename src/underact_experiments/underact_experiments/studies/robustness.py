@@ -50,7 +50,7 @@ from underact_core.model import ArmParameters, BatchArm, ParameterError, base_pa
 from underact_core.sensing import check_cutoff_hz
 
 from ..output import pyplot, results_dir, write_json
-from ..runner import StudyError, _progress, runner_for, software_version
+from ..runner import StudyError, runner_for, software_version
 from .common import ARMS, ORIGIN, add_common_arguments, check_common, jobs_for, rule
 
 DEFAULT_PARAMETERS = ("m1", "m2", "l1", "r1", "r2", "I1", "I2", "fv2", "fs2")
@@ -195,27 +195,6 @@ def identify_chunk(job: IdentifyJob) -> dict:
     return out
 
 
-def map_tasks(runner, fn, items: list, desc: str) -> list:
-    """fn over items, as the runner runs its chunks (Dask tasks, or in process), in item order."""
-    results = [None] * len(items)
-    bar = _progress(len(items), desc, runner.progress)
-    try:
-        if runner.client is None:
-            for i, item in enumerate(items):
-                results[i] = fn(item)
-                bar.update(1)
-        else:
-            from dask.distributed import as_completed
-            futures = runner.client.map(fn, items, pure=False)
-            index = {f.key: i for i, f in enumerate(futures)}
-            for future in as_completed(futures):
-                results[index[future.key]] = future.result()
-                bar.update(1)
-    finally:
-        bar.close()
-    return results
-
-
 def excitation_for(a):
     """The excitation of --identify, or StudyError naming the bad option."""
     from underact_core.closed_loop import STALL_TORQUE
@@ -240,7 +219,7 @@ def identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excita
     tasks = [IdentifyJob(s, e, tuple(plants[s:e]), excitation, a.excitation_duration, a.excitation_rate, template)
              for s, e in [(s, min(n, s + IDENTIFY_CHUNK)) for s in range(0, n, IDENTIFY_CHUNK)]]
     started = time.perf_counter()
-    parts = map_tasks(runner, identify_chunk, tasks, "identify")
+    parts = runner.map(identify_chunk, tasks, "identify")
     wall = time.perf_counter() - started
     got = {key: [v for part in parts for v in part[key]] for key in parts[0]}
     idx = np.array([i for i, m in enumerate(got["models"]) if m is not None], dtype=np.int64)
