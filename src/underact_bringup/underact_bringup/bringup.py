@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import shutil
 import sys
 import tempfile
@@ -102,6 +103,10 @@ def add_run_arguments(parser: argparse.ArgumentParser):
     hw.add_argument("--emulator-link", choices=("pty", "socket"), default="pty",
                     help="--emulate: the emulator behind a pty (default, as a serial device) or listening on a "
                          "Unix socket at PORT, which the driver opens as its port (no tty layer in the way)")
+    hw.add_argument("--emulator-args", default="", metavar="'ARGS'",
+                    help="--emulate: more board_emulator options, one string after '=', e.g. "
+                         "--emulator-args='--freeze-encoder 3' or --emulator-args=--reverse-motor (the wiring "
+                         "faults the driver must catch; board_emulator --help)")
     hw.add_argument("--baud", type=int, default=115200)
     hw.add_argument("--frame-set", choices=("full", "compact"), default="full",
                     help="board frames: full (10-byte board, 9-byte host frames) or compact (5 bytes each way, "
@@ -139,6 +144,12 @@ def run_config_from(args) -> RunConfig:
         scenario = f"{scenario}_{args.prototype_case}"
     elif args.emulate and not args.board:
         raise ParameterError("--emulate needs --board PATH (where the emulator's pty link goes)")
+    try:
+        emulator_args = tuple(shlex.split(args.emulator_args))
+    except ValueError as exc:
+        raise ParameterError(f"--emulator-args {args.emulator_args!r}: {exc}") from None
+    if emulator_args and not args.emulate:
+        raise ParameterError("--emulator-args needs --emulate (they are board_emulator's options)")
     if args.emulator_link != "pty" and not args.emulate:
         raise ParameterError(f"--emulator-link {args.emulator_link} needs --emulate (it says where the emulator listens)")
     if args.wait_for_readers < 0:
@@ -152,7 +163,7 @@ def run_config_from(args) -> RunConfig:
                      min_dwell=args.min_dwell, terminal_radius=args.terminal_radius, record=args.record, timing_report=args.timing_report,
                      record_topics=tuple(args.record_topics), controller_gains=gains, board_port=args.board, board_baud=args.baud,
                      board_frame_set=args.frame_set,
-                     emulate_board=args.emulate, emulator_link=args.emulator_link, conditions=args.conditions, switching_rule=args.switching_rule,
+                     emulate_board=args.emulate, emulator_link=args.emulator_link, emulator_args=emulator_args, conditions=args.conditions, switching_rule=args.switching_rule,
                      foxglove_port=args.foxglove, form=args.form, publish_decimation=args.publish_decimation,
                      extra_subscribers=args.wait_for_readers, cpu_affinity=args.cpu_affinity)
 

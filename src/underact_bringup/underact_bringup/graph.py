@@ -86,6 +86,7 @@ class RunConfig:
     board_frame_set: str = "full"     # "compact": 5-byte frames each way (PROTOCOL.md), 2048 Hz fits 115200 baud
     emulate_board: bool = False       # also start board_emulator behind board_port (a pty symlink)
     emulator_link: str = "pty"        # "socket": the emulator listens on a Unix socket at board_port
+    emulator_args: tuple = ()         # more board_emulator options (its faults: --reverse-motor, ...)
     conditions: str = ""              # "thesis" / "realistic" (underact_core.conditions): sets the limit and motor
     motor_in_loop: bool = False       # the Table 5.2 motor between command and joint
     switching_rule: str = "thesis"    # or "improved" (underact_core.switching.SWITCHING_RULES)
@@ -241,7 +242,8 @@ def plant_specs(run: RunConfig) -> list:
                                   args=["--link" if run.emulator_link == "pty" else "--socket", run.board_port,
                                         "--baud", str(run.board_baud),
                                         "--clock", "lockstep" if lockstep else "realtime",
-                                        *(() if lockstep else ("--sched-priority", str(EMULATOR_PRIORITY)))]))
+                                        *(() if lockstep else ("--sched-priority", str(EMULATOR_PRIORITY))),
+                                        *run.emulator_args]))
         params = {"port": run.board_port, "baud": int(run.board_baud), "stream_rate": float(run.control_rate),
                   "clock_mode": "lockstep" if lockstep else "realtime", "frame_set": run.board_frame_set}
         if lockstep:
