@@ -4,12 +4,10 @@ initial state, since the board's angles start at 0) with the prototype gains, th
 session, the board's firmware and the Table 5.1 arm in simulated time, at 1 kHz, with 1 % of
 the bytes damaged both ways, and at 2048 Hz on the compact frames.  The margins printed
 (-s) are the README's."""
-import math
 import random
 
 import pytest
 
-from underact_board_driver import protocol as p
 from underact_board_driver.drive import duty_for_torque
 from underact_board_driver.emulator.plant import ArmPlant
 from underact_board_driver.encoders import ELBOW_ENCODER, SHOULDER_ENCODER

@@ -41,7 +41,7 @@ from std_msgs.msg import Empty, Float64, String
 from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, MessageError, sample_time_ns
+from underact_core.interfaces import COMMAND_TOPIC, STATE_TOPIC, MessageError
 from underact_core.errors import ParameterError
 from underact_ros import cdr
 from underact_ros.parameters import Param, declare_motor, declare_parameters

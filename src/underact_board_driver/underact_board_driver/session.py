@@ -613,7 +613,7 @@ class BoardSession:
             h.popleft()
         if len(h) == 2 * half + 1 and h[0][1] is not None and h[half][1] is not None:
             a, b, e = h[0], h[half], h[-1]
-            ia, ib, ie = (a[0] - self.history_base), (b[0] - self.history_base), (e[0] - self.history_base)
+            ia, ie = (a[0] - self.history_base), (e[0] - self.history_base)
             first = (b[3] - a[3]) - (ia + 0.5) * (b[2] - a[2])
             second = (ie + 0.5) * (e[2] - b[2]) - (e[3] - b[3])
             mean = (first + second) / (half * half)

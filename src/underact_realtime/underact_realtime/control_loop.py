@@ -66,13 +66,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from underact_core.closed_loop import STALL_TORQUE, Rates, steps_for
+from underact_core.closed_loop import Rates, steps_for
 from underact_core.control_laws import COLLOCATED, GAIN_FIELDS, NONCOLLOCATED, OuterLoopGains
 from underact_core.hardware import SimulatedHardware
 from underact_core.interfaces import ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC, STATE_TOPIC
 from underact_core.errors import ParameterError
 from underact_ros.parameters import (Param, declare, declare_arm, declare_float, declare_motor_in_loop,
-                                     declare_parameters, declare_parameter, declare_vector, desired_state_param,
+                                     declare_parameters, declare_parameter, desired_state_param,
                                      mark_running)
 from underact_ros.cpu_affinity import NO_PINNING, checked_cpu, pin_loop
 from underact_ros.qos import quick_acknowledgements, reliable_qos
