@@ -12,6 +12,11 @@ with simulate() over the same time span: all arms for N <= 100, 16 of them beyon
 Table, then as its last line JSON: batch_arm_steps_per_s (at the best N),
 scalar_arm_steps_per_s, speedup, max_abs_diff_rad.
 """
+
+import benchlib  # first: it puts the run in the built workspace
+
+benchlib.enter_workspace()
+
 import sys
 import time
 
@@ -23,7 +28,6 @@ from underact_core.closed_loop import simulate
 from underact_core.conditions import THESIS
 from underact_core.model import SIMULATION_ARM
 
-import benchlib
 
 X3 = THESIS_CASES["x3"]
 ORIGIN = (0.0, 0.0, 0.0, 0.0)

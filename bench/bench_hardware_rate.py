@@ -40,6 +40,11 @@ Definitions
 The last line is one JSON object with board_late_share, board_actuation_p99_ms,
 board_dropped_frames, sim_late_share, lockstep_rtf_composed, lockstep_rtf_graph.
 """
+
+import benchlib  # first: it puts the run in the built workspace
+
+benchlib.enter_workspace()
+
 import json
 import math
 import os
@@ -59,7 +64,6 @@ from underact_core.cases import PROTOTYPE_CASES, THESIS_CASES
 from underact_bringup.processes import ProcessGroup
 from underact_ros.cpu_affinity import move_off
 
-import benchlib
 
 BOARD_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller")
 

@@ -31,6 +31,11 @@ largest relative error over the five that Table 5.1 gives nonzero (theta1..theta
 the identified fv1 and fs1, where Table 5.1 has 0, are printed.  --board-duration 0 skips it
 (null).
 """
+
+import benchlib  # first: it puts the run in the built workspace
+
+benchlib.enter_workspace()
+
 import os
 import sys
 import tempfile
@@ -43,8 +48,6 @@ from underact_core.closed_loop import simulate
 from underact_core.conditions import THESIS
 from underact_core.model import BASE_PARAMETERS, PROTOTYPE_ARM, SIMULATION_ARM, ArmParameters, base_parameters
 from underact_experiments import excitation, identify
-
-import benchlib
 
 
 def perturbed_arm(seed: int, spread: float) -> ArmParameters:

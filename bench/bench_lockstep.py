@@ -15,7 +15,10 @@ Last line, JSON: steps_per_s_median, steps_per_s_min, steps_per_s_max (control s
 second of wall time, over the runs), cpu_us_per_sample_median (CPU per sample of all the
 graph's processes together, median over the runs), runs, seconds.
 """
-import benchlib
+
+import benchlib  # first: it puts the run in the built workspace
+
+benchlib.enter_workspace()
 
 parser = benchlib.ArgumentParser(description=__doc__.split("\n\n")[0])
 parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per run")

@@ -10,7 +10,10 @@ Last line, JSON: {"seconds": s, "rates": {"<Hz>": {"latency_p50_ms", "latency_p9
 "latency_max_ms", "late", "samples", "late_share"}}} (late: periods with no command back
 before the next sample; samples: periods; late_share = late / samples).
 """
-import benchlib
+
+import benchlib  # first: it puts the run in the built workspace
+
+benchlib.enter_workspace()
 
 parser = benchlib.ArgumentParser(description=__doc__.split("\n\n")[0])
 parser.add_argument("--seconds", type=float, default=20.0, help="seconds per rate (default 20)")

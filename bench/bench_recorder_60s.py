@@ -13,6 +13,11 @@ only topics that lost any), recorder_cpu_share (the recorder's CPU time over the
 time: 1.0 is one core), max_rss_mib (largest resident set of the child processes), bag_mib,
 bytes_per_message, complete (the bag has its summary), close_s (stop signal -> recorder exited).
 """
+
+import benchlib  # first: it puts the run in the built workspace
+
+benchlib.enter_workspace()
+
 import json
 import os
 import resource
@@ -24,8 +29,6 @@ import time
 
 from underact_bag.reader import bag_info
 from underact_bringup.processes import executable_path, graph_environment
-
-import benchlib
 
 
 def main():

@@ -3,6 +3,7 @@ timing report, the CPU time of a process, and the JSON object every benchmark pr
 last line.  Each benchmark imports it by name (`import benchlib`): Python puts the script's
 own folder, bench/, first on the module path."""
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -10,12 +11,39 @@ import statistics
 import sys
 import tempfile
 import time
-
-from underact_testing.domain import isolate_this_run
+from pathlib import Path
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
-__all__ = ["ArgumentParser", "isolate_this_run", "cpu_seconds", "timed_run", "timed_run_with_cpu", "median", "print_result"]
+__all__ = ["enter_workspace", "ArgumentParser", "isolate_this_run", "cpu_seconds", "timed_run", "timed_run_with_cpu", "median", "print_result"]
+
+
+WORKSPACE = Path(__file__).resolve().parents[1]
+REEXEC_MARK = "UNDERACT_BENCH_IN_WORKSPACE"
+
+
+def enter_workspace():
+    """Run the calling benchmark inside the built workspace: started from a plain shell (no
+    `source tools/env.sh`), it runs itself again under tools/env.sh (the venv, install/,
+    loopback-only DDS); a workspace not built yet is one line, exit 2.  Call it before
+    importing any underact package."""
+    if importlib.util.find_spec("underact_core") is not None:
+        return
+    name = os.path.basename(sys.argv[0])
+    built = (WORKSPACE / "install" / "setup.bash").is_file() and (WORKSPACE / ".venv" / "bin" / "activate").is_file()
+    if os.environ.get(REEXEC_MARK) or not built:
+        print(f"{name}: error: the workspace at {WORKSPACE} is not built: run 'make build' there "
+              f"(or 'source tools/env.sh' first)", file=sys.stderr)
+        sys.exit(2)
+    os.environ[REEXEC_MARK] = "1"
+    os.execvp("bash", ["bash", "-c", 'source "$1" && shift && exec python "$@"', "bash",
+                       str(WORKSPACE / "tools" / "env.sh"), os.path.abspath(sys.argv[0]), *sys.argv[1:]])
+
+
+def isolate_this_run() -> int:
+    """Loopback-only discovery and a ROS domain of the run's own (underact_testing.domain)."""
+    from underact_testing.domain import isolate_this_run as isolate
+    return isolate()
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -3,6 +3,11 @@ the same options and the same output.
 
     nice -n 10 python bench/study_switching.py [--out DIR] [--variants | --integral | --search | --grid]
 """
+
+import benchlib  # first: it puts the run in the built workspace
+
+benchlib.enter_workspace()
+
 import sys
 
 from underact_experiments.cli import main
