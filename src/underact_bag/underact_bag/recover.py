@@ -16,6 +16,7 @@ usage: bag_recover BAG [-o OUTPUT] [--force]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 
@@ -156,6 +157,22 @@ def _write_error(output: str, exc: OSError) -> BagError:
     return BagError(f"cannot write {output}: {exc.strerror or exc}; nothing was written")
 
 
+@contextlib.contextmanager
+def _written_atomically(output: str):
+    """The temporary path to write `output` under: renamed to `output` when the block ends,
+    removed if it fails (a failed write becomes one BagError), so a failure leaves nothing."""
+    partial = _temporary(output)
+    try:
+        yield partial
+        os.rename(partial, output)
+    except OSError as exc:
+        _remove(partial)
+        raise _write_error(output, exc) from None
+    except BaseException:
+        _remove(partial)
+        raise
+
+
 def _remove(path: str):
     import shutil
     if os.path.isdir(path):
@@ -192,9 +209,7 @@ def recover(path: str, output: str | None = None, force: bool = False) -> dict:
             raise BagError("the recovered bag must be written to another directory than the damaged one")
         if os.path.exists(output):
             raise BagError(f"{output} exists already; remove it or choose another with -o")
-        # written under a temporary name and renamed once complete: a failure leaves nothing
-        partial = _temporary(output)
-        try:
+        with _written_atomically(output) as partial:
             os.makedirs(partial)
             tally = _Tally()
             notes = []
@@ -202,13 +217,6 @@ def recover(path: str, output: str | None = None, force: bool = False) -> dict:
                 result = _recover_file(source, os.path.join(partial, split_file_name(output, index)), tally)
                 notes.append(f"{os.path.basename(source)}: {result['note']}")
             write_metadata_yaml(partial, tally.metadata())
-            os.rename(partial, output)
-        except OSError as exc:
-            _remove(partial)
-            raise _write_error(output, exc) from None
-        except BaseException:
-            _remove(partial)
-            raise
         return {"output": output, "complete": False, "messages": sum(f["message_count"] for f in tally.files),
                 "note": "; ".join(notes)}
     if complete and not force:
@@ -218,16 +226,8 @@ def recover(path: str, output: str | None = None, force: bool = False) -> dict:
         raise BagError("the recovered bag must be written to another file than the damaged one")
     if os.path.exists(output):
         raise BagError(f"{output} exists already; remove it or choose another with -o")
-    partial = _temporary(output)
-    try:
+    with _written_atomically(output) as partial:
         result = _recover_file(path, partial, _Tally())
-        os.rename(partial, output)
-    except OSError as exc:
-        _remove(partial)
-        raise _write_error(output, exc) from None
-    except BaseException:
-        _remove(partial)
-        raise
     return {"output": output, "complete": False, **result}
 
 
