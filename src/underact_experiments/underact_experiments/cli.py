@@ -13,6 +13,7 @@ import json
 import shlex
 import sys
 
+from .arguments import OneLineParser
 from .runner import StudyError
 from .studies import (compact_frame, convergence, gains, outer_loop, prototype_gains, robustness, roa,
                       switching, switching_board)
@@ -21,13 +22,6 @@ STUDIES = {"roa": roa, "robustness": robustness, "gains": gains, "switching": sw
            "convergence": convergence, "switching-board": switching_board, "compact-frame": compact_frame,
            "outer-loop": outer_loop, "prototype-gains": prototype_gains}
 COMMAND = ("ros2", "run", "underact_experiments", "study")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument error is one line on stderr ('study NAME: error: ...'), exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def parser() -> argparse.ArgumentParser:

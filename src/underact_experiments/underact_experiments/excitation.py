@@ -52,6 +52,8 @@ from underact_core.hardware import SimulatedHardware
 from underact_core.model import PROTOTYPE_ARM, PROTOTYPE_MOTOR, ArmParameters
 from underact_ros import cdr
 
+from .arguments import OneLineParser
+
 SPEED_LIMITS = (FREE_RUN_RPM * RPM, SessionConfig().speed_limits[1])   # rad/s: shoulder, elbow
 MAX_CONDITION = 100.0       # of the scaled regressor: above it identify calls the excitation too little
 
@@ -162,11 +164,6 @@ def write_bag(path: str, rec: Recording, metadata: dict | None = None) -> str:
 # ------------------------------------------------------------------------------------------
 # The command
 # ------------------------------------------------------------------------------------------
-
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
 
 def load_arm(path: str) -> ArmParameters:
     """The arm.* rows of a ROS params file (config/arm_prototype.yaml's form)."""

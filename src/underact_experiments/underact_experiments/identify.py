@@ -33,6 +33,7 @@ from underact_bag.signals import extract_signals
 from underact_core import identification as idf
 from underact_core.model import PROTOTYPE_ARM, joint_accelerations
 
+from .arguments import OneLineParser
 from .excitation import MAX_CONDITION, ExcitationError, load_arm
 
 DEFAULT_CUTOFF = 10.0
@@ -42,11 +43,6 @@ MIN_SECONDS = 2.0
 
 class IdentifyError(ValueError):
     """One line: what the data lack."""
-
-
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def parser() -> argparse.ArgumentParser:
