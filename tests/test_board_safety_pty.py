@@ -418,7 +418,8 @@ def _counts(q):
 
 
 def wiring_fault(r, label, script=None, torque=0.3):
-    """Start the fault at the next frame; returns the virtual time it started."""
+    """Start the fault at the next frame, commanding `torque`; returns (the virtual time it
+    started, the diagnostics count then)."""
     board = r.board
     r.wait_running(torque=0.0)
     r.run_for(0.2)
@@ -482,14 +483,8 @@ def test_a_shoulder_running_against_its_torque_turns_the_motor_off(rig):
         v, t1 = 5.0, 5.0 / a
         return -(0.5 * a * t * t if t < t1 else 0.5 * a * t1 * t1 + v * (t - t1))
     r = rig(wiring=True, counts_at=lambda k: (_counts(q_at(k)), 0))
-    board = r.board
-    r.wait_running(torque=0.0)
-    r.run_for(0.2)
-    n_diag = len(r.diagnostics)
-    t0 = r.now
-    board.play("reversed")
-    start["k"] = board.k
-    r.torque = 0.3
+    t0, n_diag = wiring_fault(r, "reversed")
+    start["k"] = r.board.k
     assert_off_and_latched(r, "reversed", t0, n_diag, "shoulder does not follow the applied torque",
                            "motor leads or encoder channels swapped", "reversed_sign")
 
@@ -511,14 +506,8 @@ def test_a_board_that_ignores_the_commanded_duty_turns_the_motor_off(rig):
             f["duty"] = 1800
         return [p.encode_board(**f)]
     r = rig(wiring=True, counts_at=lambda k: (_counts(q_at(k)), 0))
-    board = r.board
-    r.wait_running(torque=0.0)
-    r.run_for(0.2)
-    n_diag = len(r.diagnostics)
-    t0 = r.now
-    board.play("ignoring", ignoring)
-    start["k"] = board.k
-    r.torque = 0.3
+    t0, n_diag = wiring_fault(r, "ignoring", ignoring)
+    start["k"] = r.board.k
     off = assert_off_and_latched(r, "ignoring", t0, n_diag, "board reports duty 1800",
                                  "not applying the DRIVE frames", "duty_not_applied")
     assert off - t0 <= 0.05                                   # 10 frames past the latency window
