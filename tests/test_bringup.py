@@ -8,18 +8,9 @@ import time
 import pytest
 
 from underact_bringup.processes import executable_path, graph_environment
+from underact_testing.domain import process_alive
 
 pytestmark = [pytest.mark.graph, pytest.mark.pty]
-
-
-def alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # a zombie still answers kill(0); look at its state
-    with open(f"/proc/{pid}/stat") as f:
-        return f.read().split(")")[-1].split()[0] != "Z"
 
 
 @pytest.mark.parametrize("sig,times", [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 3)])
@@ -55,12 +46,12 @@ def test_signal_to_bringup_stops_every_node(sig, times):
             proc.kill()
             proc.wait()
             for pid in pids.values():       # its nodes outlive a SIGKILL to bringup
-                if alive(pid):
+                if process_alive(pid):
                     os.kill(pid, signal.SIGKILL)
     lines += out.splitlines()
     assert "Traceback" not in out, out[-2000:]
     assert proc.returncode == 130
-    assert not [label for label, pid in pids.items() if alive(pid)]
+    assert not [label for label, pid in pids.items() if process_alive(pid)]
     # a run stopped by hand ends with the figures of what it ran
     assert "figures of the run (from joint_states, torque_command and the active controller" in out, out[-2000:]
     # logs arrive prefixed with the node's name

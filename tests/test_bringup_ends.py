@@ -9,17 +9,9 @@ import time
 import pytest
 
 from underact_bringup.processes import executable_path, graph_environment
+from underact_testing.domain import process_alive
 
 pytestmark = [pytest.mark.graph, pytest.mark.pty]
-
-
-def alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    with open(f"/proc/{pid}/stat") as f:          # a zombie still answers kill(0)
-        return f.read().split(")")[-1].split()[0] != "Z"
 
 
 def bringup(*args, env=None):
@@ -60,7 +52,7 @@ def test_a_node_killed_by_sigkill_is_named_and_the_rest_stops_motor_first(tmp_pa
             proc.kill()
             proc.wait()
         for pid in pids.values():
-            if alive(pid):
+            if process_alive(pid):
                 os.kill(pid, signal.SIGKILL)
     out = "".join(lines) + out
     assert proc.returncode == 1, (out[-3000:], err)
@@ -68,7 +60,7 @@ def test_a_node_killed_by_sigkill_is_named_and_the_rest_stops_motor_first(tmp_pa
     suffix = "" if victim == "control_loop" else " before the run ended"     # the run's own node, or another
     assert err.splitlines()[0] == f"bringup: {victim} was killed by SIGKILL{suffix}; stopping the graph", err
     assert len(err.splitlines()) == 1, err                 # the others stopped cleanly: nothing more to say
-    assert not [label for label, pid in pids.items() if alive(pid)]
+    assert not [label for label, pid in pids.items() if process_alive(pid)]
     if "--emulate" in args:
         # the staged stop: the driver first (duty 0, bridge disabled), then the emulator, which heard it
         assert re.search(r"\[board_emulator\] .*stopped: bridge disabled, duty 0", out), out[-3000:]

@@ -37,6 +37,19 @@ def isolate_this_run() -> int:
     return int(os.environ["ROS_DOMAIN_ID"])
 
 
+def process_alive(pid: int) -> bool:
+    """Whether the process runs: a zombie, which still answers kill(0), does not."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 def _ancestors() -> set:
     pids, pid = set(), os.getpid()
     while pid > 1:
