@@ -73,12 +73,20 @@ def settled_on(collector, target, samples=100) -> bool:
                                           for _, x, _ in states)
 
 
-def start(graph_processes, form):
+def run_with_references(graph_processes, form, values, rate_hz=None):
+    """A lockstep graph of `form` running, the references published once it is under way,
+    until the arm has settled on the last; returns (collector, group), both stopped."""
     run = RunConfig(scenario="reference", initial_state=(0.0, 0.0, 0.0, 0.0), duration=0.0, clock_mode="lockstep",
                     form=form, extra_subscribers=1)
     collector = Collector({"joint_states": JointState})
     group = graph_processes(graph_for(run))
-    assert wait_for(lambda: collector.count("joint_states") >= 50, 120), group.lines
+    try:
+        assert wait_for(lambda: collector.count("joint_states") >= 50, 120), group.lines
+        publish_references(values, rate_hz=rate_hz)
+        assert wait_for(lambda: settled_on(collector, values[-1]), 300), group.lines
+    finally:
+        group.stop()
+        collector.close()
     return collector, group
 
 
@@ -100,13 +108,7 @@ def check_graph_consumers(group, final):
 @pytest.mark.parametrize("form", ["graph", "realtime"])
 def test_one_reference_from_a_default_qos_publisher_is_applied_by_the_whole_graph_at_one_sample(
         graph_processes, form):
-    collector, group = start(graph_processes, form)
-    try:
-        publish_references([TARGET])
-        assert wait_for(lambda: settled_on(collector, TARGET), 300), group.lines
-    finally:
-        group.stop()
-        collector.close()
+    collector, group = run_with_references(graph_processes, form, [TARGET])
     if form == "graph":
         applied = check_graph_consumers(group, TARGET)
         assert len(applied) == 1 and applied[0][2] == 1
@@ -123,13 +125,7 @@ def test_one_reference_from_a_default_qos_publisher_is_applied_by_the_whole_grap
 def test_a_thousand_references_at_100_hz_end_on_the_last_one_everywhere(graph_processes, form):
     values = [(0.5 + 0.5 * i / 999, 0.0, -(0.5 + 0.5 * i / 999), 0.0) for i in range(1000)]
     assert values[-1] == TARGET
-    collector, group = start(graph_processes, form)
-    try:
-        publish_references(values, rate_hz=100.0)
-        assert wait_for(lambda: settled_on(collector, TARGET), 300), group.lines
-    finally:
-        group.stop()
-        collector.close()
+    collector, group = run_with_references(graph_processes, form, values, rate_hz=100.0)
     if form == "graph":
         applied = check_graph_consumers(group, TARGET)
         assert all(v in values for v, _, _ in applied)
