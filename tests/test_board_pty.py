@@ -205,12 +205,12 @@ def first_enabled_drive(trace) -> float:
     return next(a.t for a in trace.applied if a.command == CMD_DRIVE and a.flags & 1)
 
 
-def settle(probe, quiet=0.3, timeout=15.0):
+def settle(probe, rig, quiet=0.3, timeout=15.0):
     """Stop commanding (the driver's watchdog then brakes) and wait until both joints are still."""
     def still():
         latest = probe.latest()
         return latest is not None and max(abs(v) for v in latest[2]) < 0.05
-    assert wait_for(still, timeout)
+    assert wait_for(still, timeout), f"still moving: {probe.latest()}\n{rig.log()}"
     time.sleep(quiet)
 
 
@@ -226,7 +226,7 @@ def test_angles_and_wrap_around_over_many_turns_both_ways(probe, rig_factory):
         t_start = time.monotonic()
         reached = lambda: far_enough(probe.latest()[1][0] / (2 * math.pi))
         assert probe.stream_until(lambda t: torque, reached, timeout=30.0), probe.latest()
-        settle(probe)
+        settle(probe, rig)
         moving = probe.states_since(t_start)
         # continuity: no 16-bit unwrap error (a jump of 2 pi x 15.3 turns = 96 rad) between two
         # messages.  How far the arm turned between two messages depends on how long a starved

@@ -362,3 +362,42 @@ def test_in_lockstep_a_refused_command_still_gets_its_drive_so_the_board_advance
         b.take(b.s.poll(b.t))
         assert len(b.drives()) == n + 1 and b.drives()[-1].signed_args()[0] == expected_duty(0.3)
         n += 1
+
+
+# --------------------------------------------------------------------------- S6 duty check, starved host
+# the friction allowance so large that the frozen-encoder and reversed-sign checks cannot trip
+# on these hand-written frames: only the duty check is left to judge them
+DUTY_ONLY = WiringConfig(friction_torque=1e3)
+
+
+def run_with_a_stalled_reader(stall=(100, 220), frames=400, ignore_from=None):
+    """The board streams `frames` frames, one per period of board (= host) time; the host's
+    reader stalls over the frames `stall` and then reads them in one burst, while commands
+    keep coming (every 5 frames, alternating between two torques) and their DRIVEs reach the
+    board at once.  From frame `ignore_from` on the board reports duty 1800 whatever it got."""
+    b = Bench(SessionConfig(wiring=DUTY_ONLY)).start(torque=0.2)
+    queue = []
+    for k in range(frames):
+        b.t += CFG.period
+        duty = b.fw.applied_duties()[0] if ignore_from is None or k < ignore_from else 1800
+        queue.append(p.encode_board(seq=b.fw.seq, count1=0, count2=0, duty=duty, flags=b.fw.flags()))
+        b.fw.seq = (b.fw.seq + 1) & 0xFF
+        if not stall[0] <= k < stall[1]:
+            for data in queue:
+                b.samples += b.s.receive(data, b.t)
+            queue.clear()
+        b.take(b.s.poll(b.t))
+        if k % 5 == 0:
+            b.command(0.3 if (k // 5) % 2 else -0.3)
+    return b
+
+
+def test_a_starved_reader_catching_up_is_no_duty_mismatch():
+    b = run_with_a_stalled_reader()
+    assert b.s.wiring_fault is None, b.s.wiring_fault
+    assert b.s.stats.duty_not_applied == 0 and b.s.state == RUN
+
+
+def test_a_board_that_ignores_the_duty_still_trips_after_a_starved_reader():
+    b = run_with_a_stalled_reader(ignore_from=300)
+    assert b.s.stats.duty_not_applied == 1 and "not applying the DRIVE frames" in b.s.wiring_fault

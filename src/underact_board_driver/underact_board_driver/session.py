@@ -78,8 +78,12 @@ from .session_config import (CONFIGURE, FREE_RUN_RPM, PEAK_TORQUE, RPM, RUN, SPE
                              ZERO, SessionConfig)
 from .status import (ERROR, HELD, OK, WARN, LinkStatistics, SessionEvent, ThrottledEvents,  # noqa: F401
                      WorstLevel, conditions, status)
-from .wiring import (FrozenTrack, ReverseTrack, duty_applied, frozen_step, reverse_step, shoulder_residual,
-                     torque_of)
+from .wiring import (DUTY_LATENCY_FRAMES, FrozenTrack, ReverseTrack, duty_applied, frozen_step, reverse_step,
+                     shoulder_residual, torque_of)
+
+# how fast the floor of the frames' arrival times may rise (s per s): a board crystal up to
+# 1000 ppm slower than the host's clock (typical ones are within 50 ppm)
+BOARD_CLOCK_DRIFT = 1e-3
 
 __all__ = ["BoardSession", "SessionConfig", "JointSample", "LinkStatistics", "SessionEvent", "ThrottledEvents",
            "CONFIGURE", "ZERO", "SWITCH", "RUN", "OK", "WARN", "ERROR", "RPM", "FREE_RUN_RPM", "SPEED_MARGIN",
@@ -195,6 +199,30 @@ class BoardSession:
         self.history = collections.deque()     # (frame index, (q1, q2) or None, S, Q) for the residual
         self.history_base = None
         self.duty_mismatches = 0
+        self.arrival_floor = None   # (host time - index x period) of the promptest frame (board_clock)
+        self.arrival_floor_at = None
+
+
+    def _board_clock(self, index: int, now: float) -> float:
+        """Frame `index` accepted at host time `now`: how late it was read (s) beyond the
+        promptest frame since the count last restarted (a starved reader reads a backlog late).
+        The floor, min(now - index x period), rises by BOARD_CLOCK_DRIFT s/s so that a board
+        clock a little slower than the host's cannot leave it behind."""
+        v = now - index * self.config.period
+        floor = self.arrival_floor
+        if floor is not None:
+            floor += BOARD_CLOCK_DRIFT * max(0.0, now - self.arrival_floor_at)
+        if floor is None or v < floor:
+            floor = v
+        self.arrival_floor, self.arrival_floor_at = floor, now
+        return v - floor
+
+    def _board_index_now(self, now: float) -> int:
+        """The newest frame the board can have sent by host time `now` (what a DRIVE written
+        now is tagged with): the last frame read, or later when the reader is behind."""
+        if self.config.lockstep or self.arrival_floor is None:
+            return self.sequence_steps
+        return max(self.sequence_steps, int((now - self.arrival_floor) / self.config.period))
 
     # ------------------------------------------------------------------ helpers
     def _next_seq(self) -> int:
@@ -247,7 +275,10 @@ class BoardSession:
         self.stats.drive_frames_sent += 1
         if self.state == RUN:
             self.host_link = safety.host_link_drive(self.host_link, now)
-        self.sent.append((self.sequence_steps, duty if enable else 0, enable))
+        tag = self._board_index_now(now)
+        if self.sent and tag < self.sent[-1][0]:
+            tag = self.sent[-1][0]
+        self.sent.append((tag, duty if enable else 0, enable))
         seq = self._next_seq()
         if self.on_drive_sent is not None:
             self.on_drive_sent(seq, self.pending_command_time, now, self.pending_command_sample)
@@ -633,8 +664,15 @@ class BoardSession:
                                      f"{w.reverse_time:g} s: motor leads or encoder channels swapped "
                                      f"(encoder.direction), or the arm held?",
                     now)
-        # duty not applied (full frames only: compact frames carry no duty)
-        if not self.framing.compact and driven:
+        # duty not applied (full frames only: compact frames carry no duty).  A frame read
+        # later than the latency window after the board sent it (a starved reader catching up)
+        # is not judged: the DRIVEs sent meanwhile went out tagged with frames older than the
+        # board's, so which one it shows is not known
+        late = 0.0 if c.lockstep else self._board_clock(index, now)
+        if not self.framing.compact and driven and late > DUTY_LATENCY_FRAMES * c.period:
+            self.duty_mismatches = 0
+            st.duty_unjudged_frames += 1
+        elif not self.framing.compact and driven:
             if duty_applied(f.duty, self.sent, index):
                 self.duty_mismatches = 0
             else:

@@ -63,6 +63,7 @@ class LinkStatistics:
     rehomes: int = 0             # resets by the user (board/reset): encoders zeroed at the home pose
     frozen_peak_counts: float = 0.0     # S6 margins: the most counts the slowest arm had to move on a standing count
     reverse_longest_s: float = 0.0      #   the longest time the residual stayed against the torque beyond its bound
+    duty_unjudged_frames: int = 0       #   full frames read too late to judge their duty (a starved reader)
     duty_mismatch_longest: int = 0      #   the most full frames in a row whose duty was not one sent
 
     def as_dict(self) -> dict:
