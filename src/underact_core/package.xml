@@ -11,6 +11,7 @@
   <!-- optional: without it the batch simulator runs its kernel as Python -->
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-casadi</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-sympy</test_depend>
   <test_depend>python3-mujoco</test_depend>

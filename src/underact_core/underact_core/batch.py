@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .closed_loop import STALL_TORQUE, Rates, steps_for
+from .closed_loop import STALL_TORQUE, Rates, check_control, steps_for
 from .control_laws import OuterLoopGains
 from .interfaces import sample_time_ns
 from .metrics import DEFAULT_BAND
@@ -158,7 +158,7 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
                    switching: SwitchingConfig = SwitchingConfig(), torque_limit: float = STALL_TORQUE,
                    only_controller: int | None = None, motor: DCMotor | None = None,
                    stiction_aware: bool = True, band: float = DEFAULT_BAND, record: bool = False,
-                   sensor: Sensor | None = None) -> BatchResult:
+                   sensor: Sensor | None = None, control=None) -> BatchResult:
     """simulate() for N arms at once; x0 has shape (N, 4).
 
     plant: one ArmParameters for all arms, or a BatchArm (one per arm); the controllers use
@@ -166,13 +166,15 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
     gains1, gains2: OuterLoopGains shared by all arms, or BatchGains.
     sensor: None gives the controllers the exact state (as simulate()); a Sensor quantises
     and delays what they see (the plant and the figures keep the exact state).
+    control: as simulate()'s, a controller object run instead of the switched controller
+    (tracking.TrajectoryController: one plan and its gains for all arms); it must step arrays.
     """
     x0 = _check_states(x0)
     n = x0.shape[0]
     if isinstance(plant, BatchArm):
         if plant.n != n:
             raise ParameterError(f"the batch has {n} initial states but {plant.n} plant parameter sets")
-        if controller_model is None:
+        if controller_model is None and control is None:
             raise ParameterError("a batch of different plants needs the controllers' model (controller_model)")
     for g in (gains1, gains2):
         if isinstance(g, BatchGains):
@@ -180,9 +182,12 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
                 v = getattr(g, name)
                 if isinstance(v, np.ndarray) and v.shape != (n,):
                     raise ParameterError(f"gain {name} has {v.shape[0]} values for {n} arms")
-    model = controller_model if controller_model is not None else plant
-    control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
-                                 only_controller=only_controller, stiction_aware=stiction_aware)
+    if control is None:
+        model = controller_model if controller_model is not None else plant
+        control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
+                                     only_controller=only_controller, stiction_aware=stiction_aware)
+    else:
+        check_control(control, x_desired)
     xd = control.reference
     steps = steps_for(duration, rates.control_rate)
     dt_p, sub = rates.physics_dt, rates.substeps

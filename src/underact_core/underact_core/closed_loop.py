@@ -55,6 +55,19 @@ def steps_for(duration: float, control_rate: float) -> int:
     return int(round(duration * control_rate))
 
 
+def check_control(control, x_desired) -> None:
+    """A controller object given to simulate / simulate_batch: it steps, and aims at x_desired."""
+    if not callable(getattr(control, "step", None)) or not hasattr(control, "reference"):
+        raise ParameterError(f"control must be a controller with step(stamp, x) and a reference, got "
+                             f"{type(control).__name__}")
+    try:
+        xd = tuple(float(v) for v in x_desired)
+    except (TypeError, ValueError):
+        raise ParameterError(f"x_desired must be 4 numbers [q1, dq1, q2, dq2], got {x_desired!r}") from None
+    if xd != tuple(control.reference):
+        raise ParameterError(f"x_desired {list(xd)} is not the controller's reference {list(control.reference)}")
+
+
 @dataclass
 class Trajectory:
     t: list = field(default_factory=list)
@@ -72,7 +85,8 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
              gains2: OuterLoopGains = OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED]),
              switching: SwitchingConfig = SwitchingConfig(),
              torque_limit: float = STALL_TORQUE, only_controller: int | None = None,
-             motor: DCMotor | None = None, stiction_aware: bool = True, rollout=None) -> Trajectory:
+             motor: DCMotor | None = None, stiction_aware: bool = True, rollout=None,
+             control=None) -> Trajectory:
     """Run the switched closed loop in one process and return the sampled trajectory.
 
     only_controller 1 or 2 forces that controller at every sample; None (or 0) lets the
@@ -83,10 +97,18 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
     stiction_aware: the controllers' friction compensation for a joint at rest
     (control_laws); False is sgn(0) = 0.
     rollout: a rollout.RolloutConfig puts the rollout rule over `switching` (rollout.py).
+    control: a controller object with SwitchedController.step's shape (step(stamp, x) ->
+    ControlOutput, `switches`, `reference`), e.g. tracking.TrajectoryController, run instead of
+    the switched controller (the gains, switching, only_controller, stiction_aware, rollout
+    and controller_model arguments are then unused); its reference must be x_desired.  One
+    object serves one run.  None (the default): the switched controller of those arguments.
     """
-    model = controller_model if controller_model is not None else plant
-    control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
-                                 only_controller=only_controller, stiction_aware=stiction_aware, rollout=rollout)
+    if control is None:
+        model = controller_model if controller_model is not None else plant
+        control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
+                                     only_controller=only_controller, stiction_aware=stiction_aware, rollout=rollout)
+    else:
+        check_control(control, x_desired)
     n = steps_for(duration, rates.control_rate)
     dt_p, sub = rates.physics_dt, rates.substeps
     x = tuple(float(v) for v in x0)

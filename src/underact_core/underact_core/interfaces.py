@@ -16,6 +16,11 @@ Every node uses relative topic names, so a whole graph can be pushed into a name
                                                   state and pairs the outputs by its stamp
   supervisor/active_controller  std_msgs/Float64  1.0 or 2.0, once per decision
   supervisor/energy1, supervisor/energy2  std_msgs/Float64  E1, E2 of that state
+  trajectory/desired      sensor_msgs/JointState  trajectory controller (in place of the two
+                                                  controllers and the supervisor): its plan's
+                                                  desired state of each sample it answers
+                                                  (that sample's stamp), the plan's
+                                                  feedforward torque as the shoulder's effort
   reference               sensor_msgs/JointState  desired state: position (qd1, qd2),
                                                   velocity (dqd1, dqd2); transient local
   clock                   rosgraph_msgs/Clock     plant in lockstep mode (sim time)
@@ -37,6 +42,7 @@ CONTROLLER_TORQUE_TOPIC = "controller{}/torque"
 CONTROLLER_COMMAND_TOPIC = "controller{}/command"
 ACTIVE_TOPIC = "supervisor/active_controller"
 ENERGY_TOPIC = "supervisor/energy{}"
+TRAJECTORY_DESIRED_TOPIC = "trajectory/desired"
 
 
 class MessageError(ValueError):

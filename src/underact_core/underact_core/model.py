@@ -173,6 +173,33 @@ def state_derivative(p: ArmParameters, x: State, tau1: float) -> State:
     return (x[1], a1, x[3], a2)
 
 
+def forward_dynamics_generic(p: ArmParameters, x, tau1, cos, sin, tanh, eps: float) -> tuple:
+    """state_derivative with the regularised Coulomb law fs tanh(dq / eps), written with the
+    elementary functions passed in, so that other arithmetic can run the same physics: plain
+    floats (math.cos, math.sin, math.tanh) give state_derivative of the arm with
+    coulomb_velocity_scale = eps (the same operations in the same order), CasADi symbols
+    (casadi.cos, ...) give the expression the trajectory optimiser (planning.py) builds on.
+
+    The same M(q), H(q, dq) and friction as mass_matrix, coriolis_centripetal and
+    joint_friction, from theta1..theta3, fv and fs of `p`; p.coulomb_velocity_scale is not
+    read (eps is the law).  Returns (dq1, ddq1, dq2, ddq2).  eps must be > 0."""
+    if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0.0):
+        raise ParameterError(f"friction velocity scale eps must be a positive number, got {eps!r}")
+    _, dq1, q2, dq2 = x
+    t2 = p.theta2
+    t3c = p.theta3 * cos(q2)
+    m11, m12, m22 = p.theta1 + t2 + 2.0 * t3c, t2 + t3c, t2
+    t3s = p.theta3 * sin(q2)
+    h1, h2 = -t3s * (2.0 * dq1 * dq2 + dq2 * dq2), t3s * dq1 * dq1
+    f1 = p.fv1 * dq1 + p.fs1 * tanh(dq1 / eps)
+    f2 = p.fv2 * dq2 + p.fs2 * tanh(dq2 / eps)
+    b1, b2 = h1 + f1, h2 + f2
+    det = m11 * m22 - m12 * m12
+    r1 = tau1 - b1
+    r2 = -b2
+    return (dq1, (m22 * r1 - m12 * r2) / det, dq2, (m11 * r2 - m12 * r1) / det)
+
+
 def rk4_step(p: ArmParameters, x: State, tau1: float, dt: float) -> State:
     """One classical Runge-Kutta step with the torque held over the step."""
     k1 = state_derivative(p, x, tau1)

@@ -28,6 +28,7 @@ MODULE_KEYS = {
     "foxglove": "python3-foxglove-sdk", "pytest": "python3-pytest", "hypothesis": "python3-hypothesis",
     "sympy": "python3-sympy", "mujoco": "python3-mujoco", "rosbags": "python3-rosbags",
     "dask": "python3-dask-distributed", "tqdm": "python3-tqdm", "numba": "python3-numba", "scipy": "python3-scipy",
+    "casadi": "python3-casadi",
 }
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "ament_index_python", "launch", "launch_ros", "rosidl_runtime_py"}
 STARTERS = {"NodeSpec", "executable_path"}       # first argument: the package started
