@@ -3,7 +3,7 @@
 The batch studies (roa, robustness, gains) print a progress bar on stderr, write their results
 folder (JSON and PNG) and print one JSON line with the folder and their headline figures.  The
 in-process and board studies (switching, convergence, outer-loop, prototype-gains,
-switching-board, compact-frame) print a table and, as their last line, one JSON
+switching-board, compact-frame, controllers) print a table and, as their last line, one JSON
 object.  Bad arguments give one line on stderr and exit status 2.
 """
 from __future__ import annotations
@@ -15,12 +15,12 @@ import sys
 
 from .arguments import OneLineParser
 from .runner import StudyError
-from .studies import (compact_frame, convergence, gains, outer_loop, prototype_gains, robustness, roa,
-                      switching, switching_board)
+from .studies import (compact_frame, controllers, convergence, gains, outer_loop, prototype_gains, robustness,
+                      roa, switching, switching_board)
 
 STUDIES = {"roa": roa, "robustness": robustness, "gains": gains, "switching": switching,
            "convergence": convergence, "switching-board": switching_board, "compact-frame": compact_frame,
-           "outer-loop": outer_loop, "prototype-gains": prototype_gains}
+           "outer-loop": outer_loop, "prototype-gains": prototype_gains, "controllers": controllers}
 COMMAND = ("ros2", "run", "underact_experiments", "study")
 
 
