@@ -14,14 +14,15 @@ setup(
     zip_safe=True,
     maintainer='underact maintainers',
     maintainer_email='maintainers@underact.invalid',
-    description='Collocated and non-collocated PFL controller nodes, the energy-switching supervisor and the reference node',
+    description='Collocated and non-collocated PFL controller nodes, the energy-switching supervisor, the reference node and the trajectory controller',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'collocated_controller = underact_control.controller_node:collocated_main',
             'noncollocated_controller = underact_control.controller_node:noncollocated_main',
             'supervisor = underact_control.supervisor_node:main',
-            'reference = underact_control.reference_node:main'
+            'reference = underact_control.reference_node:main',
+            'trajectory_controller = underact_control.trajectory_node:main'
         ],
     },
 )

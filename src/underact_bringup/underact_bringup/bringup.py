@@ -10,6 +10,8 @@ environment already chose a range.
     ros2 run underact_bringup bringup --board /dev/ttyUSB0 --prototype-case xd3   # the real arm
     ros2 run underact_bringup bringup --board /tmp/board --emulate --prototype-case xd1
     ros2 run underact_bringup bringup --board /dev/ttyUSB0 --excitation --record   # for identify
+    ros2 run underact_bringup bringup --controller trajectory --case x1 --record  # the optimal-control baseline
+    ros2 run underact_bringup bringup --controller trajectory --plan bags/RUN.plan.npz   # a recorded run's plan again
 """
 from __future__ import annotations
 
@@ -29,7 +31,8 @@ from underact_ros.spin import stop_on_signals
 
 from underact_core.excitation import DEFAULT_DURATION as EXCITATION_DURATION, DEFAULT_RATE as EXCITATION_RATE
 
-from .graph import RunConfig, graph_for, record_path, resolved_form
+from .graph import RunConfig, graph_for, plan_for_graph, record_path, resolved_form
+from underact_control.trajectory_node import plan_path_for
 
 BOARD_GAINS = "gains_prototype.yaml"
 from .processes import LaunchError, ProcessGroup, how_it_ended
@@ -49,6 +52,14 @@ def add_run_arguments(parser: argparse.ArgumentParser):
                              "ten harmonics of 0.2 Hz, 0.06 N m peak, a weak hold on 0) in place of the two "
                              "controllers and the supervisor, from rest; realtime form only; record it with "
                              "--record for `identify`")
+    parser.add_argument("--controller", choices=("switched", "trajectory"), default="switched",
+                        help="switched (default): the two PFL controllers and the supervisor; trajectory: the "
+                             "optimal-control baseline in their place (underact_core.planning: a minimum-time plan "
+                             "to the desired state, tracked by underact_core.tracking), either form")
+    parser.add_argument("--plan", default="", metavar="FILE",
+                        help="--controller trajectory: track this saved plan (.npz, e.g. the <bag>.plan.npz a "
+                             "recorded run left) instead of planning at start; its goal is the desired state and "
+                             "its start the initial state unless given")
     parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default=None,
                         help="lockstep (default; with --board only for --emulate: board time) or realtime "
                              "(the default for a real board)")
@@ -115,7 +126,50 @@ def add_run_arguments(parser: argparse.ArgumentParser):
                     help="chapter V desired state (the arm starts wherever it is: encoders zero at start)")
 
 
+# options of the switched controller alone, with their defaults: (option, attribute, default)
+SWITCHED_OPTIONS = (("--switching-rule", "switching_rule", "thesis"), ("--hysteresis-ratio", "hysteresis_ratio", 0.0),
+                    ("--hysteresis-band", "hysteresis_band", 0.0), ("--min-dwell", "min_dwell", 0.0),
+                    ("--terminal-radius", "terminal_radius", 0.0), ("--outer-loop", "outer_loop", "pd"),
+                    ("--gains", "gains", None))
+
+
+def trajectory_choices(args):
+    """--controller trajectory's checks, one line each; with --plan, the plan's start and goal
+    as the run's initial and desired state where they are not given: (initial, desired) or
+    (None, None)."""
+    if args.plan and args.controller != "trajectory":
+        raise ParameterError("--plan needs --controller trajectory (it is the trajectory controller's plan)")
+    if args.controller != "trajectory":
+        return None, None
+    if args.excitation:
+        raise ParameterError("--controller trajectory and --excitation exclude each other: each replaces the "
+                             "switched controller; drop one")
+    given = [option for option, name, default in SWITCHED_OPTIONS if getattr(args, name) != default]
+    if given:
+        raise ParameterError(f"{' and '.join(given)} set the switched controller: --controller trajectory runs no "
+                             f"supervisor and no PFL outer loop; drop {'them' if len(given) > 1 else 'it'}")
+    if not args.plan:
+        return None, None
+    from underact_control.trajectory_node import load_plan, same_state
+    plan = load_plan(args.plan, "--plan")
+    start, goal = tuple(float(v) for v in plan.x0), tuple(float(v) for v in plan.x_goal)
+    desired = tuple(args.desired_state) if args.desired_state else (
+        PROTOTYPE_CASES[args.prototype_case] if args.prototype_case else None)
+    if desired is not None and not same_state(desired, goal):
+        raise ParameterError(f"--plan {args.plan} goes to {list(goal)}, not to the desired state {list(desired)}; "
+                             f"drop --desired-state / --prototype-case, or plan again without --plan")
+    initial = tuple(args.initial_state) if args.initial_state else (
+        THESIS_CASES[args.case] if args.case else None)
+    if args.board:
+        initial = (0.0, 0.0, 0.0, 0.0)          # the arm starts at the zeroed encoders
+    if initial is not None and not same_state(initial, start, 1e-6):
+        raise ParameterError(f"--plan {args.plan} starts at {list(start)}, not at the run's initial state "
+                             f"{list(initial)}" + ("" if args.board else "; drop --case / --initial-state"))
+    return start, goal
+
+
 def run_config_from(args) -> RunConfig:
+    plan_start, plan_goal = trajectory_choices(args)
     if args.excitation:
         given = [name for name, value in (("--case", args.case), ("--prototype-case", args.prototype_case),
                                           ("--desired-state", args.desired_state)) if value]
@@ -126,8 +180,10 @@ def run_config_from(args) -> RunConfig:
     initial = tuple(args.initial_state) if args.initial_state else (
         (0.0, 0.0, 0.0, 0.0) if args.excitation else THESIS_CASES[case])
     scenario = ("excitation" if args.excitation else case) if not args.initial_state else "custom"
+    if plan_start is not None and not (args.initial_state or args.case):
+        initial, scenario = plan_start, "plan"      # where the plan starts
     duration = args.duration if args.duration is not None else (EXCITATION_DURATION if args.excitation else 30.0)
-    desired = tuple(args.desired_state) if args.desired_state else (0.0, 0.0, 0.0, 0.0)
+    desired = tuple(args.desired_state) if args.desired_state else (plan_goal or (0.0, 0.0, 0.0, 0.0))
     controller_arm, gains, rate = args.controller_arm, args.gains or "", args.control_rate
     if args.excitation and args.control_rate == 100.0:
         rate = EXCITATION_RATE      # the excitation's samples: what identify is tested on
@@ -165,7 +221,8 @@ def run_config_from(args) -> RunConfig:
                      board_frame_set=args.frame_set,
                      emulate_board=args.emulate, emulator_link=args.emulator_link, emulator_args=emulator_args, conditions=args.conditions, switching_rule=args.switching_rule,
                      foxglove_port=args.foxglove, form=args.form, publish_decimation=args.publish_decimation,
-                     extra_subscribers=args.wait_for_readers, cpu_affinity=args.cpu_affinity)
+                     extra_subscribers=args.wait_for_readers, cpu_affinity=args.cpu_affinity,
+                     controller=args.controller, plan_file=os.path.abspath(args.plan) if args.plan else "")
 
 
 # bringup's exit status (docs/guide/simulation.md, "Exit status")
@@ -255,6 +312,7 @@ def explained(spec, returncode: int) -> str:
 
 # what the bringup records for the run's figures when the user records nothing (graph form)
 FIGURE_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller", "reference")
+TRAJECTORY_FIGURE_TOPICS = ("joint_states", "torque_command", "reference")     # no supervisor in that graph
 
 
 def arrange_figures(run: RunConfig, workdir: str) -> dict:
@@ -270,7 +328,7 @@ def arrange_figures(run: RunConfig, workdir: str) -> dict:
         run.figures_report = source["report"] = os.path.join(workdir, "figures.json")
     elif not run.record:
         run.record = source["bag"] = os.path.join(workdir, "figures_bag")
-        run.record_topics = FIGURE_TOPICS
+        run.record_topics = FIGURE_TOPICS if run.controller == "switched" else TRAJECTORY_FIGURE_TOPICS
     return source
 
 
@@ -340,6 +398,9 @@ def main(argv=None):
             return EXIT_OK
         workdir = tempfile.mkdtemp(prefix="underact-bringup-")
         source = arrange_figures(run, workdir)
+        if run.controller == "trajectory" and resolved_form(run) == "graph":
+            # the graph's plan is made before any node starts, beside the recording (or in workdir)
+            plan_for_graph(run, plan_path_for(run.record or os.path.join(workdir, "run")), out=sys.stdout)
         specs = graph_for(run)
         realtime_board = run.board_port and not (run.emulate_board and run.clock_mode == "lockstep")
         run_for = run.duration if (realtime_board and run.duration > 0) else None

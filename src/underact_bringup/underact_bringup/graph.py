@@ -102,6 +102,11 @@ class RunConfig:
     # the identification's excitation (underact_core.excitation, its defaults, clipped to
     # torque_limit) in place of both controllers and the supervisor; realtime form only
     excitation: bool = False
+    # "switched" (both controllers and the supervisor) or "trajectory": the optimal-control
+    # baseline (underact_core.tracking.TrajectoryController) in their place, in either form
+    controller: str = "switched"
+    plan_file: str = ""               # trajectory: a saved Plan to track ("" = plan at start)
+    plan_source: str = ""             # how the bringup came by plan_file (the bag's record underact.plan)
 
     def real_time(self) -> bool:
         """Whether the run keeps the wall clock (not lockstep, not the emulator's board time)."""
@@ -119,6 +124,18 @@ class RunConfig:
             raise ParameterError(f"outer loop must be 'pd' or 'pid', got {self.outer_loop!r}")
         if self.form not in ("", "graph", "realtime"):
             raise ParameterError(f"form must be 'graph' or 'realtime', got {self.form!r}")
+        if self.controller not in CONTROLLER_KINDS:
+            raise ParameterError(f"controller must be one of {list(CONTROLLER_KINDS)}, got {self.controller!r}")
+        if self.controller == "trajectory" and self.excitation:
+            raise ParameterError("--controller trajectory and --excitation exclude each other: each replaces the "
+                                 "switched controller; drop one")
+        if self.plan_file and self.controller != "trajectory":
+            raise ParameterError("--plan needs --controller trajectory (it is the trajectory controller's plan)")
+        if self.controller == "trajectory":
+            other = [t for t in self.record_topics if t.lstrip("/") in SWITCHED_ONLY_TOPICS]
+            if other:
+                raise ParameterError(f"--controller trajectory runs no controller1, controller2 or supervisor: cannot "
+                                     f"record {' '.join(other)}")
         if self.excitation and self.form == "graph":
             raise ParameterError("--excitation runs in the realtime form only (the control process runs it in "
                                  "place of the controllers); drop --form graph")
@@ -156,6 +173,18 @@ class RunConfig:
         for name in ("initial_state", "desired_state"):
             if len(getattr(self, name)) != 4:
                 raise ParameterError(f"{name} needs 4 numbers [q1, dq1, q2, dq2], got {list(getattr(self, name))}")
+
+
+CONTROLLER_KINDS = ("switched", "trajectory")
+# what only the switched controller publishes
+SWITCHED_ONLY_TOPICS = (itf.CONTROLLER_TORQUE_TOPIC.format(1), itf.CONTROLLER_TORQUE_TOPIC.format(2),
+                        itf.CONTROLLER_COMMAND_TOPIC.format(1), itf.CONTROLLER_COMMAND_TOPIC.format(2),
+                        itf.ACTIVE_TOPIC, itf.ENERGY_TOPIC.format(1), itf.ENERGY_TOPIC.format(2),
+                        "supervisor/reference")
+# the trajectory controller's graph: what its recorder takes by default (the desired state
+# with its type: it is not one of the switched graph's topics)
+TRAJECTORY_GRAPH_TOPICS = (itf.STATE_TOPIC, itf.COMMAND_TOPIC, itf.REFERENCE_TOPIC,
+                           f"{itf.TRAJECTORY_DESIRED_TOPIC}:sensor_msgs/msg/JointState")
 
 
 def excitation_for(run: RunConfig):
@@ -211,6 +240,10 @@ def run_metadata(run: RunConfig) -> dict:
         ki = dict(PID_INTEGRAL_GAINS)
     ki1, ki2 = ki[1], ki[2]
     extra = {"excitation": {"excitation": excitation_for(run).to_json()}} if run.excitation else {}
+    if run.plan_file:           # the plan tracked (the realtime process writes its own record again)
+        from underact_control.trajectory_node import load_plan, plan_record
+        extra["plan"] = plan_record(load_plan(run.plan_file, "--plan"), os.path.abspath(run.plan_file),
+                                    run.plan_source or "given to the bringup")
     return {
         **extra,
         "run": {k: json.dumps(v) if not isinstance(v, str) else v for k, v in asdict(run).items()},
@@ -222,6 +255,70 @@ def run_metadata(run: RunConfig) -> dict:
     }
 
 
+def plan_torque_limit(run: RunConfig) -> float:
+    """The plan's torque limit: the run's, or where the plant has none (--torque-limit 0, the
+    thesis set) the stall torque: a plan needs a bound."""
+    from underact_core.closed_loop import STALL_TORQUE
+    return float(run.torque_limit) if run.torque_limit > 0 else STALL_TORQUE
+
+
+def controller_model_of(run: RunConfig):
+    """The controllers' arm (the plant's file without --controller-arm), from its params file."""
+    import yaml
+    from underact_core.model import ArmParameters
+    path = config_file(run.controller_arm) if run.controller_arm else config_file(run.plant_arm)
+    with open(path) as f:
+        doc = yaml.safe_load(f) or {}
+    return ArmParameters(**doc.get("/**", {}).get("ros__parameters", {}).get("arm", {}))
+
+
+def start_state(run: RunConfig) -> tuple:
+    """The state of the run's sample 0: the simulator's initial state, the origin on the board
+    (its handshake zeroes the encoders of the arm at rest)."""
+    return (0.0, 0.0, 0.0, 0.0) if run.board_port else tuple(float(v) for v in run.initial_state)
+
+
+def plan_for_graph(run: RunConfig, path: str, out=None):
+    """The graph form's plan, made (or --plan copied) by the bringup before any node starts,
+    saved at `path` and given to the trajectory_controller node as its plan_file: the nodes of a
+    real-time graph run from their start, and the recorder needs the plan's record at its start.
+    ParameterError, one line, when no plan can be made."""
+    import shutil
+    from underact_core.planning import PlanningError, plan_point_to_point
+    from underact_control.trajectory_node import describe_plan, plan_config_for
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    if os.path.exists(path):
+        raise ParameterError(f"the plan's file {path} beside the recording exists already; choose another --record")
+    if run.plan_file:
+        shutil.copyfile(run.plan_file, path)
+        run.plan_source = f"loaded from {os.path.abspath(run.plan_file)}"
+    else:
+        x0, goal = start_state(run), tuple(float(v) for v in run.desired_state)
+        try:
+            plan = plan_point_to_point(controller_model_of(run), x0, goal,
+                                       plan_config_for(plan_torque_limit(run), run.conditions))
+            plan.save(path)
+        except PlanningError as exc:
+            raise ParameterError(f"no plan from {list(x0)} to {list(goal)}: {exc}") from None
+        run.plan_source = "planned by the bringup"
+        if out is not None:
+            print(f"[bringup] {describe_plan(plan)}; saved to {path}", file=out, flush=True)
+    run.plan_file = os.path.abspath(path)
+    return run.plan_file
+
+
+def trajectory_spec(run: RunConfig, graph_file: str, controller_arm: str) -> NodeSpec:
+    """The trajectory_controller node in place of both controllers and the supervisor."""
+    params = {"control_rate": float(run.control_rate), "desired_state": [float(v) for v in run.desired_state],
+              "torque_limit": plan_torque_limit(run), "conditions": run.conditions,
+              "plan_file": os.path.abspath(run.plan_file) if run.plan_file else "",
+              # real time: a new reference is planned in a thread while the pose is held; lockstep
+              # and board time: within its sample, deterministic
+              "replan_in_background": run.real_time()}
+    return NodeSpec("underact_control", "trajectory_controller", "trajectory_controller",
+                    params_files=[graph_file, controller_arm], params=params)
+
+
 # s from the sample a realtime graph's supervisor takes a new /reference at to the first it applies to
 REALTIME_REFERENCE_LEAD = 0.2
 
@@ -230,7 +327,8 @@ EMULATOR_PRIORITY = 90     # board_emulator's SCHED_FIFO priority in real time (
 
 def plant_specs(run: RunConfig) -> list:
     """The simulator, or on the hardware path the board driver (and the emulator if asked)."""
-    subscribers = 2 + run.extra_subscribers + (1 if run.record else 0)    # the two controllers
+    # the two controllers (or the trajectory controller)
+    subscribers = (1 if run.controller == "trajectory" else 2) + run.extra_subscribers + (1 if run.record else 0)
     if run.board_port:
         # a real board runs in real time; the emulator also on board time (lockstep), where the
         # driver ends the run after `duration` board seconds, as the lockstep plant does
@@ -270,6 +368,16 @@ def sim_graph(run: RunConfig) -> list:
     gains = [config_file(run.controller_gains)] if run.controller_gains else []
     desired = [float(v) for v in run.desired_state]
     specs = plant_specs(run)
+    if run.controller == "trajectory":
+        specs.append(trajectory_spec(run, graph_file, controller_arm))
+        specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
+                              params={"desired_state": desired}))
+        if run.record:
+            specs.insert(0, recorder_spec(run))
+        if run.foxglove_port:
+            specs.insert(0, NodeSpec("underact_foxglove", "foxglove_bridge", "foxglove_bridge",
+                                     params={"port": int(run.foxglove_port)}))
+        return specs
     for which, exe in ((1, "collocated_controller"), (2, "noncollocated_controller")):
         # --outer-loop pid sets ki; pd leaves it to the files (0 in graph.yaml; a gains file
         # such as gains_breakaway.yaml may set it)
@@ -320,13 +428,17 @@ def record_path(run: RunConfig) -> str:
 
 def recorder_spec(run: RunConfig) -> NodeSpec:
     params = {"scenario": run.scenario, "run_metadata": json.dumps(run_metadata(run))}
-    if run.record_topics:
-        params["topics"] = [str(t) for t in run.record_topics]
+    trajectory = run.controller == "trajectory"
+    topics = run.record_topics or (TRAJECTORY_GRAPH_TOPICS if trajectory else ())
+    if topics:
+        params["topics"] = [str(t) for t in topics]
     # the barrier in both clock modes: the plant (lockstep or realtime) starts when it sees its
     # joint_states readers, and the recorder's comes only once it has matched a writer on every
     # other topic it records, so the bag has every topic from the run's first sample
-    recorded = {t.lstrip("/") for t in run.record_topics} if run.record_topics else set(ALWAYS_PUBLISHED)
-    ready = [t for t in ALWAYS_PUBLISHED if t in recorded]
+    published = ((itf.COMMAND_TOPIC, itf.REFERENCE_TOPIC, itf.TRAJECTORY_DESIRED_TOPIC) if trajectory
+                 else ALWAYS_PUBLISHED)
+    recorded = {t.split(":", 1)[0].lstrip("/") for t in topics} if topics else set(ALWAYS_PUBLISHED)
+    ready = [t for t in published if t in recorded]
     if ready:
         params["ready_topics"] = ready
     if run.record != "auto":
@@ -335,7 +447,8 @@ def recorder_spec(run: RunConfig) -> NodeSpec:
 
 
 # ----------------------------------------------------------------------------- the realtime form
-REALTIME_NODES = ("control_loop", "plant_simulator", "board_driver", "controller1", "controller2", "supervisor")
+REALTIME_NODES = ("control_loop", "plant_simulator", "board_driver", "controller1", "controller2", "supervisor",
+                  "trajectory_controller")
 
 
 def resolved_form(run: RunConfig) -> str:
@@ -406,6 +519,8 @@ def realtime_params_file(run: RunConfig, directory: str | None = None) -> str:
             "cpu_affinity": int(run.loop_cpu())}
     if run.excitation:
         loop["excitation"] = excitation_for(run).to_json()
+    if run.controller != "switched":
+        loop["controller"] = run.controller
     if run.figures_report:
         loop["figures_report"] = os.path.abspath(run.figures_report)
     if run.record:

@@ -74,6 +74,12 @@ def reference_rows() -> list:
     return [desired_state_param()]
 
 
+def trajectory_controller_rows() -> list:
+    from underact_control import trajectory_node
+    from underact_ros.parameters import desired_state_param
+    return arm_rows() + list(trajectory_node.TRAJECTORY_PARAMETERS) + [desired_state_param()]
+
+
 def board_driver_rows() -> list:
     from underact_board_driver import driver_node
     return list(driver_node.session_parameters()) + motor_rows() + list(driver_node.NODE_PARAMETERS)
@@ -101,6 +107,9 @@ def graph_nodes() -> list:
                   "With `switching_rule` improved, a rule field left at its default takes the preset's value, "
                   "and the node then sets the parameter to it."),
         NodeEntry("reference", "underact_control", "reference", reference_rows),
+        NodeEntry("trajectory_controller", "underact_control", "trajectory_controller", trajectory_controller_rows,
+                  "In place of controller1, controller2 and supervisor (`bringup --controller trajectory`); the "
+                  "realtime control process's `trajectory_controller` node declares the same rows."),
         NodeEntry("board_driver", "underact_board_driver", "board_driver", board_driver_rows),
         NodeEntry("recorder", "underact_bag", "recorder", recorder_rows),
         NodeEntry("foxglove_bridge", "underact_foxglove", "foxglove_bridge", foxglove_bridge_rows),

@@ -158,21 +158,23 @@ class ReferenceFollower:
 # ----------------------------------------------------------------------------- the realtime process
 def reference_change(value, notices):
     """The realtime control process's change for a new /reference: `apply(controller)` runs at
-    a cycle boundary (underact_realtime.loop.ControlLoop.submit), so the one SwitchedController
-    takes it for every part of the law from the same sample; it notes (value, stamp of the last
-    sample before it) in `notices`, which `log_reference_notices` logs off the loop."""
+    a cycle boundary (underact_realtime.loop.ControlLoop.submit), so the one controller (the
+    SwitchedController, or the TrajectoryController in its place) takes it for every part of
+    the law from the same sample; it notes (value, stamp of the last sample before it) in
+    `notices`, which `log_reference_notices` logs off the loop."""
     value = tuple(value)
 
     def apply(controller):
         if tuple(controller.reference) == value:
             return
         controller.set_reference(value)
-        notices.append((value, controller.last.stamp if controller.last is not None else None))
+        last = getattr(controller, "last", None)
+        notices.append((value, getattr(last, "stamp", None)))
     return apply
 
 
-def log_reference_notices(node, notices):
+def log_reference_notices(node, notices, who: str = "controller1, controller2 and supervisor"):
     while notices:
         value, after = notices.popleft()
         where = "from the first sample" if after is None else f"from the sample after stamp {after} ns"
-        node.get_logger().info(f"desired state now {list(value)} {where} (controller1, controller2 and supervisor)")
+        node.get_logger().info(f"desired state now {list(value)} {where} ({who})")

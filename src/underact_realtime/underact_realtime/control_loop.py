@@ -51,6 +51,20 @@ Parameters of node control_loop:
                      `excitation` publishes torque_command (the excitation's torque of each
                      sample, clipped to its torque limit), and only joint_states and
                      torque_command are published and recorded (`bringup --excitation`)
+  controller         switched (default: controller1, controller2 and supervisor) or trajectory: the
+                     loop runs underact_core.tracking's TrajectoryController in place of both
+                     controllers and the supervisor; node `trajectory_controller` (the graph node's
+                     Param table: plan_file, torque_limit, conditions, arm.*, desired_state) publishes
+                     torque_command and trajectory/desired, takes /reference, and only those and
+                     joint_states are published and recorded (`bringup --controller trajectory`).
+                     The plan is made (or plan_file's loaded) before the hardware starts, from the
+                     state of sample 0: the simulator's initial_state, the origin on the board (its
+                     handshake zeroes the encoders of an arm at rest), so the loop never waits for a
+                     solver at its first sample.  A new reference replans in a thread while the pose
+                     is held in real time, within its sample in virtual time (lockstep, board time:
+                     deterministic).  Recording, the plan in use is saved beside the bag as
+                     <bag without .mcap>.plan.npz and its metadata (Plan.metadata(), the file, how it
+                     was made) is the bag's record underact.plan
 """
 from __future__ import annotations
 
@@ -69,7 +83,8 @@ from std_msgs.msg import Float64
 from underact_core.closed_loop import Rates, steps_for
 from underact_core.control_laws import COLLOCATED, GAIN_FIELDS, NONCOLLOCATED, OuterLoopGains
 from underact_core.hardware import SimulatedHardware
-from underact_core.interfaces import ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC, STATE_TOPIC
+from underact_core.interfaces import (ACTIVE_TOPIC, COMMAND_TOPIC, CONTROLLER_TORQUE_TOPIC, ENERGY_TOPIC, STATE_TOPIC,
+                                      TRAJECTORY_DESIRED_TOPIC)
 from underact_core.errors import ParameterError
 from underact_ros.parameters import (Param, declare, declare_arm, declare_float, declare_motor_in_loop,
                                      declare_parameters, declare_parameter, desired_state_param,
@@ -289,6 +304,62 @@ class ExcitationNode(Node):
                                f"elbow {peaks['elbow_speed']:.2f} rad/s")
 
 
+# the trajectory controller (`bringup --controller trajectory`) publishes the sample, the torque
+# and its plan's desired state
+TRAJECTORY_TOPICS = (STATE_TOPIC, COMMAND_TOPIC, TRAJECTORY_DESIRED_TOPIC)
+CONTROLLERS = ("switched", "trajectory")
+
+
+class TrajectoryParameters(Node):
+    """trajectory_controller: in place of controller1, controller2 and supervisor, the node of
+    the TrajectoryController the loop runs: the graph node's parameters
+    (underact_control.trajectory_node), torque_command, trajectory/desired, and /reference as
+    the supervisor takes it (queued, applied at a cycle boundary, logged off the loop)."""
+
+    def __init__(self, loop_ref):
+        super().__init__("trajectory_controller")
+        from underact_control.reference_input import ReferenceInput, log_reference_notices
+        from underact_control.trajectory_node import declare_trajectory
+        self.loop_ref = loop_ref
+        self.setup = declare_trajectory(self)
+        self.command_pub = self.create_publisher(Float64, COMMAND_TOPIC, reliable_qos())
+        self.desired_pub = self.create_publisher(JointState, TRAJECTORY_DESIRED_TOPIC, reliable_qos())
+        self.reference_notices = collections.deque()
+        self.reference_input = ReferenceInput(self, self.on_reference)
+        self.create_timer(0.1, lambda: log_reference_notices(self, self.reference_notices, "trajectory_controller"))
+        self.tracker = None             # the loop's GuardedTracker (ControlProcess.make_plan)
+        self.reported = (None, "")      # the plan and the planning error last logged
+        self.create_timer(0.1, self.log_tracker)
+        from underact_control.runtime_parameters import desired_after
+        from underact_ros.parameters import add_set_check
+        add_set_check(self, desired_after)
+        self.add_post_set_parameters_callback(lambda params: self.on_reference(desired_after(params)))
+
+    def on_reference(self, value):
+        from underact_control.reference_input import reference_change
+        loop = self.loop_ref()
+        if value is not None and loop is not None:
+            loop.submit(reference_change(value, self.reference_notices))
+
+    def log_tracker(self):
+        """New plans (a replan), failed plans: one line each, off the loop."""
+        t = self.tracker
+        if t is None:
+            return
+        from underact_control.trajectory_node import describe_plan
+        log = self.get_logger()
+        while t.errors:
+            log.error(t.errors.popleft())
+        plan, error = t.plan, t.planning_error
+        if plan is not None and plan is not self.reported[0]:
+            if self.reported[0] is not None:
+                log.info(f"replanned: {describe_plan(plan)}")
+            self.reported = (plan, self.reported[1])
+        if error and error != self.reported[1]:
+            log.warning(f"a plan failed: {error}")
+            self.reported = (self.reported[0], error)
+
+
 # ----------------------------------------------------------------------------- beside the loop
 class SidePublisher:
     """The loop's sink: takes each cycle's numbers, and in its own thread serializes them
@@ -300,7 +371,7 @@ class SidePublisher:
     the board path at 2048 Hz); a sleep releases the GIL with no Python around it."""
 
     def __init__(self, topics: dict, decimation: int, max_queue: int, bag=None, recorded=(), log=None,
-                 ack_every: int = 0, inline: bool = False, drain_period: float = 0.001):
+                 ack_every: int = 0, inline: bool = False, drain_period: float = 0.001, desired=None):
         # each topic published only while a reader is matched (sample_publisher.py): with
         # none, as in a lockstep run or beside the recording process, the 7 publishes would
         # cost CPU at every sample for no reader
@@ -318,6 +389,9 @@ class SidePublisher:
         self.log = log
         self.queue = collections.deque()
         self.drain_period = drain_period
+        # the trajectory controller: desired(stamp) -> (plan's state, feedforward) or None, for
+        # trajectory/desired (computed here, off the loop, only when published or recorded)
+        self.desired = desired
         self.closing = False
         self.dropped = 0
         self.published = 0
@@ -378,7 +452,7 @@ class SidePublisher:
         kept = []
         for topic, value in zip(LOOP_TOPICS, values):
             out = outs.get(topic)
-            if out is None:       # not published by this process (the excitation publishes two)
+            if out is None:       # not published by this process (the excitation publishes two, the tracker three)
                 continue
             send = publishing and out.readers() > 0
             keep = recording and topic in recorded
@@ -390,6 +464,18 @@ class SidePublisher:
                     self.published += 1
                 if keep:
                     kept.append((topic, payload))
+        desired_out = outs.get(TRAJECTORY_DESIRED_TOPIC)
+        if desired_out is not None and output is not None and self.desired is not None:
+            send = publishing and desired_out.readers() > 0
+            keep = recording and TRAJECTORY_DESIRED_TOPIC in recorded
+            desired = self.desired(sample.stamp) if (send or keep) else None
+            if desired is not None:
+                payload = cdr.joint_state(sample.stamp, desired[0], desired[1])
+                if send:
+                    desired_out.send(payload)
+                    self.published += 1
+                if keep:
+                    kept.append((TRAJECTORY_DESIRED_TOPIC, payload))
         if publishing and self.ack_every and k % self.ack_every == 0:
             from rclpy.duration import Duration
             for out in self.outs.values():
@@ -425,9 +511,10 @@ class SidePublisher:
             self.thread.join(timeout)
 
 
-def open_bag(path, topics, publishers, node, scenario, run_metadata_text, min_free_mb=16.0):
+def open_bag(path, topics, publishers, node, scenario, run_metadata_text, min_free_mb=16.0, sections_added=None):
     """The recording process for the loop's topics (by relative name), with the recorder's
-    metadata records; ParameterError (one line) when it cannot open the bag."""
+    metadata records (and `sections_added`: {section: {key: text}}, records underact.<section>,
+    e.g. the plan's); ParameterError (one line) when it cannot open the bag."""
     import socket
 
     from underact_bag.bagfile import DEFAULT_CHUNK_INTERVAL, RECORDER_RECORD, RUN_RECORD_PREFIX
@@ -446,8 +533,10 @@ def open_bag(path, topics, publishers, node, scenario, run_metadata_text, min_fr
         "publish_time": "header stamp when the type starts with a std_msgs/Header, else the sample stamp",
         "start_time_ns": str(time.time_ns()), "host": socket.gethostname()})]
     sections["software"] = {**software_version(), **sections.get("software", {})}
+    sections.update(sections_added or {})
     metadata += [(RUN_RECORD_PREFIX + name, section) for name, section in sections.items()]
-    channels = [(publishers[t].topic_name, GRAPH_TOPICS[t][0], profiles_to_yaml([publishers[t].qos_profile]))
+    types = {**{t: spec[0] for t, spec in GRAPH_TOPICS.items()}, TRAJECTORY_DESIRED_TOPIC: "sensor_msgs/msg/JointState"}
+    channels = [(publishers[t].topic_name, types[t], profiles_to_yaml([publishers[t].qos_profile]))
                 for t in topics]
     try:
         return RecordingProcess(path, channels, metadata, keys=topics,   # written by relative name
@@ -470,12 +559,23 @@ class ControlProcess:
         self.decimation = declare_count(n, "publish_decimation", 1, low=1)
         self.record = declare_string(n, "record", "")
         excitation = excitation_of(declare_string(n, "excitation", ""))
+        controller = declare_string(n, "controller", "switched")
+        if controller not in CONTROLLERS:
+            raise ParameterError(f"parameter controller must be one of {list(CONTROLLERS)}, got {controller!r}")
+        if controller == "trajectory" and excitation is not None:
+            raise ParameterError("parameter controller trajectory and parameter excitation exclude each other: "
+                                 "both replace the switched controller")
+        self.controller_kind = controller
         record_topics = list(declare(n, "record_topics", list(LOOP_TOPICS)))
         topics = LOOP_TOPICS
         if excitation is not None:
             topics = EXCITATION_TOPICS
             if record_topics == list(LOOP_TOPICS):      # the default: all the excitation publishes
                 record_topics = list(EXCITATION_TOPICS)
+        elif controller == "trajectory":
+            topics = TRAJECTORY_TOPICS
+            if record_topics == list(LOOP_TOPICS):      # the default: all the tracker publishes
+                record_topics = list(TRAJECTORY_TOPICS)
         for t in record_topics:
             if t not in topics:
                 raise ParameterError(f"parameter record_topics: {t!r} is not one of the loop's topics {list(topics)}")
@@ -506,7 +606,16 @@ class ControlProcess:
         virtual_time = mode == "lockstep" or getattr(self.hw_node, "virtual_time", False)
         rate = self.hardware.rate
         self.excitation = None
-        if excitation is not None:
+        self.trajectory = None
+        plan_sections = None
+        if controller == "trajectory":
+            # in place of both controllers and the supervisor: the tracker of a plan made now
+            self.controllers, self.supervisor = [], None
+            self.trajectory = TrajectoryParameters(ref)
+            plan, plan_sections = self.make_plan(kind, rate, virtual_time)
+            publishers = {STATE_TOPIC: self.hw_node.state_pub, COMMAND_TOPIC: self.trajectory.command_pub,
+                          TRAJECTORY_DESIRED_TOPIC: self.trajectory.desired_pub}
+        elif excitation is not None:
             # in place of both controllers and the supervisor: the excitation's torque of each sample
             self.controllers, self.supervisor = [], None
             self.excitation = ExcitationNode(excitation, rate)
@@ -533,12 +642,22 @@ class ControlProcess:
         self.publishers = publishers
         bag = None
         if self.record:
-            bag = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata,
-                           min_free_mb)
+            saved = None
+            if plan_sections is not None:       # the plan beside the bag, and where it is in the bag
+                saved = self.save_plan(plan, os.path.abspath(self.record))
+                plan_sections["plan"]["file"] = saved
+            try:
+                bag = open_bag(os.path.abspath(self.record), record_topics, publishers, n, scenario, run_metadata,
+                               min_free_mb, plan_sections)
+            except ParameterError:
+                if saved is not None and saved != os.path.abspath(self.trajectory.setup.plan_file or ""):
+                    os.remove(saved)            # no bag: no plan beside it either
+                raise
         self.bag = bag
         self.sink = SidePublisher(publishers, self.decimation, max_queue, bag, record_topics,
                                   log=n.get_logger().error, ack_every=500 if virtual_time else 0,
-                                  inline=virtual_time)
+                                  inline=virtual_time,
+                                  desired=self.control.desired if self.trajectory is not None else None)
         self.loop = ControlLoop(self.hardware, self.control, self.sink, mode, self.hw_node.steps, stop,
                                 wait_for_sink=virtual_time)
         self.virtual_time = virtual_time
@@ -547,10 +666,58 @@ class ControlProcess:
         n.get_logger().info(f"{kind} hardware at {rate:g} Hz, {mode} loop, publishing every {self.decimation} "
                             f"sample(s)" + (f", recording {record_topics} to {bag.path}" if bag else ""))
 
+    def make_plan(self, kind: str, rate: float, virtual_time: bool):
+        """The TrajectoryController the loop runs, prepared on the state of sample 0 before the
+        hardware starts: (its plan, the plan's metadata sections for the bag)."""
+        from underact_core.planning import PlanningError
+        from underact_control.trajectory_node import describe_plan, make_tracker, same_state
+        node = self.trajectory
+        s = node.setup
+        log = node.get_logger()
+        if abs(s.control_rate - rate) > 1e-9:
+            log.warning(f"control_rate {s.control_rate:g} Hz ignored: the loop runs at the hardware's {rate:g} Hz")
+        # virtual time (lockstep, board time): a new reference is planned within its sample, so
+        # the run does not depend on how long the solver takes; real time: in a thread
+        background = s.background and not virtual_time
+        tracker = make_tracker(s, rate, background)
+        # sample 0's state: the simulator's initial state; on the board the origin (the handshake
+        # zeroes the encoders of the arm at rest)
+        x0 = tuple(self.hardware.sample().x) if kind == "sim" else (0.0, 0.0, 0.0, 0.0)
+        if s.plan is not None and not same_state(tuple(float(v) for v in s.plan.x0), x0, 1e-6):
+            log.warning(f"plan_file's plan starts at {[float(v) for v in s.plan.x0]}, the arm at {list(x0)}: "
+                        f"tracked from there")
+        try:
+            plan = tracker.prepare(x0)
+        except PlanningError as exc:
+            raise ParameterError(f"no plan from {list(x0)} to {list(s.desired)}: {exc}") from None
+        self.control = tracker
+        node.tracker = tracker          # its errors and new plans are logged by the node, off the loop
+        source = f"loaded from {os.path.abspath(s.plan_file)}" if s.plan is not None else "planned at start"
+        log.info(f"trajectory controller in place of the controllers and the supervisor at {rate:g} Hz, "
+                 f"{describe_plan(plan)} ({source}); new references replanned "
+                 + ("in the background, the pose held meanwhile" if background else "within their sample"))
+        return plan, {"plan": {**plan.metadata(), "source": source}}
+
+    def save_plan(self, plan, record: str) -> dict:
+        """Save the plan beside the recording; the bag record's keys that say where."""
+        from underact_control.trajectory_node import plan_path_for
+        path = plan_path_for(record)
+        if os.path.exists(path) and not (self.trajectory.setup.plan_file and
+                                         os.path.abspath(self.trajectory.setup.plan_file) == path):
+            raise ParameterError(f"the plan's file {path} beside the recording exists already; choose another "
+                                 f"record path")
+        try:
+            os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+            plan.save(path)
+        except OSError as exc:
+            raise ParameterError(f"cannot save the plan to {path}: {exc.strerror or exc}") from None
+        self.trajectory.get_logger().info(f"plan saved to {path}")
+        return path
+
     @property
     def nodes(self):
-        return [n for n in (self.node, self.hw_node, *self.controllers, self.supervisor, self.excitation)
-                if n is not None]
+        return [n for n in (self.node, self.hw_node, *self.controllers, self.supervisor, self.excitation,
+                            self.trajectory) if n is not None]
 
     def wait_for_readers(self):
         if self.wait_for <= 0:
@@ -618,6 +785,8 @@ class ControlProcess:
         except (AttributeError, OSError):
             pass
         self.sink.close()
+        if self.trajectory is not None:
+            self.control.close()        # its planning thread, if a reference was replanned in one
         for pub in self.publishers.values():
             from rclpy.duration import Duration
             pub.wait_for_all_acked(Duration(seconds=2.0))
