@@ -17,7 +17,7 @@ the same draws for every controller (the controllers on the nominal model).
 
 Last line, JSON: {"x1": {"optimal": {"settling", "final", "peak_torque"}, "thesis": {...},
 "improved": {...}}, ..., "xd4": {...}, "plan_time_s": s, "robust_share": {"optimal", "thesis",
-"improved"}, "draws": n}.  Targets: x3 optimal settles in <= 3 s and ends within 0.005 rad;
+"improved"}} (the draws: the line above it).  Targets: x3 optimal settles in <= 3 s and ends within 0.005 rad;
 x1..x3 optimal settle at least 3 times sooner than eq. 3.37; plan_time_s <= 2.
 """
 
@@ -88,7 +88,7 @@ def main() -> int:
     print(f"targets: x3 settles <= 3 s: {x3['settling']}; ends within 0.005 rad: {max(x3['final'])}; "
           + "; ".join(f"{c} {result[c]['thesis']['settling']} / {result[c]['optimal']['settling']} >= 3x"
                       for c in ("x1", "x2", "x3")) + f"; plan_time_s <= 2: {t_plan:.3f}", flush=True)
-    result.update({"plan_time_s": round(t_plan, 4), "robust_share": share, "draws": a.draws})
+    result.update({"plan_time_s": round(t_plan, 4), "robust_share": share})
     benchlib.print_result(result)
     return 0
 
