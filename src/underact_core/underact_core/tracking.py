@@ -34,16 +34,21 @@ runs the same plan and gains (the plan is made from arm 0's state) and the same 
 as a single arm, so each arm equals the scalar loop's to the bit as long as no replan
 happens; on arrays the controller never replans (the arms would need plans of their own).
 
-background=True (the realtime process): plans run in a worker thread; until one is ready
+background=True (the realtime process): plans run in a worker process of their own (spawned
+once, at the first background plan or at prepare()); until one is ready
 step() holds the present pose (the shoulder PD on the q1 seen when the hold began, the elbow
-free).  background=False (simulate, lockstep): plans are made inside step(), deterministic.
+free).  A process, not a thread: the plan's and the track's Python work would hold the GIL
+in turns with the loop, and a 2048 Hz loop then misses its periods for as long as the plan
+takes (100-190 ms a replan, measured with a thread).  background=False (simulate, lockstep):
+plans are made inside step(), deterministic.
 Not thread safe apart from that: one caller (the loop).
 """
 from __future__ import annotations
 
 import functools
 import math
-from concurrent.futures import ThreadPoolExecutor
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,6 +170,18 @@ class _Track:
         self.gains = [tuple(float(v) for v in row) for row in K]
 
 
+def plan_and_track(model: ArmParameters, x0, goal, plan_config: PlanConfig, control_rate: float,
+                   tracking: TrackingConfig) -> _Track:
+    """A plan from x0 to goal and its track: what the background planner process computes."""
+    plan = plan_point_to_point(model, x0, goal, plan_config)
+    return _Track(plan, control_rate, tracking)
+
+
+def _load_planner() -> None:
+    """The background planner's first task: import CasADi before the first plan is asked for."""
+    import casadi  # noqa: F401
+
+
 def _check_state(values, name) -> tuple:
     try:
         x = tuple(float(v) for v in values)
@@ -230,8 +247,14 @@ class TrajectoryController:
 
     # ------------------------------------------------------------ planning
     def _make_track(self, x0) -> _Track:
-        plan = plan_point_to_point(self.model, x0, self._reference, self.plan_config)
-        return _Track(plan, self.control_rate, self.tracking)
+        return plan_and_track(self.model, x0, self._reference, self.plan_config, self.control_rate, self.tracking)
+
+    def _planner(self) -> ProcessPoolExecutor:
+        """The background planner: one spawned worker process, importing the planner at once."""
+        if self._executor is None:
+            self._executor = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+            self._executor.submit(_load_planner)
+        return self._executor
 
     def _use(self, plan_or_track):
         self._track = plan_or_track if isinstance(plan_or_track, _Track) else \
@@ -249,6 +272,8 @@ class TrajectoryController:
             return self._track.plan
         self._pending = None
         self._use(self._make_track(self._first_arm(x)))
+        if self.background:
+            self._planner()          # the planner process starts now, before the loop's clock
         return self._track.plan
 
     def set_reference(self, x_desired):
@@ -272,9 +297,9 @@ class TrajectoryController:
             self._use(self._make_track(x0))
             return
         if self._pending is None:
-            if self._executor is None:
-                self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="planner")
-            self._pending = (self._executor.submit(self._make_track, x0), self._reference)
+            self._pending = (self._planner().submit(plan_and_track, self.model, x0, self._reference,
+                                                    self.plan_config, self.control_rate, self.tracking),
+                             self._reference)
 
     def _collect(self) -> None:
         """A background plan that is ready becomes the track (a failed one is noted)."""
@@ -292,9 +317,13 @@ class TrajectoryController:
             self._hold_q1 = None
 
     def close(self) -> None:
-        """Stop the planning thread (background mode)."""
+        """Stop the planner process (background mode), a plan it is making with it."""
         if self._executor is not None:
+            workers = list(getattr(self._executor, "_processes", {}).values())
             self._executor.shutdown(wait=False, cancel_futures=True)
+            for w in workers:
+                if w.is_alive():
+                    w.terminate()
             self._executor = None
 
     # ------------------------------------------------------------ one sample
