@@ -119,6 +119,21 @@ def test_the_realtime_form_composes_the_trajectory_controllers_parameters(tmp_pa
     assert p["arm"]["m1"] == 0.12
 
 
+def test_on_a_board_the_plan_keeps_within_the_motor_unless_told_otherwise(tmp_path):
+    """Through the board the Table 5.2 motor stands between the command and the arm: the plan
+    respects its voltage (the realistic set) unless --conditions says which set."""
+    import yaml
+    for given, expected in (("", "realistic"), ("thesis", "thesis")):
+        run = RunConfig(scenario="xd1", initial_state=(0.0, 0.0, 0.0, 0.0), desired_state=XD1, controller="trajectory",
+                        board_port=str(tmp_path / "board"), emulate_board=True, conditions=given)
+        with open(realtime_params_file(run, str(tmp_path))) as f:
+            p = yaml.safe_load(f)["trajectory_controller"]["ros__parameters"]
+        assert p["conditions"] == expected, given
+    simulated = RunConfig(scenario="xd1", initial_state=(0.0, 0.0, 0.0, 0.0), desired_state=XD1,
+                          controller="trajectory")
+    assert {s.name: s for s in graph_for(simulated)}["trajectory_controller"].params["conditions"] == ""
+
+
 def test_the_plan_goes_beside_the_recording():
     assert plan_path_for("/b/run.mcap") == "/b/run.plan.npz"
     assert plan_path_for("/b/2024_x3") == "/b/2024_x3.plan.npz"

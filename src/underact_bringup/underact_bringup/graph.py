@@ -262,6 +262,13 @@ def plan_torque_limit(run: RunConfig) -> float:
     return float(run.torque_limit) if run.torque_limit > 0 else STALL_TORQUE
 
 
+def plan_conditions(run: RunConfig) -> str:
+    """The condition set the plan respects: the run's, or on a board (none given) `realistic`:
+    the Table 5.2 motor stands between the command and the arm there, so the plan must keep
+    within its voltage as well as its torque."""
+    return run.conditions or ("realistic" if run.board_port else "")
+
+
 def controller_model_of(run: RunConfig):
     """The controllers' arm (the plant's file without --controller-arm), from its params file."""
     import yaml
@@ -296,7 +303,7 @@ def plan_for_graph(run: RunConfig, path: str, out=None):
         x0, goal = start_state(run), tuple(float(v) for v in run.desired_state)
         try:
             plan = plan_point_to_point(controller_model_of(run), x0, goal,
-                                       plan_config_for(plan_torque_limit(run), run.conditions))
+                                       plan_config_for(plan_torque_limit(run), plan_conditions(run)))
             plan.save(path)
         except PlanningError as exc:
             raise ParameterError(f"no plan from {list(x0)} to {list(goal)}: {exc}") from None
@@ -310,7 +317,7 @@ def plan_for_graph(run: RunConfig, path: str, out=None):
 def trajectory_spec(run: RunConfig, graph_file: str, controller_arm: str) -> NodeSpec:
     """The trajectory_controller node in place of both controllers and the supervisor."""
     params = {"control_rate": float(run.control_rate), "desired_state": [float(v) for v in run.desired_state],
-              "torque_limit": plan_torque_limit(run), "conditions": run.conditions,
+              "torque_limit": plan_torque_limit(run), "conditions": plan_conditions(run),
               "plan_file": os.path.abspath(run.plan_file) if run.plan_file else "",
               # real time: a new reference is planned in a thread while the pose is held; lockstep
               # and board time: within its sample, deterministic
