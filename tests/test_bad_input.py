@@ -36,6 +36,8 @@ def start_alone(package, executable, params, timeout=20):
     ("underact_control", "supervisor", {"switching_rule": "calm"}, "switching_rule"),
     ("underact_control", "supervisor", {"terminal_exit_ratio": 0.5}, "terminal_exit_ratio"),
     ("underact_control", "collocated_controller", {"compensation_velocity_scale": -0.02}, "compensation_velocity_scale"),
+    ("underact_control", "collocated_controller", {"rest_speed": [0.1, -0.2]}, "rest_speed"),
+    ("underact_control", "noncollocated_controller", {"rest_speed": [0.1]}, "rest_speed"),
     ("underact_sim", "plant_simulator", {"motor_in_loop": "yes"}, "motor_in_loop"),
     ("underact_sim", "plant_simulator", {"motor_in_loop": True, "motor.Ra": 0.0}, "Ra"),
     ("underact_realtime", "control_loop", {"cpu_affinity": 4096}, "cpu_affinity"),

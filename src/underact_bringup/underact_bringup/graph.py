@@ -24,11 +24,12 @@ from .processes import NodeSpec
 # ki = kp * 1 s^-1 (integral time 1 s), which keeps s^3 + kv s^2 + kp s + ki stable.
 PID_INTEGRAL_GAINS = {1: THESIS_GAINS[1][0], 2: THESIS_GAINS[2][0]}
 
-# On the board the controllers see filtered encoder velocities, never exactly zero: they
-# compensate Coulomb friction with tanh(dq / 0.02), not with the exact sign of the simulated
-# controllers (in an in-process emulation of the encoders and filter, the exact sign ends x_d1..x_d4 at
-# 0.010-0.024 rad against 0.003-0.009 rad; docs/friction.md section 7).
-BOARD_COMPENSATION_VELOCITY_SCALE = 0.02
+# On the board the controllers see filtered encoder velocities, never exactly zero.  They keep
+# the exact Coulomb law with a rest-speed deadband of one encoder count through the driver's
+# filter at the stream rate (board_rest_speed; docs/friction.md "Measured velocities"): with
+# the board's sensing emulated in process it ends x_d1..x_d4 (1 kHz, `realistic`) within
+# 0.0044 rad, against 0.0027-0.0092 rad with the regularised tanh(dq / 0.02) compensation the
+# board path used before and 0.0061-0.0244 rad with the exact test dq == 0.
 
 
 def config_dir() -> str:
@@ -332,6 +333,20 @@ REALTIME_REFERENCE_LEAD = 0.2
 EMULATOR_PRIORITY = 90     # board_emulator's SCHED_FIFO priority in real time (the loop asks 80)
 
 
+def board_rest_speed(run: RunConfig) -> list:
+    """The controllers' rest_speed on the board path (rad/s, shoulder and elbow): one encoder
+    count through the driver's velocity filter, underact_core.sensing.rest_speed, from
+    board_driver.yaml's encoder (ppr, quadrature) and velocity_cutoff_hz at the stream rate,
+    which is the run's control rate (plant_specs)."""
+    from underact_board_driver.encoders import EncoderGeometry
+    from underact_core.sensing import rest_speed
+    v = node_parameters([config_file("board_driver.yaml")], "board_driver")
+    ppr, quadrature = v.get("encoder.ppr", [1072.0, 1024.0]), int(v.get("encoder.quadrature", 4))
+    cutoff = float(v.get("velocity_cutoff_hz", 50.0))
+    return [rest_speed(EncoderGeometry(float(n), quadrature).radians_per_count, cutoff, 1.0 / float(run.control_rate))
+            for n in ppr]
+
+
 def plant_specs(run: RunConfig) -> list:
     """The simulator, or on the hardware path the board driver (and the emulator if asked)."""
     # the two controllers (or the trajectory controller)
@@ -392,8 +407,8 @@ def sim_graph(run: RunConfig) -> list:
         specs.append(NodeSpec("underact_control", exe, f"controller{which}",
                               params_files=[graph_file, controller_arm, *gains],
                               params={**pid, "control_rate": float(run.control_rate), "desired_state": desired,
-                                      "compensation_velocity_scale":
-                                          BOARD_COMPENSATION_VELOCITY_SCALE if run.board_port else 0.0}))
+                                      "compensation_velocity_scale": 0.0,
+                                      "rest_speed": board_rest_speed(run) if run.board_port else [0.0, 0.0]}))
     specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
                           params={"desired_state": desired, "switching_rule": run.switching_rule,
                                   "hysteresis_ratio": float(run.hysteresis_ratio),

@@ -59,7 +59,7 @@ def controller_rows(which: int) -> Callable[[], list]:
         from underact_control import controller_node
         from underact_ros.parameters import control_rate_param, desired_state_param
         return (list(controller_node.gain_parameters(which)) + [control_rate_param(100.0)] + arm_rows()
-                + [controller_node.COMPENSATION_VELOCITY_SCALE, desired_state_param()])
+                + [controller_node.COMPENSATION_VELOCITY_SCALE, controller_node.REST_SPEED, desired_state_param()])
     return rows
 
 

@@ -11,8 +11,11 @@ PID integral twice.
 Parameters: arm.<field> (the controller's model; may differ from the plant's), kp, kv
 (thesis gains by default), ki (0 = PD, the thesis' main design), integral_limit,
 control_rate (Hz; the PID integration step), desired_state, compensation_velocity_scale
-(0: compensate Coulomb friction with the arm's own law; > 0: with tanh(dq / this), for
-measured velocities: the board path sets 0.02, docs/friction.md section 7).
+(0: compensate Coulomb friction with the arm's own law; > 0: with tanh(dq / this)),
+rest_speed (shoulder, elbow rad/s: with the arm's own law, a joint with |dq| <= this counts as
+at rest; 0 = exactly 0.0, the simulated plant's; on the board path the bringup sets the
+deadband of the encoders and the driver's filter, underact_core.sensing.rest_speed,
+docs/friction.md "Measured velocities").
 The gains and desired_state can be set while the node runs, and take effect from the next
 sample; the rest is refused then (runtime_parameters.py).
 """
@@ -41,6 +44,20 @@ from .runtime_parameters import controller_after, follow_sets
 COMPENSATION_VELOCITY_SCALE = Param(
     "compensation_velocity_scale", 0.0, "0: compensate Coulomb friction with the arm's own law; eps > 0: with "
     "tanh(dq / eps), for measured velocities (the board path: 0.02)", low=0.0)
+
+
+REST_SPEED = Param(
+    "rest_speed", (0.0, 0.0), "rad/s (shoulder, elbow): with the arm's own Coulomb law, a joint with |dq| <= this "
+    "counts as at rest and is compensated for the friction it meets moving as commanded; 0 = exactly at rest "
+    "(the simulated plant's exact velocities); the board path: one encoder count through the driver's filter, "
+    "(1 - a) rad_per_count / dt", kind="float_list", length=2)
+
+
+def rest_speed_from_parameters(node) -> tuple:
+    """rest_speed, checked (two numbers >= 0): the controller's rest-speed deadband.  Shared
+    with the realtime control process."""
+    from underact_core.sensing import check_rest_speeds
+    return check_rest_speeds(declare_parameter(node, REST_SPEED), "parameter rest_speed")
 
 
 def gain_parameters(which: int) -> tuple:
@@ -75,7 +92,8 @@ class ControllerNode(Node):
         p = declare_parameters(self, gain_parameters(which) + (control_rate_param(100.0),))
         gains = OuterLoopGains(**{name: p[name] for name in GAIN_FIELDS})
         self.dt = 1.0 / p["control_rate"]
-        self.controller = PartlyStableController(which, controller_model_from_parameters(self), gains)
+        self.controller = PartlyStableController(which, controller_model_from_parameters(self), gains,
+                                                 rest_speed=rest_speed_from_parameters(self))
         self.reference = ReferenceFollower(self)
         self.last_stamp = None
         self.last_torque = 0.0
@@ -93,7 +111,8 @@ class ControllerNode(Node):
         follow_sets(self, lambda params: controller_after(self.controller.gains, params), self.apply_parameters)
         kind = "collocated" if which == COLLOCATED else "non-collocated"
         self.get_logger().info(f"{kind} PFL, kp {gains.kp:g} kv {gains.kv:g} ki {gains.ki:g}, "
-                               f"desired {list(self.reference.value)}")
+                               f"rest speed {self.controller.rest_speed[0]:.4g} / {self.controller.rest_speed[1]:.4g} "
+                               f"rad/s, desired {list(self.reference.value)}")
 
     def apply_parameters(self, gains, desired):
         if gains != self.controller.gains:

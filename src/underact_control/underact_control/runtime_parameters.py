@@ -9,7 +9,7 @@ refused, with the reason, where it cannot:
   and the switching rule's fields take effect from the next sample; a controller keeps its
   integral state;
 - desired_state becomes the node's desired state (in the control process, the loop's);
-- every other parameter (the model arm.*, control_rate, compensation_velocity_scale,
+- every other parameter (the model arm.*, control_rate, compensation_velocity_scale, rest_speed,
   switching_rule, ...) is fixed once the node runs: its row is not marked `runtime`, and
   underact_ros.parameters refuses a set of it with "<name> cannot change while running".
 

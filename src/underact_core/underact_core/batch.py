@@ -34,7 +34,7 @@ from .interfaces import sample_time_ns
 from .metrics import DEFAULT_BAND
 from .errors import ParameterError
 from .model import ArmParameters, BatchArm, DCMotor, integrate_batch, saturate
-from .sensing import check_cutoff_hz, filtered_velocity, low_pass_coefficient
+from .sensing import check_cutoff_hz, filtered_velocity, low_pass_coefficient, rest_speed
 from .switched_controller import SwitchedController
 from .switching import SwitchingConfig
 
@@ -74,7 +74,7 @@ class Sensor:
     the board driver's first-order low-pass (underact_core.sensing) when
     velocity_cutoff_hz > 0; with delay_samples 1 the controllers at sample k get the
     measurement of sample k - 1 (the first sample's at k = 0).  radians_per_count 0 leaves
-    a joint unquantised.
+    a joint unquantised.  simulate() takes the same Sensor for one arm (floats).
     """
     radians_per_count: tuple = (0.0, 0.0)
     delay_samples: int = 0
@@ -90,10 +90,20 @@ class Sensor:
 
     def quantise(self, q, joint: int):
         r = self.radians_per_count[joint]
-        return q if r == 0.0 else np.floor(q / r + 1e-9) * r
+        if r == 0.0:
+            return q
+        if isinstance(q, np.ndarray):
+            return np.floor(q / r + 1e-9) * r
+        return math.floor(q / r + 1e-9) * r
 
-    def reader(self, n: int, control_dt: float) -> "SensorReader":
-        """What the controllers of N arms see, sample after sample (a fresh history)."""
+    def rest_speeds(self, control_dt: float) -> tuple:
+        """The rest-speed deadband this sensing gives each joint at the control period
+        (sensing.rest_speed: one count through the velocity filter), rad/s."""
+        return tuple(rest_speed(r, self.velocity_cutoff_hz, control_dt) for r in self.radians_per_count)
+
+    def reader(self, n, control_dt: float) -> "SensorReader":
+        """What the controllers of N arms see, sample after sample (a fresh history); n None:
+        one arm, on floats (simulate())."""
         return SensorReader(self, n, control_dt)
 
 
@@ -110,7 +120,7 @@ class SensorReader:
         s = self.sensor
         angles = (s.quantise(x[0], 0), s.quantise(x[2], 1))
         if self.previous_angles is None:
-            self.speeds = (np.zeros(self.n), np.zeros(self.n))
+            self.speeds = (0.0, 0.0) if self.n is None else (np.zeros(self.n), np.zeros(self.n))
         else:
             self.speeds = tuple(filtered_velocity(self.speeds[j], (angles[j] - self.previous_angles[j]) / self.dt,
                                                   self.a) for j in (0, 1))
@@ -158,7 +168,7 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
                    switching: SwitchingConfig = SwitchingConfig(), torque_limit: float = STALL_TORQUE,
                    only_controller: int | None = None, motor: DCMotor | None = None,
                    stiction_aware: bool = True, band: float = DEFAULT_BAND, record: bool = False,
-                   sensor: Sensor | None = None, control=None) -> BatchResult:
+                   sensor: Sensor | None = None, control=None, rest_speed=(0.0, 0.0)) -> BatchResult:
     """simulate() for N arms at once; x0 has shape (N, 4).
 
     plant: one ArmParameters for all arms, or a BatchArm (one per arm); the controllers use
@@ -166,6 +176,7 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
     gains1, gains2: OuterLoopGains shared by all arms, or BatchGains.
     sensor: None gives the controllers the exact state (as simulate()); a Sensor quantises
     and delays what they see (the plant and the figures keep the exact state).
+    rest_speed: the controllers' rest-speed deadband, as simulate()'s (shared by all arms).
     control: as simulate()'s, a controller object run instead of the switched controller
     (tracking.TrajectoryController: one plan and its gains for all arms); it must step arrays.
     """
@@ -185,7 +196,8 @@ def simulate_batch(plant, x0, x_desired, duration: float, rates: Rates = Rates()
     if control is None:
         model = controller_model if controller_model is not None else plant
         control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
-                                     only_controller=only_controller, stiction_aware=stiction_aware)
+                                     only_controller=only_controller, stiction_aware=stiction_aware,
+                                     rest_speed=rest_speed)
     else:
         check_control(control, x_desired)
     xd = control.reference

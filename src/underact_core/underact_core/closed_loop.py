@@ -86,7 +86,7 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
              switching: SwitchingConfig = SwitchingConfig(),
              torque_limit: float = STALL_TORQUE, only_controller: int | None = None,
              motor: DCMotor | None = None, stiction_aware: bool = True, rollout=None,
-             control=None) -> Trajectory:
+             control=None, rest_speed=(0.0, 0.0), sensor=None) -> Trajectory:
     """Run the switched closed loop in one process and return the sampled trajectory.
 
     only_controller 1 or 2 forces that controller at every sample; None (or 0) lets the
@@ -96,26 +96,34 @@ def simulate(plant: ArmParameters, x0, x_desired, duration: float,
     The named condition sets give these: simulate(..., **conditions.REALISTIC.simulate_kwargs()).
     stiction_aware: the controllers' friction compensation for a joint at rest
     (control_laws); False is sgn(0) = 0.
+    rest_speed: the controllers' rest-speed deadband, rad/s, one number or (shoulder, elbow):
+    a joint with |dq| <= it takes the at-rest branch (control_laws); 0, the default, is the
+    exact test for this plant's exact velocities.
+    sensor: a batch.Sensor (encoder quantisation, the driver's velocity filter, a delay) between
+    the plant and the controllers, as simulate_batch's; None gives them the exact state.  The
+    trajectory keeps the plant's exact state either way.
     rollout: a rollout.RolloutConfig puts the rollout rule over `switching` (rollout.py).
     control: a controller object with SwitchedController.step's shape (step(stamp, x) ->
     ControlOutput, `switches`, `reference`), e.g. tracking.TrajectoryController, run instead of
     the switched controller (the gains, switching, only_controller, stiction_aware, rollout
-    and controller_model arguments are then unused); its reference must be x_desired.  One
+    rest_speed and controller_model arguments are then unused); its reference must be x_desired.  One
     object serves one run.  None (the default): the switched controller of those arguments.
     """
     if control is None:
         model = controller_model if controller_model is not None else plant
         control = SwitchedController(model, gains1, gains2, switching, rates.control_rate, x_desired,
-                                     only_controller=only_controller, stiction_aware=stiction_aware, rollout=rollout)
+                                     only_controller=only_controller, stiction_aware=stiction_aware, rollout=rollout,
+                                     rest_speed=rest_speed)
     else:
         check_control(control, x_desired)
     n = steps_for(duration, rates.control_rate)
     dt_p, sub = rates.physics_dt, rates.substeps
     x = tuple(float(v) for v in x0)
     out = Trajectory()
+    measured = sensor.reader(None, rates.control_dt) if sensor is not None else None
     for k in range(n):
         stamp = sample_time_ns(k, rates.control_rate)
-        step = control.step(stamp, x)
+        step = control.step(stamp, x if measured is None else measured(x))
         tau = saturate(step.command, torque_limit)
         if motor is not None:   # the torque the motor gives at the sample (back-EMF, supply)
             tau_sample = motor.link_torque(motor.voltage_for_torque(tau, x[1]), x[1])

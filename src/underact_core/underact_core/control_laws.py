@@ -5,6 +5,11 @@ Inner loops (partial feedback linearization, with h = H + friction from the mode
   non-collocated u = -(D/m12) v2 + h1 - (m11/m12) h2     (eq. 3.29)  ->  ddq2 = v2
 Outer loops: PD  v = ddq_d + Kv (dq_d - dq) + Kp (q_d - q)   (eq. 3.26, and 3.32 with the
 dq1/dq2 misprint corrected), or PID with a clamped integral (anti-windup).
+
+rest_speeds (shoulder, elbow), rad/s: the deadband of the friction compensation's "joint at
+rest" branch, |dq| <= rest speed (model.joint_friction).  (0, 0), the default, is the exact
+test dq == 0 for the simulated plant's exact velocities; on measured velocities it is the
+sensing's deadband (sensing.rest_speed).
 """
 from __future__ import annotations
 
@@ -16,6 +21,7 @@ import numpy as np
 from . import arraymath as am
 from .model import ArmParameters, bias_torques, mass_matrix
 from .errors import ParameterError
+from .sensing import check_rest_speeds
 
 COLLOCATED = 1      # controller 1: linearizes the actuated shoulder q1
 NONCOLLOCATED = 2   # controller 2: linearizes the passive elbow q2
@@ -44,36 +50,41 @@ def _sign(v: float) -> float:
     return float((v > 0.0) - (v < 0.0))
 
 
-def collocated_pfl_torque(p: ArmParameters, x, v1: float, stiction_aware: bool = True) -> float:
+def collocated_pfl_torque(p: ArmParameters, x, v1: float, stiction_aware: bool = True,
+                          rest_speeds: tuple = (0.0, 0.0)) -> float:
     """Shoulder torque that makes ddq1 = v1 (eq. 3.23).
 
-    stiction_aware: a shoulder at rest is compensated for the friction it meets when it
-    starts to move as commanded, fs1 sgn(v1) (sgn(0) = 0 otherwise, see noncollocated)."""
+    stiction_aware: a shoulder at rest (|dq1| <= rest_speeds[0]) is compensated for the
+    friction it meets when it starts to move as commanded, fs1 sgn(v1) (sgn(0) = 0
+    otherwise, see noncollocated)."""
     m11, m12, m22 = mass_matrix(p, x[2])
-    h1, h2 = bias_torques(p, x, (_sign(v1) if stiction_aware else 0.0, 0.0))
+    h1, h2 = bias_torques(p, x, (_sign(v1) if stiction_aware else 0.0, 0.0), rest_speeds)
     det = m11 * m22 - m12 * m12
     return (det / m22) * v1 + h1 - (m12 / m22) * h2
 
 
-def noncollocated_pfl_torque(p: ArmParameters, x, v2: float, stiction_aware: bool = True) -> float:
+def noncollocated_pfl_torque(p: ArmParameters, x, v2: float, stiction_aware: bool = True,
+                             rest_speeds: tuple = (0.0, 0.0)) -> float:
     """Shoulder torque that makes ddq2 = v2 (eq. 3.29); needs m12 != 0 (strong coupling).
 
-    stiction_aware: with exact Coulomb friction, an elbow at rest is compensated for
+    stiction_aware: with exact Coulomb friction, an elbow at rest (|dq2| <= rest_speeds[1]) is
+    compensated for
     fs2 sgn(v2), the friction it meets once it slips the commanded way.  With sgn(0) = 0
     instead (stiction_aware False) the elbow cannot be broken loose while
     |v2| < fs2 m11 / D: with Kp2 225 on Table 4.1 that is a dead zone of about 0.038 rad of
     elbow error at rest, and the thesis cases stall there (docs/friction.md)."""
     m11, m12, m22 = mass_matrix(p, x[2])
-    h1, h2 = bias_torques(p, x, (0.0, _sign(v2) if stiction_aware else 0.0))
+    h1, h2 = bias_torques(p, x, (0.0, _sign(v2) if stiction_aware else 0.0), rest_speeds)
     det = m11 * m22 - m12 * m12
     return -(det / m12) * v2 + h1 - (m11 / m12) * h2
 
 
-def pfl_torque(which: int, p: ArmParameters, x, v: float, stiction_aware: bool = True) -> float:
+def pfl_torque(which: int, p: ArmParameters, x, v: float, stiction_aware: bool = True,
+               rest_speeds: tuple = (0.0, 0.0)) -> float:
     if which == COLLOCATED:
-        return collocated_pfl_torque(p, x, v, stiction_aware)
+        return collocated_pfl_torque(p, x, v, stiction_aware, rest_speeds)
     if which == NONCOLLOCATED:
-        return noncollocated_pfl_torque(p, x, v, stiction_aware)
+        return noncollocated_pfl_torque(p, x, v, stiction_aware, rest_speeds)
     raise ParameterError(f"controller must be 1 (collocated) or 2 (non-collocated), got {which!r}")
 
 
@@ -126,15 +137,20 @@ class PartlyStableController:
     changes sign.  With the controllers on the other parameter table than the arm, this is
     what brings a stuck elbow home without changing the cases that need no integral
     (docs/friction.md, section 6).
+
+    rest_speed: the friction compensation's rest-speed deadband, one number for both joints
+    or (shoulder, elbow), rad/s (see the module's text); 0 is the exact dq == 0 test.
     """
 
-    def __init__(self, which: int, model: ArmParameters, gains: OuterLoopGains, stiction_aware: bool = True):
+    def __init__(self, which: int, model: ArmParameters, gains: OuterLoopGains, stiction_aware: bool = True,
+                 rest_speed=(0.0, 0.0)):
         if which not in (COLLOCATED, NONCOLLOCATED):
             raise ParameterError(f"controller must be 1 (collocated) or 2 (non-collocated), got {which!r}")
         self.which = which
         self.model = model
         self.gains = gains
         self.stiction_aware = bool(stiction_aware)
+        self.rest_speed = check_rest_speeds(rest_speed)
         self.integral = 0.0
 
     def reset(self):
@@ -161,4 +177,4 @@ class PartlyStableController:
 
     def torque(self, x, x_desired, dt: float, ddq_desired: float = 0.0) -> float:
         v = self.auxiliary_input(x, x_desired, dt, ddq_desired)
-        return pfl_torque(self.which, self.model, x, v, self.stiction_aware)
+        return pfl_torque(self.which, self.model, x, v, self.stiction_aware, self.rest_speed)

@@ -132,29 +132,39 @@ def smooth_sign(v: float, scale: float) -> float:
     return (v > 0.0) - (v < 0.0)
 
 
-def joint_friction(p: ArmParameters, dq1: float, dq2: float, rest_signs: tuple = (0.0, 0.0)) -> tuple:
+def joint_friction(p: ArmParameters, dq1: float, dq2: float, rest_signs: tuple = (0.0, 0.0),
+                   rest_speeds: tuple = (0.0, 0.0)) -> tuple:
     """Viscous plus Coulomb friction torques Fv dq + Fs sgn(dq), per joint.
 
     With the exact law (coulomb_velocity_scale 0) sgn(0) is set-valued; rest_signs gives the
     value to take for a joint at rest (default 0).  A controller that wants the joint to start
     moving passes the sign of the acceleration it commands: that is the friction the joint
     meets once it slips that way (see control_laws).
+
+    rest_speeds (rad/s, per joint): a joint counts as at rest when |dq| <= its rest speed.
+    0 (the default) is "exactly 0.0", what the plant's own stick-slip law produces; a
+    controller that sees measured velocities passes the deadband of its sensing
+    (sensing.rest_speed).  The regularised law (coulomb_velocity_scale > 0) has no rest
+    branch and ignores both.
     """
     eps = p.coulomb_velocity_scale
+    r1, r2 = rest_speeds
     if isinstance(dq1, _ndarray):   # N arms: the same choice per arm
-        s1 = smooth_sign(dq1, eps) if eps > 0.0 else np.where(dq1 != 0.0, am.sign(dq1), rest_signs[0])
-        s2 = smooth_sign(dq2, eps) if eps > 0.0 else np.where(dq2 != 0.0, am.sign(dq2), rest_signs[1])
+        s1 = smooth_sign(dq1, eps) if eps > 0.0 else np.where(np.abs(dq1) > r1, am.sign(dq1), rest_signs[0])
+        s2 = smooth_sign(dq2, eps) if eps > 0.0 else np.where(np.abs(dq2) > r2, am.sign(dq2), rest_signs[1])
     else:
-        s1 = smooth_sign(dq1, eps) if (dq1 != 0.0 or eps > 0.0) else rest_signs[0]
-        s2 = smooth_sign(dq2, eps) if (dq2 != 0.0 or eps > 0.0) else rest_signs[1]
+        s1 = smooth_sign(dq1, eps) if (eps > 0.0 or abs(dq1) > r1) else rest_signs[0]
+        s2 = smooth_sign(dq2, eps) if (eps > 0.0 or abs(dq2) > r2) else rest_signs[1]
     return (p.fv1 * dq1 + p.fs1 * s1, p.fv2 * dq2 + p.fs2 * s2)
 
 
-def bias_torques(p: ArmParameters, x: State, rest_signs: tuple = (0.0, 0.0)) -> tuple:
-    """h = H(q, dq) + friction: everything in the equations of motion but M ddq and tau."""
+def bias_torques(p: ArmParameters, x: State, rest_signs: tuple = (0.0, 0.0),
+                 rest_speeds: tuple = (0.0, 0.0)) -> tuple:
+    """h = H(q, dq) + friction: everything in the equations of motion but M ddq and tau
+    (rest_signs, rest_speeds: joint_friction's)."""
     _, dq1, q2, dq2 = x
     h1, h2 = coriolis_centripetal(p, q2, dq1, dq2)
-    f1, f2 = joint_friction(p, dq1, dq2, rest_signs)
+    f1, f2 = joint_friction(p, dq1, dq2, rest_signs, rest_speeds)
     return (h1 + f1, h2 + f2)
 
 

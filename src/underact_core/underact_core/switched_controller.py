@@ -49,7 +49,11 @@ class SwitchedController:
                  gains2: OuterLoopGains = OuterLoopGains(225.0, 30.0),
                  switching: SwitchingConfig = SwitchingConfig(), control_rate: float = 100.0,
                  x_desired=(0.0, 0.0, 0.0, 0.0), only_controller: int | None = None,
-                 model2: ArmParameters | None = None, stiction_aware: bool = True, rollout=None):
+                 model2: ArmParameters | None = None, stiction_aware: bool = True, rollout=None,
+                 rest_speed=(0.0, 0.0), rest_speed2=None):
+        """rest_speed: the controllers' rest-speed deadband (control_laws), one number or
+        (shoulder, elbow) rad/s; rest_speed2, like model2, gives controller 2 its own (None:
+        the same)."""
         if only_controller not in (None, 0, COLLOCATED, NONCOLLOCATED) or isinstance(only_controller, (bool, str)):
             raise ParameterError(
                 f"only_controller must be 1 (collocated), 2 (non-collocated) or None, got {only_controller!r}")
@@ -57,9 +61,9 @@ class SwitchedController:
                 or not math.isfinite(control_rate) or control_rate <= 0:
             raise ParameterError(f"control_rate must be a positive number, got {control_rate!r}")
         self.controllers = {
-            COLLOCATED: PartlyStableController(COLLOCATED, model, gains1, stiction_aware),
+            COLLOCATED: PartlyStableController(COLLOCATED, model, gains1, stiction_aware, rest_speed),
             NONCOLLOCATED: PartlyStableController(NONCOLLOCATED, model2 if model2 is not None else model, gains2,
-                                                  stiction_aware),
+                                                  stiction_aware, rest_speed if rest_speed2 is None else rest_speed2),
         }
         if rollout is None:
             self.supervisor = Supervisor(switching)

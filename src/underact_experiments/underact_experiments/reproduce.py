@@ -24,8 +24,15 @@ Both condition sets (underact_core.conditions) are run through the graph: `thesi
 limit, the command applied as is) and `realistic` (1.41 N m limit, the Table 5.2 motor with its
 back-EMF), and the report puts Table 4.2 beside both.
 
+`--in-process --sensing ideal board board-deadband` computes each case once per sensing
+(underact_experiments.sensing): the exact state (ideal, the default), the board's encoders
+and velocity filter with the controllers' rest-speed deadband 0 (board) and with the
+deadband that sensing gives (board-deadband); the report's sets are then named
+"<conditions>, sensing <name>" for the measured ones.
+
 usage: reproduce_thesis [--cases x1 x2 x3] [--outer-loops pd pid] [--duration 30] [--conditions thesis realistic]
                         [--band 0.05] [--steady-window 1] [--out-dir bags/] [--no-figures]
+                        [--in-process [--sensing ideal board board-deadband]]
        reproduce_thesis --prototype [--cases xd1 .. xd4] [--gains thesis prototype] [--duration 20]
                         [--form realtime|graph]
 """
@@ -173,20 +180,23 @@ def write_report(out_dir: str, name: str, markdown: str, payload: dict) -> tuple
     return stem + ".md", stem + ".json"
 
 
-def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: str) -> dict:
+def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: str, sensing: str = "ideal") -> dict:
     """Overshoot under other definitions than ours, in % of the case's step (the largest initial
     error), from simulate() under the same conditions (the graph equals it to 1e-9,
     tests/test_graph_lockstep.py).  None of them reaches the thesis's 350 % on x3; the
-    closest is the sum of the joints' peak errors (docs/friction.md)."""
+    closest is the sum of the joints' peak errors (docs/friction.md).  sensing: as in_process_figures'."""
     from underact_bringup.graph import PID_INTEGRAL_GAINS
+    from .sensing import sensing_kwargs
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
     from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains
     from underact_core.model import SIMULATION_ARM
     x0 = THESIS_CASES[case]
     ki = PID_INTEGRAL_GAINS if outer_loop == "pid" else {1: 0.0, 2: 0.0}
+    kw = condition_set(conditions).simulate_kwargs()
     tr = simulate(SIMULATION_ARM, x0, (0.0, 0.0, 0.0, 0.0), duration, gains1=OuterLoopGains(*THESIS_GAINS[COLLOCATED], ki[1]),
-                  gains2=OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED], ki[2]), **condition_set(conditions).simulate_kwargs())
+                  gains2=OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED], ki[2]), **kw,
+                  **sensing_kwargs(sensing, kw["rates"].control_rate))
     step = max(abs(x0[0]), abs(x0[2]))
     peak1 = max(abs(x[0]) for x in tr.x)
     peak2 = max(abs(x[2]) for x in tr.x)
@@ -195,8 +205,14 @@ def overshoot_variants(case: str, outer_loop: str, duration: float, conditions: 
             "link2_absolute": 100.0 * max(abs(x[0] + x[2]) for x in tr.x) / step}
 
 
+def run_label(r: dict) -> str:
+    """The set a result is reported under: its condition set, and its sensing unless ideal."""
+    conditions, sensing = r.get("conditions", "thesis"), r.get("sensing", "ideal")
+    return conditions if sensing == "ideal" else f"{conditions}, sensing {sensing}"
+
+
 def report_markdown(results: list, band: float, steady_window: float, duration: float) -> str:
-    sets = list(dict.fromkeys(r.get("conditions", "thesis") for r in results))
+    sets = list(dict.fromkeys(run_label(r) for r in results))
     graph = all(r["bag"] for r in results)
     lines = ["# Thesis Table 4.2, reproduced " + ("through the node graph" if graph else "in process (simulate())"), "",
              f"Simulation cases of chapter IV, target the origin, {duration:g} s, lockstep at 100 Hz, "
@@ -206,14 +222,14 @@ def report_markdown(results: list, band: float, steady_window: float, duration: 
              "case's step). A case's figure is its worse joint's; per-joint values follow as shoulder / elbow. "
              "Condition sets (underact_core/conditions.py): `thesis` = no torque limit, the command applied as is; "
              "`realistic` = 1.41 N m limit and the Table 5.2 motor (back-EMF).", ""]
-    by_key = {(r["outer_loop"], r["case"], r.get("conditions", "thesis")): r for r in results}
+    by_key = {(r["outer_loop"], r["case"], run_label(r)): r for r in results}
     for name in sets:
         lines += [f"## Condition set `{name}`", "",
                   "| outer loop | case | overshoot thesis | overshoot ours | settling thesis | settling ours | "
                   "steady-state error thesis | steady-state error ours | switches | max torque (N m) |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for r in results:
-            if r.get("conditions", "thesis") != name:
+            if run_label(r) != name:
                 continue
             fig = r["figures"]
             th = THESIS_TABLE_4_2.get((r["outer_loop"], r["case"]))
@@ -244,16 +260,16 @@ def report_markdown(results: list, band: float, steady_window: float, duration: 
             cells.append(f"{ss:.4f} ({ss / th[2]:.2f}x) / {_fmt(st, '.2f', ' s')} / {ov:.0f} % / "
                          f"{'-' if alt is None else format(alt, '.0f') + ' %'}")
         lines.append(f"| {loop.upper()} | {case}(0) | {th[2]:g} rad / {th[1]:g} s / {th[0]:g} % | " + " | ".join(cells) + " |")
-    lines += figure_sections(results, lambda r: f"{r['outer_loop'].upper()}, {r['case']}(0), `{r.get('conditions', 'thesis')}`")
+    lines += figure_sections(results, lambda r: f"{r['outer_loop'].upper()}, {r['case']}(0), `{run_label(r)}`")
     return "\n".join(lines)
 
 
 def side_by_side_text(results: list) -> str:
     """Table 4.2 beside our figures under each condition set, for the terminal."""
-    sets = list(dict.fromkeys(r.get("conditions", "thesis") for r in results))
+    sets = list(dict.fromkeys(run_label(r) for r in results))
     head = f"{'loop':<5}{'case':<5}{'printed ss/settle/ovs':>24}" + "".join(f"{n + ': ss (ratio) settle ovs':>40}" for n in sets)
     rows = [head]
-    by_key = {(r["outer_loop"], r["case"], r.get("conditions", "thesis")): r for r in results}
+    by_key = {(r["outer_loop"], r["case"], run_label(r)): r for r in results}
     for (loop, case) in dict.fromkeys((r["outer_loop"], r["case"]) for r in results):
         th = THESIS_TABLE_4_2[(loop, case)]
         row = f"{loop.upper():<5}{case:<5}{f'{th[2]:g} / {th[1]:g} s / {th[0]:g} %':>24}"
@@ -270,22 +286,26 @@ def side_by_side_text(results: list) -> str:
 
 
 def in_process_figures(case: str, outer_loop: str, duration: float, conditions: str,
-                       band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW) -> dict:
+                       band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW,
+                       sensing: str = "ideal") -> dict:
     """The figures of a case from simulate() instead of a recorded graph run (--in-process).
 
     The same metrics (underact_core.metrics.run_figures) on the same signals: sample times,
     angles, the torque applied after each sample, the controller chosen for each sample.  The
-    lockstep graph equals simulate() to 1e-9 rad (tests/test_graph_lockstep.py)."""
+    lockstep graph equals simulate() to 1e-9 rad (tests/test_graph_lockstep.py).  sensing:
+    what the controllers see (underact_experiments.sensing); the figures are of the exact state."""
     from underact_bringup.graph import PID_INTEGRAL_GAINS
+    from .sensing import sensing_kwargs
     from underact_core.closed_loop import simulate
     from underact_core.conditions import condition_set
     from underact_core.control_laws import COLLOCATED, NONCOLLOCATED, THESIS_GAINS, OuterLoopGains
     from underact_core.metrics import run_figures
     from underact_core.model import SIMULATION_ARM
     ki = PID_INTEGRAL_GAINS if outer_loop == "pid" else {1: 0.0, 2: 0.0}
+    kw = condition_set(conditions).simulate_kwargs()
     tr = simulate(SIMULATION_ARM, THESIS_CASES[case], (0.0, 0.0, 0.0, 0.0), duration,
                   gains1=OuterLoopGains(*THESIS_GAINS[COLLOCATED], ki[1]), gains2=OuterLoopGains(*THESIS_GAINS[NONCOLLOCATED], ki[2]),
-                  **condition_set(conditions).simulate_kwargs())
+                  **kw, **sensing_kwargs(sensing, kw["rates"].control_rate))
     fig = run_figures(tr.t, [(x[0], x[2]) for x in tr.x], (0.0, 0.0), tr.t[:-1], tr.applied, tr.t[:-1],
                       tr.active, band=band, steady_window=steady_window)
     fig["max_abs_command"] = max(abs(u) for u in tr.command)
@@ -295,21 +315,24 @@ def in_process_figures(case: str, outer_loop: str, duration: float, conditions: 
 
 def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, out_dir: str | None = None,
               band: float = DEFAULT_BAND, steady_window: float = DEFAULT_STEADY_WINDOW, figures: bool = True,
-              log=print, condition_sets=CONDITION_SET_NAMES, in_process: bool = False) -> dict:
+              log=print, condition_sets=CONDITION_SET_NAMES, in_process: bool = False,
+              sensings=("ideal",)) -> dict:
     """Run, record and analyse every case under every condition set; write the report;
     returns {'results', 'report', 'json', 'table'}."""
     out_dir = os.path.abspath(out_dir or default_bag_dir())
     os.makedirs(out_dir, exist_ok=True)
+    if not in_process and tuple(sensings) != ("ideal",):
+        raise ValueError("--sensing other than ideal needs --in-process (the graph runs the simulated plant's state)")
     results = []
-    for conditions in condition_sets:
+    for conditions, sensing in ((c, s) for s in sensings for c in condition_sets):
         for outer_loop in outer_loops:
             for case in cases:
                 log(f"reproduce_thesis: running {case}(0) with the {outer_loop.upper()} outer loop "
-                    f"under `{conditions}` ({duration:g} s)")
+                    f"under `{conditions}` ({duration:g} s, sensing {sensing})")
                 started = time.monotonic()
                 if in_process:
                     bag = None
-                    fig = in_process_figures(case, outer_loop, duration, conditions, band, steady_window)
+                    fig = in_process_figures(case, outer_loop, duration, conditions, band, steady_window, sensing)
                 else:
                     bag = run_case(case, outer_loop, duration, out_dir, conditions=conditions)
                     fig = analyze(bag, band=band, steady_window=steady_window, figures=figures)
@@ -317,8 +340,8 @@ def reproduce(cases=SIM_CASES, outer_loops=OUTER_LOOPS, duration: float = 30.0, 
                 log(f"reproduce_thesis:   {os.path.basename(bag) if bag else 'in process'} in {time.monotonic() - started:.1f} s; "
                     f"overshoot {case_figures(fig)[0]:.0f} %, settling {_fmt(case_figures(fig)[1], '.2f', ' s')}")
                 results.append({"case": case, "outer_loop": outer_loop, "conditions": conditions, "bag": bag,
-                                "figures": fig,
-                                "overshoot_variants": overshoot_variants(case, outer_loop, duration, conditions),
+                                "figures": fig, **({} if sensing == "ideal" else {"sensing": sensing}),
+                                "overshoot_variants": overshoot_variants(case, outer_loop, duration, conditions, sensing),
                                 "thesis": dict(zip(("overshoot_percent", "settling_time_s", "steady_state_error_rad"),
                                                    THESIS_TABLE_4_2[(outer_loop, case)]))})
     report, report_json = write_report(
@@ -384,6 +407,10 @@ def main(argv=None) -> int:
                         help="condition sets to run the simulation cases under (default both)")
     parser.add_argument("--in-process", action="store_true",
                         help="compute the simulation cases with simulate() instead of recorded graph runs")
+    parser.add_argument("--sensing", nargs="+", choices=("ideal", "board", "board-deadband"), default=["ideal"],
+                        help="with --in-process: what the controllers see, each in turn (default ideal: the exact "
+                             "state; board: encoders and the driver's filter, rest-speed deadband 0; "
+                             "board-deadband: the same with the deadband it gives)")
     parser.add_argument("--prototype", action="store_true",
                         help="the prototype cases of chapter V through the board driver and the emulator")
     parser.add_argument("--form", choices=("realtime", "graph"), default=None,
@@ -411,7 +438,8 @@ def main(argv=None) -> int:
                                       not args.no_figures, form=args.form or "")
         else:
             out = reproduce(cases, args.outer_loops, duration, args.out_dir, args.band, args.steady_window,
-                            not args.no_figures, condition_sets=args.conditions, in_process=args.in_process)
+                            not args.no_figures, condition_sets=args.conditions, in_process=args.in_process,
+                            sensings=list(dict.fromkeys(args.sensing)))
             print(out["table"])
     except CaseFailed as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -30,7 +30,9 @@ COMMAND = "python -m underact_experiments.results_page"
 # kind -> (file in docs/results/, keys left out of a study's output: dotted paths, * = every key)
 SOURCES = {
     "thesis_table": ("thesis_table_4_2.json", ()),
+    "thesis_table_sensing": ("thesis_table_4_2_sensing.json", ()),
     "switching": ("switching.json", ()),
+    "switching_sensing": ("switching_sensing.json", ()),
     "roa": ("roa.json", ("rules.*.final_error", "rules.*.settling_time", "rules.*.switches",
                          "rules.*.peak_torque", "software.git")),
     "robustness": ("robustness.json", ("per_draw", "worst.*.arm_file", "worst.*.bringup", "software.git")),
@@ -112,12 +114,20 @@ def table(header: list, rows: list) -> list:
 
 
 # ---------------------------------------------------------------------------- the sections
-def thesis_table_section(data: dict) -> list:
-    from .reproduce import case_figures
+SENSING_TEXT = ("The board's sensing (`--sensing`, underact_experiments/sensing.py): the controllers see the "
+                "encoders' quantised angles (4288 / 4096 counts per revolution) and the board driver's 50 Hz "
+                "first-order velocity filter, formed at the control rate; `board` keeps the controllers' rest-speed "
+                "deadband at 0 (the exact test dq == 0), `board-deadband` gives them the deadband that sensing "
+                "yields (one count through the filter, underact_core.sensing.rest_speed; "
+                "[friction report](friction.md#measured-velocities)). The figures are of the plant's exact state.")
+
+
+def thesis_table_section(data: dict, title: str = "## Table 4.2 reproduced", intro: tuple = ()) -> list:
+    from .reproduce import case_figures, run_label
     cases = data["cases"]
     graph = all(r.get("bag") for r in cases)
-    sets = list(dict.fromkeys(r.get("conditions", "thesis") for r in cases))
-    lines = ["## Table 4.2 reproduced", "",
+    sets = list(dict.fromkeys(run_label(r) for r in cases))
+    lines = [title, "", *intro,
              f"The thesis's simulation cases, run {'through the node graph' if graph else 'in process (simulate())'}: "
              f"{num(data['duration_s'], 'g')} s each, settling band +-{num(data['band_rad'], 'g')} rad, "
              f"steady-state error = mean |e| over the last {num(data['steady_window_s'], 'g')} s. A case's figure "
@@ -126,7 +136,7 @@ def thesis_table_section(data: dict) -> list:
     for name in sets:
         rows = []
         for r in cases:
-            if r.get("conditions", "thesis") != name:
+            if run_label(r) != name:
                 continue
             th = r["thesis"]
             ov, st, ss = case_figures(r["figures"])
@@ -145,16 +155,17 @@ def thesis_table_section(data: dict) -> list:
 SWITCHING_RULES = ("thesis", "improved", "rollout")
 
 
-def switching_section(data: dict) -> list:
+def switching_section(data: dict, title: str = "## The switching rules", intro: tuple = ()) -> list:
     runs = data["runs"]
+    sensed = any("sensing" in run for run in runs)
     rules = [r for r in SWITCHING_RULES if any(run["rule"] == r for run in runs)]
     rules += sorted({run["rule"] for run in runs} - set(rules))
     groups = {}
     for run in runs:
-        key = (run["case"], run["control_rate"], run["conditions"], bool(run["model_error"]))
+        key = (run.get("sensing", "ideal"), run["case"], run["control_rate"], run["conditions"], bool(run["model_error"]))
         groups.setdefault(key, {})[run["rule"]] = run
     rows = []
-    for (case, rate, conditions, model_error), by_rule in groups.items():
+    for (sensing, case, rate, conditions, model_error), by_rule in groups.items():
         cells = []
         for rule in rules:
             run = by_rule.get(rule)
@@ -164,13 +175,15 @@ def switching_section(data: dict) -> list:
             e1, e2 = run["final"]
             cells.append(f"{num(e1, '.4f')} / {num(e2, '.4f')} rad, {run['switches']} switches, "
                          f"{num(run['settling'], '.2f', ' s', none='not settled')}")
-        rows.append([case, num(rate, "g", " Hz"), f"`{conditions}`", "yes" if model_error else "no"] + cells)
-    lines = ["## The switching rules", "",
+        rows.append(([f"`{sensing}`"] if sensed else []) + [case, num(rate, "g", " Hz"), f"`{conditions}`",
+                                                             "yes" if model_error else "no"] + cells)
+    lines = [title, "", *intro,
              "Eq. 3.37 (`thesis`), the improved rule and the improved rule with the rollout supervisor, on the "
              "same runs, in process. Per run: final |e| of q1 / q2, switches, and the time after which both "
              "joints stay within +-0.05 rad.", ""]
     lines += command_line(data)
-    lines += table(["case", "control rate", "conditions", "model error"] + [f"rule `{r}`" for r in rules], rows)
+    lines += table((["sensing"] if sensed else []) + ["case", "control rate", "conditions", "model error"]
+                   + [f"rule `{r}`" for r in rules], rows)
     return lines
 
 
@@ -269,9 +282,17 @@ def render(results: Path = RESULTS, docs: Path = DOCS) -> str:
         thesis = load(results, "thesis_table")
         if thesis is not None:
             sections.append(thesis_table_section(thesis))
+        thesis_sensing = load(results, "thesis_table_sensing")
+        if thesis_sensing is not None:
+            sections.append(thesis_table_section(thesis_sensing, "## Table 4.2 on measured signals",
+                                                 (SENSING_TEXT, "")))
         switching = load(results, "switching")
         if switching is not None:
             sections.append(switching_section(switching))
+        switching_sensing = load(results, "switching_sensing")
+        if switching_sensing is not None:
+            sections.append(switching_section(switching_sensing, "## The switching rules on measured signals",
+                                              (SENSING_TEXT, "")))
         roa = load(results, "roa")
         if roa is not None:
             figure = docs / "figures" / "roa_x1_x3.png"

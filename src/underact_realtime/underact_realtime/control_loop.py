@@ -93,7 +93,8 @@ from underact_ros.cpu_affinity import NO_PINNING, checked_cpu, pin_loop
 from underact_ros.qos import quick_acknowledgements, reliable_qos
 from underact_ros.sample_publisher import SamplePublisher
 from underact_ros.spin import freeze_startup_objects, make_executor, stop_on_signals
-from underact_control.controller_node import controller_model_from_parameters, gain_parameters
+from underact_control.controller_node import (controller_model_from_parameters, gain_parameters,
+                                               rest_speed_from_parameters)
 from underact_control.runtime_parameters import controller_after, follow_sets, supervisor_after
 from underact_control.supervisor_node import describe_switching, switching_config_from_parameters
 from underact_core.switched_controller import SwitchedController
@@ -139,6 +140,7 @@ class ControllerParameters(Node):
         self.gains = OuterLoopGains(**{name: p[name] for name in GAIN_FIELDS})
         self.control_rate = declare_float(self, "control_rate", 0.0)
         self.arm = controller_model_from_parameters(self)
+        self.rest_speed = rest_speed_from_parameters(self)
         self.desired = declare_parameter(self, desired_state_param())     # the graph node's row
         self.torque_pub = self.create_publisher(Float64, CONTROLLER_TORQUE_TOPIC.format(which), reliable_qos())
         follow_sets(self, lambda params: controller_after(self.gains, params), self.apply_parameters)
@@ -633,7 +635,7 @@ class ControlProcess:
                 raise ParameterError("parameter desired_state must be the same for controller1, controller2 and "
                                      "supervisor in one control process")
             self.control = SwitchedController(c1.arm, c1.gains, c2.gains, self.supervisor.config, rate, c1.desired,
-                                              model2=c2.arm)
+                                              model2=c2.arm, rest_speed=c1.rest_speed, rest_speed2=c2.rest_speed)
             publishers = {STATE_TOPIC: self.hw_node.state_pub,
                           CONTROLLER_TORQUE_TOPIC.format(1): c1.torque_pub, CONTROLLER_TORQUE_TOPIC.format(2): c2.torque_pub,
                           COMMAND_TOPIC: self.supervisor.command_pub, ACTIVE_TOPIC: self.supervisor.active_pub,

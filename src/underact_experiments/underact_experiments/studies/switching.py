@@ -25,6 +25,14 @@ with the PD outer loops: {"case", "control_rate", "conditions", "rule" ("thesis"
 or "rollout"), "final": [e1, e2], "switches", "settling" (s or null), "model_error"}]}.  The
 runs with the integral on controller 2 are not rows of it (a row does not name the gains).
 
+    study switching --sensing ideal board board-deadband [--out DIR] ...
+
+runs the default study once per sensing (underact_experiments.sensing: the exact state; the
+board's encoders and the driver's 50 Hz filter at the control rate with the controllers'
+rest-speed deadband 0; the same with the deadband that sensing gives); each row of
+switching.json then has a "sensing" field, and the last line's summary is the first
+sensing's.  Default: ideal alone, the study as before.
+
     study switching --variants
 
 prints instead the rule variants measured on the way to the improved rule (x1 and xd1,
@@ -78,6 +86,7 @@ from underact_core.rollout import RolloutConfig
 from underact_core.switching import IMPROVED_SWITCHING, SWITCHING_RULES, SwitchingConfig
 
 from ..output import results_dir, write_json
+from ..sensing import SENSINGS, sensing_kwargs
 from ..runner import StudyError
 
 SORT_SUMMARY_KEYS = False     # the last line's keys in the order the study builds them
@@ -132,18 +141,22 @@ def add_arguments(p):
     p.add_argument("--grid", action="store_true",
                    help="the whole grid of the rule's parameters, xd1 first, then every run; no JSON")
     p.add_argument("--samples", type=int, default=150, help="--search: random rules beyond the two grids")
+    p.add_argument("--sensing", nargs="+", default=["ideal"], choices=SENSINGS,
+                   help="the default study once per sensing (default ideal: the exact state)")
 
 
-def one_run(case, conditions, rule, control_rate, model_error=False, gains2=None, duration=None):
+def one_run(case, conditions, rule, control_rate, model_error=False, gains2=None, duration=None, sensing="ideal"):
     """One run; rule: a SwitchingConfig, a preset's name, or "rollout" (the improved rule with
-    the rollout supervisor over it, underact_core.rollout)."""
+    the rollout supervisor over it, underact_core.rollout); sensing: what the controllers see
+    (underact_experiments.sensing)."""
     plant, other, x0, xd, case_duration, _, gains = CASES[case]
     rollout = RolloutConfig() if rule == "rollout" else None
     config = rule if isinstance(rule, SwitchingConfig) else SWITCHING_RULES["improved" if rollout else rule]
     if gains2 is not None:
         gains = {**gains, "gains2": gains2}
     tr = simulate(plant, x0, xd, duration or case_duration, controller_model=other if model_error else None,
-                  switching=config, rollout=rollout, **gains, **conditions.simulate_kwargs(control_rate))
+                  switching=config, rollout=rollout, **gains, **conditions.simulate_kwargs(control_rate),
+                  **sensing_kwargs(sensing, control_rate))
     final = [abs(tr.x[-1][0] - xd[0]), abs(tr.x[-1][2] - xd[2])]
     settling = both_joints_settling_time(tr.t, tr.x, xd)
     return {"final": [round(v, 5) for v in final], "switches": tr.switches,
@@ -355,28 +368,29 @@ def integral_everywhere(workers: int):
           + "; ".join(f"{c} {m['thesis arm']} and {m['prototype arm']}" for c, m in misses.items()))
 
 
-def study_jobs(cases, duration=None) -> list:
-    """The default study's runs: (model label, set, case, control rate, duration).  "err+I2": x1..x3
-    with model error and an integral on controller 2 (MODEL_ERROR_GAINS2)."""
-    return [(label, cname, case, rate, duration)
+def study_jobs(cases, duration=None, sensings=("ideal",)) -> list:
+    """The default study's runs: (model label, set, case, control rate, duration, sensing).
+    "err+I2": x1..x3 with model error and an integral on controller 2 (MODEL_ERROR_GAINS2)."""
+    return [(label, cname, case, rate, duration, sensing)
+            for sensing in sensings
             for label in ("exact", "error", "err+I2") for cname in CONDITION_SETS
             for case in cases if not (label == "err+I2" and case.startswith("xd"))
             for rate in CASES[case][5]]
 
 
 def _study_job(job):
-    label, cname, case, rate, duration = job
+    label, cname, case, rate, duration, sensing = job
     cond, model_error = CONDITION_SETS[cname], label != "exact"
     gains2 = MODEL_ERROR_GAINS2 if label == "err+I2" else None
-    return tuple(one_run(case, cond, rule, rate, model_error, gains2, duration) for rule in RULES)
+    return tuple(one_run(case, cond, rule, rate, model_error, gains2, duration, sensing) for rule in RULES)
 
 
 def check(a):
     modes = [name for name in ("variants", "search", "integral", "grid") if getattr(a, name)]
     if len(modes) > 1:
         raise StudyError(f"--{modes[0]} and --{modes[1]} are two studies: give one")
-    if modes and (a.out is not None or a.duration is not None or a.cases != list(CASES)):
-        raise StudyError(f"--out, --cases and --duration belong to the default study, not --{modes[0]}")
+    if modes and (a.out is not None or a.duration is not None or a.cases != list(CASES) or a.sensing != ["ideal"]):
+        raise StudyError(f"--out, --cases, --duration and --sensing belong to the default study, not --{modes[0]}")
     if a.samples < 0:
         raise StudyError(f"--samples must be 0 or more, got {a.samples}")
     if a.workers < 0:
@@ -400,24 +414,26 @@ def run(a):
     if mode == "grid":
         return grid(a.workers)
     out = results_dir(a.out) if a.out is not None else None
-    jobs = study_jobs(list(dict.fromkeys(a.cases)), a.duration)
+    sensings = list(dict.fromkeys(a.sensing))
+    jobs = study_jobs(list(dict.fromkeys(a.cases)), a.duration, sensings)
     summary, rows = {}, []
-    print(f"{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'eq. 3.37: final q1 / q2, switches, settling':<36}"
+    print(f"{'sensing':<16}{'set':<10}{'model':<8}{'case':<6}{'ctrl Hz':>8}  {'eq. 3.37: final q1 / q2, switches, settling':<36}"
           f"{'improved rule':<36}{'improved rule + rollout':<36}verdicts (improved; + rollout)")
     misses = [0, 0]
     with mapper(a.workers) as pmap:
-        for (label, cname, case, rate, _), results in zip(jobs, pmap(_study_job, jobs)):
+        for (label, cname, case, rate, _, sensing), results in zip(jobs, pmap(_study_job, jobs)):
             th, im, ro = results
             v_im, v_ro = verdict(th, im), verdict(th, ro)
             misses[0] += "MISS" in v_im
             misses[1] += "MISS" in v_ro
-            print(f"{cname:<10}{label:<8}{case:<6}{rate:>8g}  {fmt(th):<36}{fmt(im):<36}{fmt(ro):<36}"
+            print(f"{sensing:<16}{cname:<10}{label:<8}{case:<6}{rate:>8g}  {fmt(th):<36}{fmt(im):<36}{fmt(ro):<36}"
                   f"{v_im}; {v_ro}", flush=True)
-            if cname == "realistic" and label == "exact" and rate == CASES[case][5][0]:
+            if cname == "realistic" and label == "exact" and rate == CASES[case][5][0] and sensing == sensings[0]:
                 summary[case] = {"thesis": th, "improved": ro}
             if label != "err+I2":
                 rows += [{"case": case, "control_rate": rate, "conditions": cname, "rule": rule, **r,
-                          "model_error": label == "error"} for rule, r in zip(RULES, results)]
+                          "model_error": label == "error", **({} if sensing == "ideal" else {"sensing": sensing})}
+                         for rule, r in zip(RULES, results)]
     print(f"runs that miss a target, of {len(jobs)}: improved rule {misses[0]}, with the rollout {misses[1]}")
     if out is not None:
         write_json(os.path.join(out, "switching.json"), {"command": a.command, "runs": rows})
