@@ -12,7 +12,7 @@ With no supervisor in the graph this node is the one reader of /reference (the s
 subscriptions as the supervisor's, underact_control.reference_input.ReferenceInput): a new
 desired state is applied from the next sample it answers, and logged with that sample's stamp
 (docs/design.md, "The trajectory controller and the one reference").  A new desired state
-replans: in a thread while the pose is held (replan_in_background true, for real time) or
+replans: in a planner process while the pose is held (replan_in_background true, for real time) or
 within the next sample (false: lockstep, where the plant waits and the run stays
 deterministic).
 
@@ -62,7 +62,7 @@ TRAJECTORY_PARAMETERS = (
     Param("conditions", "", "a named condition set (underact_core.conditions) the plan respects: realistic = its "
           "1.41 N m and the Table 5.2 motor's voltage limit; thesis = torque_limit (the set has no limit, a plan needs "
           "one), no motor; empty = torque_limit, no motor", choices=CONDITION_CHOICES),
-    Param("replan_in_background", True, "a new desired state is planned in a thread while the pose is held "
+    Param("replan_in_background", True, "a new desired state is planned in a planner process while the pose is held "
           "(real time); false: within the next sample, the run waits for it (lockstep, deterministic)"),
 )
 
