@@ -19,7 +19,9 @@ def add_common_arguments(p, duration=30.0):
     p.add_argument("--conditions", default="thesis", help="condition set: thesis (default) or realistic")
     p.add_argument("--control-rate", type=float, default=None,
                    help="Hz; default the condition set's (100); 2048 runs one physics step per period")
-    p.add_argument("--arm", default="simulation", help="arm table: simulation (4.1, default) or prototype (5.1)")
+    p.add_argument("--arm", default="simulation",
+                   help="arm table: simulation (4.1, default), prototype (5.1), or a params file with arm.* rows "
+                        "(identify's --out: the identified model of a real arm)")
     p.add_argument("--tolerance", type=float, default=0.01, help="converged: final |e| of both joints within this (rad)")
     p.add_argument("--band", type=float, default=0.05, help="settling band (rad, default 0.05)")
     p.add_argument("--seed", type=int, default=0, help="random seed (studies with draws; stated in every JSON)")
@@ -34,8 +36,7 @@ def add_common_arguments(p, duration=30.0):
 def check_common(a):
     if not (a.duration > 0 and np.isfinite(a.duration)):
         raise StudyError(f"--duration must be a positive number of seconds, got {a.duration}")
-    if a.arm not in ARMS:
-        raise StudyError(f"--arm must be one of {sorted(ARMS)}, got {a.arm!r}")
+    a.arm_parameters = arm_of(a.arm)
     if not a.tolerance > 0 or not a.band > 0:
         raise StudyError("--tolerance and --band must be positive")
     if a.workers is not None and a.workers < 0:
@@ -48,6 +49,20 @@ def check_common(a):
     except ValueError as e:          # ParameterError: one line naming the value
         raise StudyError(str(e)) from None
     return cond, kw
+
+
+def arm_of(name: str):
+    """The ArmParameters of --arm: a table's name (ARMS) or a params file's arm.* rows (the
+    file identify writes); StudyError, one line, otherwise."""
+    if name in ARMS:
+        return ARMS[name]
+    if not str(name).endswith((".yaml", ".yml")):
+        raise StudyError(f"--arm must be one of {sorted(ARMS)} or a params file (.yaml), got {name!r}")
+    from ..excitation import ExcitationError, load_arm
+    try:
+        return load_arm(name)
+    except ExcitationError as e:
+        raise StudyError(f"--arm: {e}") from None
 
 
 def rule(name: str):

@@ -24,7 +24,7 @@ from underact_core.cases import THESIS_CASES
 
 from ..output import pyplot, results_dir, write_json
 from ..runner import StudyError, runner_for, software_version
-from .common import ARMS, ORIGIN, add_common_arguments, check_common, jobs_for, rule
+from .common import ORIGIN, add_common_arguments, check_common, jobs_for, rule
 
 
 def add_arguments(p):
@@ -70,7 +70,7 @@ def run(a) -> dict:
     out = results_dir(a.out or os.path.join("results", "gains"))
     chunk = a.chunk_size or 64 * n_cases
     idx = lambda s, e: np.arange(s, e)  # noqa: E731
-    jobs = jobs_for(x0, chunk, dict(plant=ARMS[a.arm], x_desired=ORIGIN, duration=a.duration,
+    jobs = jobs_for(x0, chunk, dict(plant=a.arm_parameters, x_desired=ORIGIN, duration=a.duration,
                                     switching=rule(a.rule), band=a.band, **kw),
                     per_arm=lambda s, e: {"gains1": gains1.take(idx(s, e)), "gains2": gains2.take(idx(s, e))})
     with runner_for(a) as runner:

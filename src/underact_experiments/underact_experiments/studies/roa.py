@@ -20,7 +20,7 @@ from underact_core.cases import THESIS_CASES
 
 from ..output import pyplot, results_dir, write_json
 from ..runner import StudyError, runner_for, software_version
-from .common import ARMS, ORIGIN, add_common_arguments, check_common, jobs_for, rule
+from .common import ORIGIN, add_common_arguments, check_common, jobs_for, rule
 
 
 def add_arguments(p):
@@ -57,7 +57,7 @@ def run(a) -> dict:
     out = results_dir(a.out or os.path.join("results", "roa"))
     chunk = a.chunk_size or 2048   # large batches run fastest (bench_batch); results do not depend on it
     shape = (len(q2), len(q1))
-    plant = ARMS[a.arm]
+    plant = a.arm_parameters
     data = {"study": "roa", "seed": a.seed, "software": software_version(),
             "grid": {"q1": [a.q1_range[0], a.q1_range[1], len(q1)], "q2": [a.q2_range[0], a.q2_range[1], len(q2)],
                      "dq1": a.velocity[0], "dq2": a.velocity[1], "layout": "rows q2 ascending, columns q1 ascending"},

@@ -200,7 +200,8 @@ def excitation_for(a):
     from underact_core.closed_loop import STALL_TORQUE
 
     from ..excitation import fourier_excitation
-    peak = EXCITATION_PEAKS[a.arm] if a.excitation_peak is None else a.excitation_peak
+    peak = EXCITATION_PEAKS.get(a.arm, EXCITATION_PEAKS["prototype"]) if a.excitation_peak is None \
+        else a.excitation_peak
     if not (np.isfinite(peak) and 0.0 < peak <= STALL_TORQUE):
         raise StudyError(f"--excitation-peak must be above 0 and at most the stall torque {STALL_TORQUE:g} N m, "
                          f"got {peak!r}")
@@ -260,7 +261,7 @@ def run(a) -> dict:
         raise StudyError(f"--worst must be 0 or more, got {a.worst}")
     excitation, peak = excitation_for(a) if a.identify else (None, None)
     software = software_version()          # before the run: the code that computed it
-    nominal = ARMS[a.arm]
+    nominal = a.arm_parameters
     dist = distribution(a, nominal)
     plants, x0, case_index, values = draw(a, nominal, dist)
     sensor = None
@@ -294,7 +295,7 @@ def run(a) -> dict:
                       "final_error": err[i], "diverged": r["diverged"][i],
                       "plant": {k: float(values[k][i]) for k in values}, "arm_file": arm_file,
                       "bringup": f"ros2 run underact_bringup bringup --initial-state {xs} --plant-arm {arm_file} "
-                                 f"--controller-arm arm_{a.arm}.yaml --switching-rule {a.rule} "
+                                 f"--controller-arm {a.arm if a.arm not in ARMS else f'arm_{a.arm}.yaml'} --switching-rule {a.rule} "
                                  f"--conditions {cond.name} --duration {a.duration:g}"})
     finite = err[np.isfinite(err)]
     q = {f"p{p}": float(np.percentile(finite, p)) if finite.size else None for p in (50, 90, 99)}
