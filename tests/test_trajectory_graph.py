@@ -112,8 +112,12 @@ def test_the_graphs_trajectory_controller_node_plans_from_its_first_sample_and_r
     node_log = "\n".join(group.lines["trajectory_controller"])
     assert codes["plant_simulator"] == 0, "\n".join(group.lines["plant_simulator"][-10:])
     assert "planning from the first sample" in node_log
-    states = collector.states()
-    assert [s[0] for s in states] == [round(k * 1e7) for k in range(SAMPLES + 1)]     # each sample once
+    # while the node plans, the lockstep plant sends sample 0 again after lockstep_timeout (how
+    # often depends on how long the plan takes, and a starved machine may make it re-send a
+    # later one): without the re-sends every sample comes once, in order
+    received = collector.states()
+    states = [s for i, s in enumerate(received) if i == 0 or s[0] != received[i - 1][0]]
+    assert [s[0] for s in states] == [round(k * 1e7) for k in range(SAMPLES + 1)]
     assert len(collector.messages["torque_command"]) == SAMPLES + 1                    # one command per sample
     assert_reached(states[-1][1])
     plan = plan_point_to_point(SIMULATION_ARM, REST, XD1, plan_config_for(1.41))
