@@ -321,14 +321,15 @@ def arrange_figures(run: RunConfig, workdir: str) -> dict:
     figures JSON or ""}.  The realtime form knows every sample and writes them itself; the
     graph form's come from its recording, or from a recorder of FIGURE_TOPICS that the
     bringup adds (behind the same barrier as any recording) and removes at the end."""
-    source = {"bag": "", "keep_bag": bool(run.record), "report": ""}
+    source = {"bag": "", "keep_bag": bool(run.record), "report": "", "topics": ()}
     if run.record:
         run.record = source["bag"] = record_path(run)
     if resolved_form(run) == "realtime":
         run.figures_report = source["report"] = os.path.join(workdir, "figures.json")
     elif not run.record:
         run.record = source["bag"] = os.path.join(workdir, "figures_bag")
-        run.record_topics = FIGURE_TOPICS if run.controller == "switched" else TRAJECTORY_FIGURE_TOPICS
+        run.record_topics = source["topics"] = FIGURE_TOPICS if run.controller == "switched" \
+            else TRAJECTORY_FIGURE_TOPICS
     return source
 
 
@@ -343,8 +344,8 @@ def run_figures_of(source: dict) -> tuple:
     from underact_bag.signals import extract_signals, figures_of
     try:
         return figures_of(extract_signals(source["bag"], progress=False)), (
-            "its recording" if source["keep_bag"] else "joint_states, torque_command and the active controller, "
-                                                       "recorded for them")
+            "its recording" if source["keep_bag"] else f"{', '.join(t.split(':')[0] for t in source['topics'])}, "
+                                                       f"recorded for them")
     except (BagError, ValueError, OSError) as exc:
         return None, str(exc)
 
