@@ -1,7 +1,7 @@
 """Identification of the base parameters on a simulated arm the identifier does not see.
 
     python bench/bench_identify.py [--seed 7] [--spread 0.2] [--duration 60] [--rate 2048] [--cutoff 10]
-        [--board-duration 60] [--robust-draws 200] [--robust-seed 0]
+        [--board-duration 60] [--robust-draws 200] [--robust-seed 0] [--controller thesis|improved|optimal]
 
 The plant: Table 5.1 with each mass, length, centre of mass and inertia multiplied by a seeded
 draw from U(1 - spread, 1 + spread), the elbow's friction likewise, and shoulder friction
@@ -19,7 +19,10 @@ robust_share_nominal and robust_share_identified (`study robustness --identify -
 0.01 rad; each draw excited 20 s at 1 kHz with a 0.15 N m peak through the encoders and
 identified in memory: the share within tolerance with the controllers on the nominal model,
 and on each draw's identified model; --robust-draws, --robust-seed; --robust-draws 0 skips
-it, null), and model_error_cases_converged: of x1..x3 on the Table 4.1 arm under the
+it, null; --controller: the switching rule thesis (default) or improved, or optimal: the
+optimal tracker, plan + TVLQR, in the rules' place, `study robustness --controller optimal`,
+one simulate() per draw: 21 min for 100 draws on 2 shared cores), and
+model_error_cases_converged: of x1..x3 on the Table 4.1 arm under the
 `thesis` set, with the controllers on the model identified from a (stronger) excitation of
 that arm, how many end within 0.01 rad on both joints after 30 s.
 
@@ -85,12 +88,23 @@ def model_error_cases(rate: float, duration: float, cutoff: float, tmp: str) -> 
     return sum(1 for e in finals.values() if max(e) <= CONVERGED), finals
 
 
-def robust_shares(draws: int, seed: int, tmp: str) -> dict:
-    """`study robustness --identify --draws DRAWS --seed SEED` (its defaults otherwise): its
-    printed summary (success_rate: nominal model; success_rate_identified; ...)."""
+CONTROLLERS = ("thesis", "improved", "optimal")
+
+
+def robust_arguments(draws: int, seed: int, controller: str = "thesis") -> list:
+    """The `study robustness` command line of robust_shares (its defaults otherwise): the
+    rule's (--rule improved; thesis is its default) or the tracker's (--controller optimal)."""
+    control = {"thesis": [], "improved": ["--rule", "improved"], "optimal": ["--controller", "optimal"]}[controller]
+    return ["robustness", "--identify", "--draws", str(draws), "--seed", str(seed), *control]
+
+
+def robust_shares(draws: int, seed: int, tmp: str, controller: str = "thesis") -> dict:
+    """`study robustness --identify --draws DRAWS --seed SEED` with the controller
+    (robust_arguments): its printed summary (success_rate: nominal model;
+    success_rate_identified; ...)."""
     from underact_experiments import cli
     from underact_experiments.studies import robustness
-    args = cli.parser().parse_args(["robustness", "--identify", "--draws", str(draws), "--seed", str(seed),
+    args = cli.parser().parse_args([*robust_arguments(draws, seed, controller),
                                     "--worst", "0", "--no-progress", "--out", os.path.join(tmp, "robustness")])
     return robustness.run(args)
 
@@ -140,6 +154,9 @@ def main(argv=None):
     ap.add_argument("--robust-draws", type=int, default=200,
                     help="draws of study robustness --identify (default 200; 0: not run)")
     ap.add_argument("--robust-seed", type=int, default=0, help="its seed (default 0)")
+    ap.add_argument("--controller", choices=CONTROLLERS, default="thesis",
+                    help="its controllers: the switching rule thesis (default) or improved, or optimal (the optimal "
+                         "tracker: study robustness --controller optimal, one simulate() per draw, slow)")
     a = ap.parse_args(argv)
     if not (a.board_duration == 0 or a.board_duration >= 2.0) or not np.isfinite(a.board_duration):
         ap.error(f"--board-duration must be 0 (not run) or at least 2 s, got {a.board_duration!r}")
@@ -166,7 +183,7 @@ def main(argv=None):
         elapsed = time.perf_counter() - started
         converged, finals = model_error_cases(a.rate, a.duration, a.cutoff, tmp)
         board = board_identification(a.board_duration, a.cutoff, tmp) if a.board_duration > 0 else None
-        robust = robust_shares(a.robust_draws, a.robust_seed, tmp) if a.robust_draws > 0 else None
+        robust = robust_shares(a.robust_draws, a.robust_seed, tmp, a.controller) if a.robust_draws > 0 else None
     true = np.array(base_parameters(plant))
     rel = np.abs(fit.values - true) / np.abs(true)
     print(f"plant: Table 5.1 drawn with seed {a.seed}, spread {a.spread:g}; {a.duration:g} s at {a.rate:g} Hz, "
@@ -184,11 +201,14 @@ def main(argv=None):
         for name, (t, v, r) in board[1].items():
             print(f"{name:<9} {t:12.5g} {v:12.5g} {'' if r is None else f'{100 * r:9.2f} %'}")
     if robust is not None:
-        print(f"study robustness --identify --draws {a.robust_draws} --seed {a.robust_seed}: within 0.01 rad "
+        planning = ("" if a.controller != "optimal" else
+                    f"; planning failed {robust['planning_failed']} nominal, {robust['planning_failed_identified']} "
+                    f"identified, {robust['planning_failed_exact_model']} exact; the study took {robust['wall_s']} s")
+        print(f"study {' '.join(robust_arguments(a.robust_draws, a.robust_seed, a.controller))}: within 0.01 rad "
               f"{100 * robust['success_rate']:.1f} % nominal, {100 * robust['success_rate_identified']:.1f} % "
               f"identified, {100 * robust['success_rate_exact_model']:.1f} % on the exact plant; identification failed "
               f"{robust['identification_failed']}; excitation + identification per draw (mean, max) "
-              f"{robust['identify_s_per_draw_mean_max']} s")
+              f"{robust['identify_s_per_draw_mean_max']} s{planning}")
     benchlib.print_result({"max_rel_error_sim": round(float(rel.max()), 5),
                            "max_rel_error_board": None if board is None else round(float(board[0]), 5),
                            "robust_share_nominal": None if robust is None else robust["success_rate"],

@@ -230,7 +230,7 @@ def robustness_section(files: list) -> list:
              "Success: final |e| of both joints within the tolerance.", ""]
     for data in files:
         dist = data["distribution"]
-        lines += [f"### Rule `{data['rule']}`", ""]
+        lines += ["### The optimal tracker" if data.get("controller") == "optimal" else f"### Rule `{data['rule']}`", ""]
         lines += command_line(data)
         lines += [f"{data['draws']} draws (seed {data['seed']}) over the cases {', '.join(data['cases'])}: the "
                   f"`{data['arm']}` arm, condition set `{data['conditions']}`, {num(data['control_rate'], 'g')} Hz "

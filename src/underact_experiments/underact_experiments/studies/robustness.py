@@ -4,7 +4,8 @@ path's sensing (encoder quantisation and the driver's velocity filter, one-sampl
 
     study robustness [--draws 10000] [--spread 0.2] [--distribution FILE.yaml]
                      [--cases x1 x2 x3] [--encoders [--velocity-cutoff 50]] [--delay 1] [--control-rate 2048]
-                     [--identify [--excitation-peak N_M] [--excitation-duration 20] [--excitation-rate 1000]] ...
+                     [--identify [--excitation-peak N_M] [--excitation-duration 20] [--excitation-rate 1000]]
+                     [--controller switched|optimal] ...
 
 Each draw is one plant (every parameter of --parameters drawn independently, uniform within
 +-spread of its nominal value, or as the YAML says) and one initial state (one of --cases,
@@ -29,6 +30,17 @@ before the closed-loop chunks; their time per draw is in the printed summary (no
 robustness.json, which a rerun reproduces).  success_rate stays the nominal model's share,
 over the same draws.
 
+--controller optimal: every draw runs the optimal tracker instead of the switched controllers
+(underact_core.tracking.TrajectoryController: a minimum-time plan, PlanConfig(motor=the
+condition set's motor), tracked by TVLQR, replanning at rest), on the nominal model, and
+with --identify also on the draw's identified model and on the plant's own parameters.  The
+tracker plans per arm, so each draw is one scalar simulate() (one task per draw; a few
+seconds each, against a batch's microseconds); the draws, seed, conditions and duration are
+the switched path's.  A draw whose first plan fails (planning.PlanningError) is a miss,
+counted apart (planning_failed); a failed replan leaves the tracker's hold law running.
+robustness.json and the summary keep their keys and add "controller": "optimal" ("rule" is
+null); the default, --controller switched, is the switched controllers under --rule.
+
 Distribution YAML (every key optional):
     spread: 0.2                  # default relative half-width, uniform
     parameters:
@@ -46,7 +58,9 @@ import numpy as np
 
 from underact_core.batch import Sensor
 from underact_core.cases import THESIS_CASES
+from underact_core.closed_loop import Rates
 from underact_core.model import ArmParameters, BatchArm, ParameterError, base_parameters
+from underact_core.planning import PlanConfig
 from underact_core.sensing import check_cutoff_hz
 
 from ..output import pyplot, results_dir, write_json
@@ -59,6 +73,7 @@ EXCITATION_PEAKS = {"simulation": 0.15, "prototype": 0.06}
 IDENTIFY_CUTOFF = 10.0
 IDENTIFY_CHUNK = 8
 EXCITATION_SEED = 1           # excitation's default Fourier coefficients
+CONTROLLERS = ("switched", "optimal")
 
 
 def add_arguments(p):
@@ -69,7 +84,11 @@ def add_arguments(p):
                    help=f"arm parameters to draw (default {' '.join(DEFAULT_PARAMETERS)})")
     p.add_argument("--distribution", default=None, help="YAML with the draws' distribution (see above)")
     p.add_argument("--cases", nargs="+", default=sorted(THESIS_CASES), help="initial states drawn from these")
-    p.add_argument("--rule", default="thesis", help="switching rule: thesis (default) or improved")
+    p.add_argument("--rule", default=None,
+                   help="switching rule: thesis (default) or improved (--controller switched only)")
+    p.add_argument("--controller", choices=CONTROLLERS, default="switched",
+                   help="switched (default: the PFL controllers under --rule, batched) or optimal (the optimal "
+                        "tracker, plan + TVLQR, one simulate() per draw; see above)")
     p.add_argument("--encoders", action="store_true",
                    help="controllers see encoder-quantised angles (thesis encoders) and their difference quotients "
                         "through the board driver's velocity filter")
@@ -213,20 +232,34 @@ def excitation_for(a):
     return fourier_excitation(peak, seed=EXCITATION_SEED), peak
 
 
-def identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excitation, template) -> dict:
-    """Identify every plant (Dask tasks), then run the identified draws with the controllers on
-    their own models.  Per-draw arrays over all draws (NaN / '' where identification failed)."""
+def identify_all(a, runner, plants, excitation, template) -> tuple:
+    """Identify every plant (Dask tasks of IDENTIFY_CHUNK draws): ({models, base, failure,
+    message, seconds: one entry per draw}, wall time s)."""
     n = len(plants)
     tasks = [IdentifyJob(s, e, tuple(plants[s:e]), excitation, a.excitation_duration, a.excitation_rate, template)
              for s, e in [(s, min(n, s + IDENTIFY_CHUNK)) for s in range(0, n, IDENTIFY_CHUNK)]]
     started = time.perf_counter()
     parts = runner.map(identify_chunk, tasks, "identify")
     wall = time.perf_counter() - started
-    got = {key: [v for part in parts for v in part[key]] for key in parts[0]}
+    return {key: [v for part in parts for v in part[key]] for key in parts[0]}, wall
+
+
+def identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excitation, template,
+                    tracker=None) -> dict:
+    """Identify every plant (identify_all), then run the identified draws with the controllers
+    on their own models, and every draw on its plant's own parameters.  tracker: the optimal
+    path's tracker_runs(indices, models, desc) in place of the batches.  Per-draw arrays over
+    all draws (NaN / '' where identification failed)."""
+    n = len(plants)
+    got, wall = identify_all(a, runner, plants, excitation, template)
     idx = np.array([i for i, m in enumerate(got["models"]) if m is not None], dtype=np.int64)
     err = np.full(n, np.nan)
     diverged = np.zeros(n, bool)
-    if idx.size:
+    planning_failed = np.zeros(n, bool)
+    if idx.size and tracker is not None:
+        r = tracker(idx, [got["models"][i] for i in idx], "robustness, identified")
+        err[idx], diverged[idx], planning_failed[idx] = r["final_error"], r["diverged"], r["planning_failed"]
+    elif idx.size:
         model_arm = BatchArm([got["models"][i] for i in idx])
         jobs = jobs_for(x0[idx], chunk, base_kwargs,
                         per_arm=lambda s, e: {"plant": batch_arm.take(idx[s:e]),
@@ -234,10 +267,13 @@ def identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excita
         r = runner.run(jobs, desc="robustness, identified")
         err[idx], diverged[idx] = r["final_error"], r["diverged"]
     # the bound identification can reach: the controllers on each plant's own parameters
-    exact = runner.run(jobs_for(x0, chunk, base_kwargs,
-                                per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e)),
-                                                      "controller_model": batch_arm.take(np.arange(s, e))}),
-                       desc="robustness, exact model")
+    if tracker is not None:
+        exact = tracker(np.arange(n), plants, "robustness, exact model")
+    else:
+        exact = runner.run(jobs_for(x0, chunk, base_kwargs,
+                                    per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e)),
+                                                          "controller_model": batch_arm.take(np.arange(s, e))}),
+                           desc="robustness, exact model")
     rel = np.full(n, np.nan)
     for i in idx:
         true = np.array(base_parameters(plants[i]))
@@ -247,7 +283,73 @@ def identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excita
     return {"final_error": err, "diverged": diverged, "identified": np.isin(np.arange(n), idx),
             "failure": got["failure"], "message": got["message"], "max_rel_error": rel,
             "seconds": seconds, "wall_s": wall, "exact_final_error": exact["final_error"],
-            "exact_ok": ~exact["diverged"] & (exact["final_error"] <= a.tolerance)}
+            "exact_ok": ~exact["diverged"] & (exact["final_error"] <= a.tolerance),
+            "planning_failed": planning_failed,
+            "exact_planning_failed": exact.get("planning_failed", np.zeros(n, bool))}
+
+
+# ------------------------------------------------------------------------------------------
+# --controller optimal: the optimal tracker, one scalar simulate() per draw
+# ------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TrackerJob:
+    """One draw with the optimal tracker: the plant, its initial state, the tracker's model and
+    simulate()'s conditions (rates, torque_limit, motor, sensor)."""
+    index: int
+    plant: ArmParameters
+    x0: tuple
+    model: ArmParameters
+    duration: float
+    kwargs: dict
+    band: float
+
+
+def tracker_for(model: ArmParameters, rates: Rates, motor):
+    """The tracker a draw runs: study controllers' (controller_for "optimal") on `model`."""
+    from underact_core.tracking import TrajectoryController
+    return TrajectoryController(model, rates.control_rate, ORIGIN, PlanConfig(motor=motor))
+
+
+def run_tracker(job: TrackerJob) -> dict:
+    """The draw's figures, as a batch's (runner.FIGURES' final_error, settling_time,
+    peak_torque, switches, diverged) and planning_failed / message: its first plan failed
+    (final_error NaN, a miss)."""
+    from underact_core.closed_loop import simulate
+    from underact_core.model import saturate
+    from underact_core.planning import PlanningError
+    control = tracker_for(job.model, job.kwargs["rates"], job.kwargs["motor"])
+    try:
+        tr = simulate(job.plant, job.x0, ORIGIN, job.duration, control=control, **job.kwargs)
+    except PlanningError as e:
+        return {"final_error": np.nan, "settling_time": np.nan, "peak_torque": np.nan, "switches": 0,
+                "diverged": False, "planning_failed": True, "message": str(e)}
+    x = np.array(tr.x)
+    final = max(abs(x[-1, 0] - ORIGIN[0]), abs(x[-1, 2] - ORIGIN[2]))
+    diverged = not np.isfinite(final)
+    with np.errstate(invalid="ignore"):         # simulate_batch's settling: the first sample after the last out of band
+        out = (np.abs(x[:, 0] - ORIGIN[0]) > job.band) | (np.abs(x[:, 2] - ORIGIN[2]) > job.band) \
+            | ~np.isfinite(x[:, 0] + x[:, 2])
+    last = int(np.flatnonzero(out)[-1]) if out.any() else -1
+    steps = len(tr.x) - 1
+    settling = tr.t[0] if last < 0 else (np.nan if last >= steps else tr.t[last + 1])
+    peak = max((abs(saturate(u, job.kwargs["torque_limit"])) for u in tr.command), default=0.0)
+    return {"final_error": np.inf if diverged else float(final), "settling_time": float(settling),
+            "peak_torque": float(peak), "switches": int(tr.switches), "diverged": bool(diverged),
+            "planning_failed": False, "message": ""}
+
+
+def tracker_runs(runner, plants, x0, duration, sim_kwargs, band):
+    """tracker(indices, models, desc): the draws `indices` with the tracker on `models` (one
+    per draw), one task per draw; {figure: array over those draws, message: list}."""
+    def tracker(indices, models, desc) -> dict:
+        jobs = [TrackerJob(int(i), plants[i], tuple(float(v) for v in x0[i]), m, duration, sim_kwargs, band)
+                for i, m in zip(indices, models)]
+        parts = runner.map(run_tracker, jobs, desc)
+        out = {key: np.array([p[key] for p in parts]) for key in parts[0] if key != "message"}
+        out["message"] = [p["message"] for p in parts]
+        return out
+    return tracker
 
 
 def run(a) -> dict:
@@ -259,6 +361,10 @@ def run(a) -> dict:
         raise StudyError(f"unknown case {unknown[0]!r} (one of {', '.join(sorted(THESIS_CASES))})")
     if a.worst < 0:
         raise StudyError(f"--worst must be 0 or more, got {a.worst}")
+    optimal = a.controller == "optimal"
+    if optimal and a.rule is not None:
+        raise StudyError("--rule is the switched controllers' (--controller switched), not the optimal tracker's")
+    a.rule = None if optimal else (a.rule or "thesis")
     excitation, peak = excitation_for(a) if a.identify else (None, None)
     software = software_version()          # before the run: the code that computed it
     nominal = a.arm_parameters
@@ -276,13 +382,19 @@ def run(a) -> dict:
     batch_arm = BatchArm(plants)
     out = results_dir(a.out or os.path.join("results", "robustness"))
     chunk = a.chunk_size or 2048   # large batches run fastest (bench_batch); results do not depend on it
-    base_kwargs = dict(x_desired=ORIGIN, duration=a.duration, switching=rule(a.rule), band=a.band,
-                       controller_model=nominal, sensor=sensor, **kw)
-    jobs = jobs_for(x0, chunk, base_kwargs, per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e))})
+    base_kwargs = None if optimal else dict(x_desired=ORIGIN, duration=a.duration, switching=rule(a.rule),
+                                            band=a.band, controller_model=nominal, sensor=sensor, **kw)
+    started = time.perf_counter()
     with runner_for(a) as runner:
-        r = runner.run(jobs, desc="robustness")
-        ident = (identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excitation, nominal)
+        tracker = tracker_runs(runner, plants, x0, a.duration, dict(sensor=sensor, **kw), a.band) if optimal else None
+        if optimal:
+            r = tracker(np.arange(a.draws), [nominal] * a.draws, "robustness")
+        else:
+            jobs = jobs_for(x0, chunk, base_kwargs, per_arm=lambda s, e: {"plant": batch_arm.take(np.arange(s, e))})
+            r = runner.run(jobs, desc="robustness")
+        ident = (identified_runs(a, runner, plants, x0, batch_arm, base_kwargs, chunk, excitation, nominal, tracker)
                  if a.identify else None)
+    wall = time.perf_counter() - started
     ok = ~r["diverged"] & (r["final_error"] <= a.tolerance)
     err = r["final_error"]
     order = np.lexsort((np.arange(a.draws), -np.where(np.isfinite(err), err, np.inf)))   # worst first, stable
@@ -291,12 +403,15 @@ def run(a) -> dict:
         arm_file = os.path.join(out, f"worst_{rank}_arm.yaml")
         write_arm_params(arm_file, plants[i])
         xs = " ".join(f"{v:g}" for v in x0[i])
+        control = "--controller trajectory" if optimal else f"--switching-rule {a.rule}"
         worst.append({"draw": int(i), "case": a.cases[case_index[i]], "initial_state": x0[i],
                       "final_error": err[i], "diverged": r["diverged"][i],
                       "plant": {k: float(values[k][i]) for k in values}, "arm_file": arm_file,
                       "bringup": f"ros2 run underact_bringup bringup --initial-state {xs} --plant-arm {arm_file} "
-                                 f"--controller-arm {a.arm if a.arm not in ARMS else f'arm_{a.arm}.yaml'} --switching-rule {a.rule} "
+                                 f"--controller-arm {a.arm if a.arm not in ARMS else f'arm_{a.arm}.yaml'} {control} "
                                  f"--conditions {cond.name} --duration {a.duration:g}"})
+        if optimal and r["planning_failed"][i]:
+            worst[-1]["planning_error"] = r["message"][i]
     finite = err[np.isfinite(err)]
     q = {f"p{p}": float(np.percentile(finite, p)) if finite.size else None for p in (50, 90, 99)}
     data = {"study": "robustness", "seed": a.seed, "software": software, "draws": a.draws,
@@ -311,6 +426,19 @@ def run(a) -> dict:
             "per_draw": {"case": [a.cases[k] for k in case_index], "final_error": err,
                          "settling_time": r["settling_time"], "switches": r["switches"], "parameters": values}}
     summary = {"out": out, "success_rate": round(data["success_rate"], 4), "final_error_quantiles": q}
+    if optimal:
+        # the tracker's: stated, its planning failures counted apart (misses), and the run's wall
+        # time (printed only: robustness.json is what a rerun reproduces)
+        plan_failed = r["planning_failed"]
+        data.update({"controller": "optimal",
+                     "plan_config": PlanConfig(motor=kw["motor"]).as_dict(),
+                     "planning_failed": int(plan_failed.sum()),
+                     "first_planning_failure": ({"draw": int(np.flatnonzero(plan_failed)[0]),
+                                                 "message": r["message"][int(np.flatnonzero(plan_failed)[0])]}
+                                                if plan_failed.any() else None)})
+        data["per_draw"]["planning_failed"] = plan_failed
+        summary.update({"controller": "optimal", "planning_failed": int(plan_failed.sum()),
+                        "wall_s": round(wall, 1)})
     err_id = None
     if ident is not None:
         err_id = ident["final_error"]
@@ -326,6 +454,12 @@ def run(a) -> dict:
             "nominal_success_rate": data["success_rate"], "exact_model_success_rate": float(ident["exact_ok"].mean()),
             "diverged": int(ident["diverged"].sum()),
             "failed": failed, "first_failure": first}
+        if optimal:
+            data["identification"].update({"planning_failed": int(ident["planning_failed"].sum()),
+                                           "exact_model_planning_failed": int(ident["exact_planning_failed"].sum())})
+            data["per_draw"]["planning_failed_identified"] = ident["planning_failed"]
+            summary.update({"planning_failed_identified": int(ident["planning_failed"].sum()),
+                            "planning_failed_exact_model": int(ident["exact_planning_failed"].sum())})
         data["per_draw"].update({"final_error_identified": err_id, "final_error_exact_model": ident["exact_final_error"],
                                  "identification_failure": ident["failure"],
                                  "identified_max_rel_error": ident["max_rel_error"]})
@@ -368,7 +502,8 @@ def plot(data, err, path, err_identified=None):
     ax.axvline(data["tolerance"], color="red", lw=1, label=f"tolerance {data['tolerance']:g} rad")
     ax.set_xlabel("final error, worse joint (rad; diverged at 10)")
     ax.set_ylabel("draws")
-    ax.set_title(f"{data['draws']} draws, rule {data['rule']}, {data['conditions']} set: {title}", fontsize=9)
+    control = "optimal tracker" if data.get("controller") == "optimal" else f"rule {data['rule']}"
+    ax.set_title(f"{data['draws']} draws, {control}, {data['conditions']} set: {title}", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=72)
