@@ -313,6 +313,8 @@ def explained(spec, returncode: int) -> str:
 # what the bringup records for the run's figures when the user records nothing (graph form)
 FIGURE_TOPICS = ("joint_states", "torque_command", "supervisor/active_controller", "reference")
 TRAJECTORY_FIGURE_TOPICS = ("joint_states", "torque_command", "reference")     # no supervisor in that graph
+FIGURE_SOURCES = {FIGURE_TOPICS: "joint_states, torque_command and the active controller",
+                  TRAJECTORY_FIGURE_TOPICS: "joint_states and torque_command"}
 
 
 def arrange_figures(run: RunConfig, workdir: str) -> dict:
@@ -344,7 +346,7 @@ def run_figures_of(source: dict) -> tuple:
     from underact_bag.signals import extract_signals, figures_of
     try:
         return figures_of(extract_signals(source["bag"], progress=False)), (
-            "its recording" if source["keep_bag"] else f"{', '.join(t.split(':')[0] for t in source['topics'])}, "
+            "its recording" if source["keep_bag"] else f"{FIGURE_SOURCES.get(source['topics'], 'its topics')}, "
                                                        f"recorded for them")
     except (BagError, ValueError, OSError) as exc:
         return None, str(exc)
