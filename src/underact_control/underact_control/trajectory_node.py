@@ -158,31 +158,13 @@ def describe_plan(plan) -> str:
             f"solved in {float(plan.solve_time_s):.2f} s")
 
 
-def desired_of(tracker, stamp: int):
-    """(desired state, feedforward torque) the tracker's track gives the sample at `stamp`: the
-    plan's state and torque at its control sample, the goal and 0 N m after the track; None
-    while it has no track (planning, the pose held).  Read from the TrajectoryController's
-    track (its sample index rule: k = round((stamp - start) * rate)), which has no public
-    accessor for it; None when that is not there."""
-    at = getattr(tracker, "desired_at", None)
-    if at is not None:
-        return at(stamp)
-    track, start = getattr(tracker, "_track", None), getattr(tracker, "_start", None)
-    if track is None or start is None:
-        return None
-    k = max(0, int(round((stamp - start) * 1e-9 * tracker.control_rate)))
-    if k < track.samples:
-        return track.reference[k], track.feedforward[k]
-    return tuple(tracker.reference), 0.0
-
-
 class GuardedTracker:
     """A TrajectoryController that a loop can step whatever the solver says: step() never
     raises.  A plan that cannot be made (PlanningError, when a new reference is planned within
     a sample) is noted in `errors` (for a log line off the loop) and from then on the shoulder
     is held where it is, with the tracker's own hold gains and the elbow free, until the next
     reference.  reference, switches, plan, last, prepare, set_reference and close are the
-    tracker's; desired(stamp) is desired_of's."""
+    tracker's; desired(stamp) is its desired_at's."""
 
     def __init__(self, tracker):
         self.tracker = tracker
@@ -218,7 +200,7 @@ class GuardedTracker:
         return self.tracker.prepare(x)
 
     def desired(self, stamp):
-        return None if self.failed_hold is not None else desired_of(self.tracker, stamp)
+        return None if self.failed_hold is not None else self.tracker.desired_at(stamp)
 
     def close(self):
         self.tracker.close()

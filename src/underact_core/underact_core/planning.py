@@ -64,13 +64,15 @@ class PlanningError(ValueError):
     """A plan that cannot be made or read: IPOPT failed, bad input, a bad plan file (one line)."""
 
 
-def _number(value, name: str, positive: bool = True, integer: bool = False):
+def check_number(value, name: str, what: str = "plan", positive: bool = True, integer: bool = False):
+    """A finite number (not a bool), > 0 (positive) or >= 0, whole with `integer`; else a
+    ParameterError naming `what` and `name` in one line."""
     bad = isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
     if not bad and integer and value != int(value):
         bad = True
     if bad or (value <= 0 if positive else value < 0):
         kind = "a positive" if positive else "a non-negative"
-        raise ParameterError(f"plan {name} must be {kind} {'integer' if integer else 'number'}, got {value!r}")
+        raise ParameterError(f"{what} {name} must be {kind} {'integer' if integer else 'number'}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -105,17 +107,17 @@ class PlanConfig:
     tolerance: float = 1e-8
 
     def __post_init__(self):
-        _number(self.torque_limit, "torque_limit")
+        check_number(self.torque_limit, "torque_limit")
         if self.motor is not None and not isinstance(self.motor, DCMotor):
             raise ParameterError(f"plan motor must be a DCMotor or None, got {self.motor!r}")
-        _number(self.intervals, "intervals", integer=True)
+        check_number(self.intervals, "intervals", integer=True)
         if self.intervals < 4:
             raise ParameterError(f"plan intervals must be at least 4, got {self.intervals!r}")
         for name in ("friction_scale", "min_duration", "max_duration", "limit_margin", "tolerance"):
-            _number(getattr(self, name), name)
+            check_number(getattr(self, name), name)
         for name in ("effort_weight", "smoothness_weight"):
-            _number(getattr(self, name), name, positive=False)
-        _number(self.max_iterations, "max_iterations", integer=True)
+            check_number(getattr(self, name), name, positive=False)
+        check_number(self.max_iterations, "max_iterations", integer=True)
         if self.min_duration >= self.max_duration:
             raise ParameterError(f"plan min_duration ({self.min_duration:g} s) must be below max_duration "
                                  f"({self.max_duration:g} s)")

@@ -56,16 +56,13 @@ import numpy as np
 from . import arraymath as am
 from .errors import ParameterError
 from .model import ArmParameters, forward_dynamics_generic, mass_matrix
-from .planning import CASADI_LOCK, Plan, PlanConfig, PlanningError, plan_point_to_point
+from .planning import CASADI_LOCK, Plan, PlanConfig, PlanningError, check_number, plan_point_to_point
 from .switched_controller import ControlOutput
 
 TRACKING = 3        # ControlOutput.active of the trajectory controller (1, 2: the PFL controllers)
 MAX_SUBSTEP = 1e-3  # s, the discrete model's longest RK4 sub-step
 
 
-def _positive(value, name):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ParameterError(f"tracking {name} must be a positive number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -89,10 +86,8 @@ class TrackingConfig:
 
     def __post_init__(self):
         for name in ("angle", "speed", "torque", "hold_bandwidth", "replan_tolerance", "rest_speed"):
-            _positive(getattr(self, name), name)
-        if isinstance(self.tail, bool) or not isinstance(self.tail, (int, float)) or not math.isfinite(self.tail) \
-                or self.tail < 0:
-            raise ParameterError(f"tracking tail must be a number >= 0, got {self.tail!r}")
+            check_number(getattr(self, name), name, "tracking")
+        check_number(self.tail, "tail", "tracking", positive=False)
         if isinstance(self.max_replans, bool) or not isinstance(self.max_replans, int) or self.max_replans < 0:
             raise ParameterError(f"tracking max_replans must be an integer >= 0, got {self.max_replans!r}")
 
@@ -364,11 +359,11 @@ class TrajectoryController:
             return self._hold(x, self._hold_q1)
         if self._start is None:
             self._start = stamp
-        k = int(round((stamp - self._start) * 1e-9 * self.control_rate))
+        k = self._sample_index(stamp)
         if k < track.samples:
-            r, g = track.reference[max(k, 0)], track.gains[max(k, 0)]
-            return track.feedforward[max(k, 0)] - (g[0] * (x[0] - r[0]) + g[1] * (x[1] - r[1])
-                                                   + g[2] * (x[2] - r[2]) + g[3] * (x[3] - r[3]))
+            r, g = track.reference[k], track.gains[k]
+            return track.feedforward[k] - (g[0] * (x[0] - r[0]) + g[1] * (x[1] - r[1])
+                                           + g[2] * (x[2] - r[2]) + g[3] * (x[3] - r[3]))
         goal = self._reference
         if not arrays and self._needs_replan(x):
             self.replans += 1
@@ -380,6 +375,22 @@ class TrajectoryController:
                 return self._law(stamp, x, arrays)
         return self._hold(x, goal[0])
 
+    def _sample_index(self, stamp: int) -> int:
+        """The track's control sample of `stamp`: k = round((stamp - start) x rate), from 0."""
+        return max(0, int(round((stamp - self._start) * 1e-9 * self.control_rate)))
+
+    def desired_at(self, stamp: int):
+        """(desired state, feedforward torque) the track gives the sample at `stamp`: the
+        plan's state and torque at its control sample, the goal and 0 N m after the track;
+        None while there is no track in use (planning, the pose held) or it has not started."""
+        track = self._track
+        if track is None or self._start is None:
+            return None
+        k = self._sample_index(stamp)
+        if k < track.samples:
+            return track.reference[k], track.feedforward[k]
+        return tuple(self._reference), 0.0
+
     def _needs_replan(self, x) -> bool:
         c, goal = self.tracking, self._reference
         return (self.replans < c.max_replans and self._pending is None
@@ -387,4 +398,4 @@ class TrajectoryController:
                 and max(abs(x[0] - goal[0]), abs(x[2] - goal[2])) > c.replan_tolerance)
 
 
-__all__ = ["TRACKING", "TrackingConfig", "TrajectoryController", "back_emf_gain"]
+__all__ = ["TRACKING", "TrackingConfig", "TrajectoryController", "back_emf_gain", "plan_and_track"]
