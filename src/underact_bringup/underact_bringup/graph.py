@@ -392,31 +392,25 @@ def sim_graph(run: RunConfig) -> list:
     specs = plant_specs(run)
     if run.controller == "trajectory":
         specs.append(trajectory_spec(run, graph_file, controller_arm))
-        specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
-                              params={"desired_state": desired}))
-        if run.record:
-            specs.insert(0, recorder_spec(run))
-        if run.foxglove_port:
-            specs.insert(0, NodeSpec("underact_foxglove", "foxglove_bridge", "foxglove_bridge",
-                                     params={"port": int(run.foxglove_port)}))
-        return specs
-    for which, exe in ((1, "collocated_controller"), (2, "noncollocated_controller")):
-        # --outer-loop pid sets ki; pd leaves it to the files (0 in graph.yaml; a gains file
-        # such as gains_breakaway.yaml may set it)
-        pid = {"ki": PID_INTEGRAL_GAINS[which]} if run.outer_loop == "pid" else {}
-        specs.append(NodeSpec("underact_control", exe, f"controller{which}",
-                              params_files=[graph_file, controller_arm, *gains],
-                              params={**pid, "control_rate": float(run.control_rate), "desired_state": desired,
-                                      "compensation_velocity_scale": 0.0,
-                                      "rest_speed": board_rest_speed(run) if run.board_port else [0.0, 0.0]}))
-    specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
-                          params={"desired_state": desired, "switching_rule": run.switching_rule,
-                                  "hysteresis_ratio": float(run.hysteresis_ratio),
-                                  "hysteresis_band": float(run.hysteresis_band), "min_dwell": float(run.min_dwell),
-                                  "terminal_radius": float(run.terminal_radius),
-                                  # real time: a new /reference applies 0.2 s after the supervisor takes it,
-                                  # by which time every controller holds it (docs/design.md)
-                                  "reference_lead": REALTIME_REFERENCE_LEAD if run.real_time() else 0.0}))
+    else:
+        rest_speed = board_rest_speed(run) if run.board_port else [0.0, 0.0]
+        for which, exe in ((1, "collocated_controller"), (2, "noncollocated_controller")):
+            # --outer-loop pid sets ki; pd leaves it to the files (0 in graph.yaml; a gains file
+            # such as gains_breakaway.yaml may set it)
+            pid = {"ki": PID_INTEGRAL_GAINS[which]} if run.outer_loop == "pid" else {}
+            specs.append(NodeSpec("underact_control", exe, f"controller{which}",
+                                  params_files=[graph_file, controller_arm, *gains],
+                                  params={**pid, "control_rate": float(run.control_rate), "desired_state": desired,
+                                          "compensation_velocity_scale": 0.0, "rest_speed": list(rest_speed)}))
+        specs.append(NodeSpec("underact_control", "supervisor", "supervisor", params_files=[graph_file],
+                              params={"desired_state": desired, "switching_rule": run.switching_rule,
+                                      "hysteresis_ratio": float(run.hysteresis_ratio),
+                                      "hysteresis_band": float(run.hysteresis_band),
+                                      "min_dwell": float(run.min_dwell),
+                                      "terminal_radius": float(run.terminal_radius),
+                                      # real time: a new /reference applies 0.2 s after the supervisor
+                                      # takes it, by which time every controller holds it (docs/design.md)
+                                      "reference_lead": REALTIME_REFERENCE_LEAD if run.real_time() else 0.0}))
     specs.append(NodeSpec("underact_control", "reference", "reference", params_files=[graph_file],
                           params={"desired_state": desired}))
     if run.record:

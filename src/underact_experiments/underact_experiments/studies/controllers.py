@@ -32,9 +32,7 @@ Last line: JSON {"runs": [rows], "robust_share": {set: {controller: share}}, "dr
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -52,7 +50,7 @@ from underact_core.tracking import TrajectoryController
 from ..output import write_json
 from ..runner import StudyError
 from . import robustness
-from .switching import CASES
+from .switching import CASES, mapper
 
 SORT_SUMMARY_KEYS = False
 CONTROLLERS = ("thesis", "improved", "rollout", "optimal")
@@ -135,15 +133,6 @@ def robust_rules(cname, seed, n, duration) -> dict:
                            switching=SWITCHING_RULES[rule], **CASES["x1"][6], **cond.simulate_kwargs())
         out[rule] = float(np.mean(~r.diverged & (r.final_error <= TOLERANCE)))
     return out
-
-
-@contextlib.contextmanager
-def mapper(workers: int):
-    if workers == 0:
-        yield map
-        return
-    with ProcessPoolExecutor(workers) as pool:
-        yield pool.map
 
 
 def check(a):
