@@ -8,6 +8,7 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -25,13 +26,21 @@ REEXEC_MARK = "UNDERACT_BENCH_IN_WORKSPACE"
 def enter_workspace():
     """Run the calling benchmark inside the built workspace: started from a plain shell (no
     `source tools/env.sh`), it runs itself again under tools/env.sh (the venv, install/,
-    loopback-only DDS); a workspace not built yet is one line, exit 2.  Call it before
-    importing any underact package."""
+    loopback-only DDS).  A workspace not built yet is built first with `make build` (what
+    `make bench` does; its output goes to stderr, so the last line of stdout stays the
+    benchmark's JSON); a build that fails is one line, exit 2.  Call it before importing any
+    underact package."""
     if importlib.util.find_spec("underact_core") is not None:
         return
     name = os.path.basename(sys.argv[0])
-    built = (WORKSPACE / "install" / "setup.bash").is_file() and (WORKSPACE / ".venv" / "bin" / "activate").is_file()
-    if os.environ.get(REEXEC_MARK) or not built:
+
+    def built() -> bool:
+        return (WORKSPACE / "install" / "setup.bash").is_file() and (WORKSPACE / ".venv" / "bin" / "activate").is_file()
+    if not built() and not os.environ.get(REEXEC_MARK):
+        print(f"{name}: the workspace at {WORKSPACE} is not built yet: running 'make build' first", file=sys.stderr,
+              flush=True)
+        subprocess.run(["make", "-C", str(WORKSPACE), "build"], stdout=sys.stderr, check=False)
+    if os.environ.get(REEXEC_MARK) or not built():
         print(f"{name}: error: the workspace at {WORKSPACE} is not built: run 'make build' there "
               f"(or 'source tools/env.sh' first)", file=sys.stderr)
         sys.exit(2)
